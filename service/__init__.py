@@ -1,0 +1,1 @@
+"""dvatune service layer: the command line now; the HTTP API and job store build on it."""

@@ -1,0 +1,32 @@
+"""Turning validation failures into ``{loc, msg}`` lists that name the bad field."""
+
+from __future__ import annotations
+
+from typing import TypedDict
+
+from pydantic import ValidationError
+
+
+class FieldError(TypedDict):
+    """One bad field: its location in the input and what is wrong."""
+
+    loc: list[str | int]
+    msg: str
+
+
+def field_errors(exc: ValidationError, prefix: tuple[str | int, ...] = ()) -> list[FieldError]:
+    """Every error of `exc` as ``{loc, msg}``, with `prefix` prepended to each location."""
+    out: list[FieldError] = []
+    for err in exc.errors(include_url=False):
+        msg = err["msg"].removeprefix("Value error, ")
+        out.append({"loc": [*prefix, *err["loc"]], "msg": msg})
+    return out
+
+
+def describe(exc: ValidationError) -> str:
+    """Human-readable lines ``loc: msg``, one per bad field."""
+    lines = []
+    for e in field_errors(exc):
+        loc = ".".join(str(p) for p in e["loc"]) or "(input)"
+        lines.append(f"{loc}: {e['msg']}")
+    return "\n".join(lines)

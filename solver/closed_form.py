@@ -1,0 +1,252 @@
+"""The fast path: exact exponential-sum histories, segment by segment.
+
+Between events (a load entering or leaving) the beam modes and the subsystems form a linear
+time-invariant system driven by ``sin(m pi v t / l)`` forcing, so every history is an
+`ExpSum`. One-way coupling is solved as a cascade (beam, then each subsystem on its base
+motion); two-way coupling with fixed subsystems as one system of beam modes and subsystems.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from solver.expsum import Eigen, ExpSum, Real, concat, respond
+from solver.models import Absorber, Coupling, LoadModel, Scenario
+from solver.system import (
+    SubsystemMatrices,
+    beam_omegas,
+    events,
+    inertia_ratio,
+    mode_shapes,
+    on_beam,
+    subsystem_matrices,
+    wavenumbers,
+)
+
+#: Output channels per subsystem, in `solver.models.QUANTITIES` order.
+PER_SUBSYSTEM = 6
+
+
+def applies(scn: Scenario) -> bool:
+    """Whether the closed form covers `scn` (else the time-integration path is used)."""
+    if scn.load_model is LoadModel.moving_mass:
+        return False
+    riding = any(s.on_load is not None for s in scn.subsystems)
+    return not (scn.coupling is Coupling.two_way and riding)
+
+
+@dataclass(frozen=True)
+class Segment:
+    """Histories between two events.
+
+    `outputs` has channel 0 the midspan deflection (m), then `PER_SUBSYSTEM` channels per
+    subsystem in `QUANTITIES` order, as functions of local time ``t - start``.
+    """
+
+    start: float
+    length: float
+    outputs: ExpSum
+
+
+def segments(scn: Scenario, absorbers: Sequence[Absorber | None] | None = None) -> list[Segment]:
+    """Closed-form histories of `scn` over its window, one `Segment` per event interval.
+
+    Parameters
+    ----------
+    scn : a scenario for which `applies` is true.
+    absorbers : per subsystem, an absorber replacing its own (None keeps the scenario's).
+    """
+    if not applies(scn):
+        raise ValueError("`scn`: the closed form does not cover moving_mass or two-way riding")
+    mats = [
+        subsystem_matrices(s, None if absorbers is None else absorbers[j])
+        for j, s in enumerate(scn.subsystems)
+    ]
+    n = scn.modes
+    two_way = scn.coupling is Coupling.two_way
+    sizes = [m.size for m in mats]
+    z_beam = np.zeros(2 * n)
+    z_subs = [np.zeros(k) for k in sizes]
+    t = events(scn)
+    out: list[Segment] = []
+    for t0, t1 in itertools.pairwise(t):
+        length = float(t1 - t0)
+        if length <= 0.0:
+            continue
+        active = on_beam(scn, 0.5 * (t0 + t1))
+        forcing = _beam_forcing(scn, active, float(t0))
+        if two_way:
+            outputs, z_beam, z_subs = _coupled(scn, mats, active, forcing, z_beam, z_subs, length)
+        else:
+            outputs, z_beam, z_subs = _cascade(
+                scn, mats, active, forcing, float(t0), z_beam, z_subs, length
+            )
+        out.append(Segment(float(t0), length, outputs))
+    return out
+
+
+def _beam_forcing(scn: Scenario, active: list[int], t0: float) -> ExpSum:
+    """Modal forcing on the beam state ``[q_1, q_1', q_2, ...]`` before division by 1 + R."""
+    n = scn.modes
+    kappa = wavenumbers(scn)
+    scale = 2.0 * scn.gravity / scn.beam.total_mass
+    s, a = [], []
+    for i in active:
+        ld = scn.loads[i]
+        omega = kappa * ld.speed
+        phase = omega * (t0 - ld.entry_time)
+        col = np.zeros((2 * n, n), complex)
+        col[2 * np.arange(n) + 1, np.arange(n)] = -1j * scale * ld.mass * np.exp(1j * phase)
+        s.append(1j * omega)
+        a.append(col)
+    if not s:
+        return ExpSum.zero(2 * n)
+    return ExpSum(np.concatenate(s), np.zeros(n * len(s), np.int64), np.concatenate(a, axis=1))
+
+
+def _beam_eigen(omega: Real, zeta: float, ratio: float) -> Eigen:
+    """Closed-form decomposition of uncoupled modes ``(1+R) q'' + 2 zeta w q' + w^2 q``."""
+    n = omega.size
+    root = np.sqrt(1.0 + ratio - zeta**2)
+    lp = omega * (-zeta + 1j * root) / (1.0 + ratio)
+    lm = np.conj(lp)
+    lam = np.empty(2 * n, complex)
+    lam[0::2], lam[1::2] = lp, lm
+    V = np.zeros((2 * n, 2 * n), complex)
+    Vinv = np.zeros_like(V)
+    i = np.arange(n)
+    V[2 * i, 2 * i] = V[2 * i, 2 * i + 1] = 1.0
+    V[2 * i + 1, 2 * i], V[2 * i + 1, 2 * i + 1] = lp, lm
+    d = 1.0 / (lm - lp)
+    Vinv[2 * i, 2 * i], Vinv[2 * i, 2 * i + 1] = lm * d, -d
+    Vinv[2 * i + 1, 2 * i], Vinv[2 * i + 1, 2 * i + 1] = -lp * d, d
+    return Eigen(lam, V, Vinv)
+
+
+def _q_rows(n: int, total: int, offset: int = 0) -> Real:
+    """Selection of the modal displacements q (n rows) out of a state of size `total`."""
+    sel = np.zeros((n, total))
+    sel[np.arange(n), offset + 2 * np.arange(n)] = 1.0
+    return sel
+
+
+def _subsystem_outputs(x: ExpSum, y: ExpSum, mats: SubsystemMatrices) -> ExpSum:
+    """The `PER_SUBSYSTEM` output channels from the subsystem state `x` and base motion `y`."""
+    k = mats.size
+    both = concat(x, y)  # channels: state (k), Y
+    w = np.zeros((5, k + 1))
+    w[0:2, :k] = mats.outputs[0:2]  # displacement, velocity
+    w[2, 0], w[2, k] = 1.0, -1.0  # relative displacement
+    w[3, :k] = mats.outputs[2]  # absorber stroke
+    w[4, k] = 1.0  # beam deflection
+    base = both.project(w)
+    acc = base.project(np.array([[0.0, 1.0, 0.0, 0.0, 0.0]])).derivative()
+    ordered = concat(base, acc)  # disp, vel, rel, stroke, beam, acc
+    return ordered.project(np.eye(6)[[0, 1, 5, 2, 3, 4]])
+
+
+def _base_input(y: ExpSum, mats: SubsystemMatrices) -> ExpSum:
+    """Subsystem forcing ``b_y Y + b_v Y'`` on its state channels."""
+    yy = concat(y, y.derivative())
+    return yy.project(np.stack([mats.b_y, mats.b_v], axis=1))
+
+
+def _riding_base(q: ExpSum, omegas: Real, phases: Real) -> ExpSum:
+    """``Y = sum_m q_m(t) sin(omegas[m] t + phases[m])``: the beam under a moving point."""
+    m, k = np.nonzero(q.a)
+    coef = q.a[m, k]
+    up = -0.5j * np.exp(1j * phases[m])
+    s = np.concatenate([q.s[k] + 1j * omegas[m], q.s[k] - 1j * omegas[m]])
+    return ExpSum(
+        s, np.concatenate([q.q[k], q.q[k]]), np.concatenate([coef * up, coef * np.conj(up)])[None]
+    ).merged()
+
+
+def _cascade(
+    scn: Scenario,
+    mats: list[SubsystemMatrices],
+    active: list[int],
+    forcing: ExpSum,
+    t0: float,
+    z_beam: Real,
+    z_subs: list[Real],
+    length: float,
+) -> tuple[ExpSum, Real, list[Real]]:
+    n = scn.modes
+    ratio = inertia_ratio(scn, active)
+    eig = _beam_eigen(beam_omegas(scn), scn.beam.damping_ratio, ratio)
+    beam = respond(eig, forcing.project(np.eye(2 * n) / (1.0 + ratio)), z_beam, length)
+    q = beam.project(_q_rows(n, 2 * n))
+    kappa = wavenumbers(scn)
+    parts = [q.project(mode_shapes(scn, 0.5 * scn.beam.length)[None, :])]
+    new_subs = []
+    for sub, mt, x0 in zip(scn.subsystems, mats, z_subs, strict=True):
+        if sub.position is not None:
+            y = q.project(mode_shapes(scn, sub.position)[None, :])
+        elif sub.on_load in active:
+            ld = scn.loads[sub.on_load]
+            omega = kappa * ld.speed
+            y = _riding_base(q, omega, omega * (t0 - ld.entry_time))
+        else:
+            y = ExpSum.zero(1)
+        x = respond(Eigen.of(mt.A), _base_input(y, mt), x0, length)
+        parts.append(_subsystem_outputs(x, y, mt))
+        new_subs.append(x(np.array([length]))[:, 0])
+    return concat(*parts), beam(np.array([length]))[:, 0], new_subs
+
+
+def _coupled(
+    scn: Scenario,
+    mats: list[SubsystemMatrices],
+    active: list[int],
+    forcing: ExpSum,
+    z_beam: Real,
+    z_subs: list[Real],
+    length: float,
+) -> tuple[ExpSum, Real, list[Real]]:
+    n = scn.modes
+    ratio = inertia_ratio(scn, active)
+    omega = beam_omegas(scn)
+    total = 2 * n + sum(m.size for m in mats)
+    F = np.zeros((total, total))
+    i = np.arange(n)
+    F[2 * i, 2 * i + 1] = 1.0
+    F[2 * i + 1, 2 * i] = -(omega**2) / (1.0 + ratio)
+    F[2 * i + 1, 2 * i + 1] = -2.0 * scn.beam.damping_ratio * omega / (1.0 + ratio)
+    pq = _q_rows(n, total)
+    pv = np.roll(pq, 1, axis=1)
+    gain = 2.0 / (scn.beam.total_mass * (1.0 + ratio))
+    offsets = []
+    off = 2 * n
+    for sub, mt in zip(scn.subsystems, mats, strict=True):
+        assert sub.position is not None
+        phi = mode_shapes(scn, sub.position)
+        y_row, v_row = phi @ pq, phi @ pv
+        rows = slice(off, off + mt.size)
+        F[rows, rows] += mt.A
+        F[rows] += np.outer(mt.b_y, y_row) + np.outer(mt.b_v, v_row)
+        force = -mt.stiffness * y_row - mt.damping * v_row
+        force[rows] += mt.force_x
+        F[2 * i + 1] += gain * np.outer(phi, force)
+        offsets.append(off)
+        off += mt.size
+    u = ExpSum(
+        forcing.s,
+        forcing.q,
+        np.vstack([forcing.a / (1.0 + ratio), np.zeros((total - 2 * n, forcing.s.size))]),
+    )
+    z0 = np.concatenate([z_beam, *z_subs])
+    state = respond(Eigen.of(F), u, z0, length)
+    parts = [state.project((mode_shapes(scn, 0.5 * scn.beam.length) @ pq)[None, :])]
+    for sub, mt, o in zip(scn.subsystems, mats, offsets, strict=True):
+        assert sub.position is not None
+        x = state.project(np.eye(total)[o : o + mt.size])
+        y = state.project((mode_shapes(scn, sub.position) @ pq)[None, :])
+        parts.append(_subsystem_outputs(x, y, mt))
+    end = state(np.array([length]))[:, 0]
+    subs = [end[o : o + mt.size] for o, mt in zip(offsets, mats, strict=True)]
+    return concat(*parts), end[: 2 * n], subs

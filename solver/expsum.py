@@ -1,0 +1,218 @@
+"""Exponential sums: the closed-form representation of every history on a segment.
+
+A real signal on a segment's local time ``t in [0, L]`` is stored as
+
+    x_c(t) = Re sum_k a[c, k] t**q[k] exp(s[k] t)
+
+for channels ``c``. Only one of each complex-conjugate pair of terms is kept: a real linear
+system maps ``Re u`` to ``Re`` of its response to ``u``, so the representation stays closed under
+the operations used here (linear response, derivative, products with sinusoids).
+Polynomial factors ``t**q`` appear only where an exponent meets a pole (resonance): the
+analytic limit of the response.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+Complex = NDArray[np.complex128]
+Real = NDArray[np.float64]
+Int = NDArray[np.int64]
+
+#: Pairs with ``|s - lambda| * L`` below this are treated by the resonant series (analytic limit).
+RESONANCE = 1e-5
+#: Terms kept in the resonant series ``exp(delta t) = sum_n (delta t)^n / n!``.
+_SERIES_TERMS = 3
+#: Block of samples evaluated at once, to bound memory.
+_BLOCK = 4096
+
+
+@dataclass(frozen=True)
+class ExpSum:
+    """Channels of ``Re sum_k a[c, k] t**q[k] exp(s[k] t)``.
+
+    Parameters
+    ----------
+    s : (K,) complex array, exponents, 1/s.
+    q : (K,) int array, polynomial degrees.
+    a : (C, K) complex array, coefficients in the channel's unit.
+    """
+
+    s: Complex
+    q: Int
+    a: Complex
+
+    @staticmethod
+    def zero(channels: int) -> ExpSum:
+        """The zero signal on `channels` channels."""
+        return ExpSum(np.zeros(0, complex), np.zeros(0, np.int64), np.zeros((channels, 0), complex))
+
+    @property
+    def channels(self) -> int:
+        """Number of channels."""
+        return int(self.a.shape[0])
+
+    def basis(self, t: Real) -> Complex:
+        """``t**q[k] exp(s[k] t)`` on times `t`, shape (K, T)."""
+        e = np.exp(np.multiply.outer(self.s, t))
+        if self.q.any():
+            e *= np.power.outer(t, self.q).T
+        return e
+
+    def __call__(self, t: Real) -> Real:
+        """Values on local times `t` (s), shape (C, T)."""
+        t = np.asarray(t, float)
+        out = np.empty((self.channels, t.size))
+        for i in range(0, t.size, _BLOCK):
+            tb = t[i : i + _BLOCK]
+            out[:, i : i + tb.size] = (self.a @ self.basis(tb)).real
+        return out
+
+    def derivative(self) -> ExpSum:
+        """Time derivative, exact."""
+        lower = self.q > 0
+        return ExpSum(
+            np.concatenate([self.s, self.s[lower]]),
+            np.concatenate([self.q, self.q[lower] - 1]),
+            np.concatenate([self.a * self.s, self.a[:, lower] * self.q[lower]], axis=1),
+        ).merged()
+
+    def project(self, weights: NDArray[np.floating] | NDArray[np.complexfloating]) -> ExpSum:
+        """Linear combinations of channels: ``weights @ channels``, weights of shape (C', C)."""
+        return ExpSum(self.s, self.q, np.asarray(weights) @ self.a)
+
+    def times_sin(self, omega: float, phase: float) -> ExpSum:
+        """Product with ``sin(omega t + phase)``, omega in rad/s."""
+        up = -0.5j * np.exp(1j * phase)
+        return ExpSum(
+            np.concatenate([self.s + 1j * omega, self.s - 1j * omega]),
+            np.concatenate([self.q, self.q]),
+            np.concatenate([self.a * up, self.a * np.conj(up)], axis=1),
+        )
+
+    def merged(self) -> ExpSum:
+        """The same signal with equal ``(s, q)`` terms summed."""
+        if self.s.size == 0:
+            return self
+        keys = np.stack([self.s.real, self.s.imag, self.q.astype(float)], axis=1)
+        uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
+        if uniq.shape[0] == self.s.size:
+            return self
+        a = np.zeros((self.channels, uniq.shape[0]), complex)
+        np.add.at(a.T, inverse.ravel(), self.a.T)
+        return ExpSum(uniq[:, 0] + 1j * uniq[:, 1], uniq[:, 2].astype(np.int64), a)
+
+
+def concat(*parts: ExpSum) -> ExpSum:
+    """Stack channels of several sums into one sum over the union of their terms."""
+    s = np.concatenate([p.s for p in parts])
+    q = np.concatenate([p.q for p in parts])
+    rows = sum(p.channels for p in parts)
+    a = np.zeros((rows, s.size), complex)
+    r = c = 0
+    for p in parts:
+        a[r : r + p.channels, c : c + p.s.size] = p.a
+        r += p.channels
+        c += p.s.size
+    return ExpSum(s, q, a).merged()
+
+
+def add(x: ExpSum, y: ExpSum) -> ExpSum:
+    """Sum of two sums with the same channels."""
+    return ExpSum(
+        np.concatenate([x.s, y.s]), np.concatenate([x.q, y.q]), np.concatenate([x.a, y.a], axis=1)
+    ).merged()
+
+
+@dataclass(frozen=True)
+class Eigen:
+    """Eigen-decomposition ``F = V diag(lam) V^-1`` of a real state matrix.
+
+    Complex eigenvalues come in conjugate pairs with conjugate eigenvectors (as LAPACK returns
+    them for a real matrix, or as built in closed form).
+    """
+
+    lam: Complex
+    V: Complex
+    Vinv: Complex
+
+    @staticmethod
+    def of(F: Real) -> Eigen:
+        """Numerical decomposition of a diagonalisable real matrix `F`."""
+        lam, V = np.linalg.eig(F)
+        return Eigen(lam.astype(complex), V.astype(complex), np.linalg.inv(V).astype(complex))
+
+
+def respond(eig: Eigen, u: ExpSum, z0: Real, length: float) -> ExpSum:
+    """State history of ``z' = F z + u(t)``, ``z(0) = z0`` on ``[0, length]``, exactly.
+
+    Parameters
+    ----------
+    eig : decomposition of F (n x n).
+    u : input, n channels (the forcing of each state equation).
+    z0 : (n,) real initial state.
+    length : segment length, s; sets which exponent-pole pairs count as resonant.
+
+    Returns
+    -------
+    The state as an `ExpSum` of n channels. An exponent meeting a pole yields
+    ``t**(q+1) exp(lambda t)`` terms, the analytic limit, never a division by zero.
+    """
+    n = eig.lam.size
+    f = eig.Vinv @ u.a  # modal forcing, (J, K)
+    delta = u.s[None, :] - eig.lam[:, None]
+    small = np.abs(delta) * max(length, 1e-300) < RESONANCE
+    resonant = small & (f != 0)
+    plain = ~small & (f != 0)
+    # where a pair is not plain its particular coefficient is zero; the safe divisor avoids 0/0
+    safe = np.where(plain, delta, 1.0)
+    s_out: list[Complex] = []
+    q_out: list[Int] = []
+    a_out: list[Complex] = []  # state coefficients (n, k) blocks
+    wp0 = np.zeros(n, complex)  # particular solution of the modal coordinates at t = 0
+
+    deg0 = u.q == 0
+    if deg0.any():
+        c = np.where(plain[:, deg0], f[:, deg0] / safe[:, deg0], 0)
+        wp0 += c.sum(axis=1)
+        s_out.append(u.s[deg0])
+        q_out.append(u.q[deg0])
+        a_out.append(eig.V @ c)
+    for k in np.flatnonzero(~deg0):
+        deg = int(u.q[k])
+        ck = np.where(plain[:, k], f[:, k] / safe[:, k], 0)
+        for p in range(deg, -1, -1):
+            if p < deg:
+                ck = -(p + 1) * ck / safe[:, k]
+            s_out.append(u.s[k : k + 1])
+            q_out.append(np.array([p]))
+            a_out.append((eig.V @ ck)[:, None])
+        wp0 += ck
+    for j, k in zip(*np.nonzero(resonant), strict=True):
+        deg = int(u.q[k])
+        for m in range(_SERIES_TERMS):
+            p = deg + m + 1
+            coef = f[j, k] * delta[j, k] ** m / (_factorial(m) * p)
+            s_out.append(eig.lam[j : j + 1])
+            q_out.append(np.array([p]))
+            a_out.append(eig.V[:, j : j + 1] * coef)
+
+    h = eig.Vinv @ (np.asarray(z0, float) - (eig.V @ wp0).real)
+    keep = eig.lam.imag >= 0
+    fold = np.where(eig.lam.imag > 0, 2.0, 1.0)[keep]
+    s_out.append(eig.lam[keep])
+    q_out.append(np.zeros(int(keep.sum()), np.int64))
+    a_out.append(eig.V[:, keep] * (h[keep] * fold))
+    return ExpSum(
+        np.concatenate(s_out), np.concatenate(q_out).astype(np.int64), np.concatenate(a_out, axis=1)
+    ).merged()
+
+
+def _factorial(m: int) -> float:
+    out = 1.0
+    for i in range(2, m + 1):
+        out *= i
+    return out

@@ -1,0 +1,235 @@
+"""The time-integration path: `scipy.integrate.solve_ivp` on the modal equations.
+
+It covers every load model and coupling, and is the independent check of the closed form.
+Integration restarts at each event (a load entering or leaving) so that no step straddles a
+discontinuity of the forcing.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import minimize_scalar
+
+from solver.expsum import Real
+from solver.models import Coupling, LoadModel, Scenario
+from solver.system import (
+    SubsystemMatrices,
+    beam_omegas,
+    events,
+    inertia_ratio,
+    on_beam,
+    subsystem_matrices,
+    wavenumbers,
+)
+
+#: Samples per period of the highest beam mode when scanning dense output for peaks.
+SAMPLES_PER_PERIOD = 12
+
+
+@dataclass(frozen=True)
+class _Model:
+    scn: Scenario
+    mats: list[SubsystemMatrices]
+    omega: Real
+    kappa: Real
+    offsets: list[int]
+    size: int
+
+    def mount(self, j: int, t: Real, active: list[int]) -> tuple[Real, Real, Real]:
+        """Mount position (m), its speed (m/s) and an on-beam mask, for subsystem j at times t."""
+        sub = self.scn.subsystems[j]
+        if sub.position is not None:
+            return np.full(t.shape, sub.position), np.zeros(t.shape), np.ones(t.shape, bool)
+        assert sub.on_load is not None
+        ld = self.scn.loads[sub.on_load]
+        x = ld.speed * (t - ld.entry_time)
+        return x, np.full(t.shape, ld.speed), np.full(t.shape, sub.on_load in active)
+
+    def base(self, j: int, t: Real, y: Real, active: list[int]) -> tuple[Real, Real]:
+        """Base motion Y (m) and its rate Y' (m/s) of subsystem j; y of shape (size, T)."""
+        n = self.scn.modes
+        x, v, on = self.mount(j, t, active)
+        phi = np.sin(np.multiply.outer(self.kappa, x))
+        dphi = self.kappa[:, None] * np.cos(np.multiply.outer(self.kappa, x))
+        q, qd = y[:n], y[n : 2 * n]
+        yb = np.einsum("mt,mt->t", phi, q)
+        yv = np.einsum("mt,mt->t", phi, qd) + v * np.einsum("mt,mt->t", dphi, q)
+        return np.where(on, yb, 0.0), np.where(on, yv, 0.0)
+
+    def rhs(self, t: float, y: Real, active: list[int]) -> Real:
+        """State derivative at time t (s)."""
+        scn, n = self.scn, self.scn.modes
+        q, qd = y[:n], y[n : 2 * n]
+        zeta = scn.beam.damping_ratio
+        gain = 2.0 / scn.beam.total_mass
+        force = -2.0 * zeta * self.omega * qd - self.omega**2 * q
+        mass = np.ones(n)
+        matrix = None
+        for i in active:
+            ld = scn.loads[i]
+            x = ld.speed * (t - ld.entry_time)
+            phi = np.sin(self.kappa * x)
+            if scn.load_model is LoadModel.moving_mass:
+                dphi = self.kappa * np.cos(self.kappa * x)
+                ddphi = -(self.kappa**2) * phi
+                conv = 2.0 * ld.speed * (dphi @ qd) + ld.speed**2 * (ddphi @ q)
+                force += gain * ld.mass * phi * (scn.gravity - conv)
+                extra = gain * ld.mass * np.outer(phi, phi)
+                matrix = extra if matrix is None else matrix + extra
+            else:
+                force += gain * ld.mass * scn.gravity * phi
+        if scn.load_model is LoadModel.linear_inertia:
+            mass *= 1.0 + inertia_ratio(scn, active)
+        dy = np.empty_like(y)
+        tt = np.array([t])
+        for j, (mt, o) in enumerate(zip(self.mats, self.offsets, strict=True)):
+            xs = y[o : o + mt.size]
+            yb, yv = self.base(j, tt, y[:, None], active)
+            dy[o : o + mt.size] = mt.A @ xs + mt.b_y * yb[0] + mt.b_v * yv[0]
+            if scn.coupling is Coupling.two_way:
+                pos, _, on = self.mount(j, tt, active)
+                if on[0]:
+                    f = mt.force_x @ xs - mt.stiffness * yb[0] - mt.damping * yv[0]
+                    force += gain * f * np.sin(self.kappa * pos[0])
+        dy[:n] = qd
+        if matrix is None:
+            dy[n : 2 * n] = force / mass
+        else:
+            dy[n : 2 * n] = np.linalg.solve(np.diag(mass) + matrix, force)
+        return dy
+
+    def outputs(self, t: Real, y: Real, active: list[int]) -> Real:
+        """Output channels (midspan, then 6 per subsystem) at times t; y of shape (size, T)."""
+        n = self.scn.modes
+        mid = np.sin(self.kappa * 0.5 * self.scn.beam.length) @ y[:n]
+        rows = [mid[None, :]]
+        for j, (mt, o) in enumerate(zip(self.mats, self.offsets, strict=True)):
+            xs = y[o : o + mt.size]
+            yb, yv = self.base(j, t, y, active)
+            w = mt.outputs @ xs
+            acc = (mt.A @ xs)[1] + mt.b_y[1] * yb + mt.b_v[1] * yv
+            rows.append(np.stack([w[0], w[1], acc, w[0] - yb, w[2], yb]))
+        return np.vstack(rows)
+
+
+def _model(scn: Scenario) -> _Model:
+    mats = [subsystem_matrices(s) for s in scn.subsystems]
+    offsets, off = [], 2 * scn.modes
+    for m in mats:
+        offsets.append(off)
+        off += m.size
+    return _Model(scn, mats, beam_omegas(scn), wavenumbers(scn), offsets, off)
+
+
+@dataclass(frozen=True)
+class Integrated:
+    """Peaks (value, time) per output channel and optional series from the time integration."""
+
+    values: Real
+    times: Real
+    series: Real | None
+    nfev: int
+
+
+def integrate(
+    scn: Scenario,
+    samples: int = 0,
+    *,
+    method: str = "DOP853",
+    rtol: float = 1e-10,
+    atol_scale: float = 1e-12,
+    refine: bool = True,
+) -> Integrated:
+    """Integrate `scn` over its window; peaks per output channel (see `_Model.outputs`).
+
+    Parameters
+    ----------
+    samples : evenly spaced series samples over the window (0: none).
+    method, rtol : passed to `solve_ivp`.
+    atol_scale : absolute tolerance relative to the static midspan deflection (m) of the
+        heaviest load; velocities scale by the first natural frequency.
+    refine : refine peaks on the dense output with a bounded scalar search.
+    """
+    md = _model(scn)
+    b = scn.beam
+    static = (
+        max(ld.mass for ld in scn.loads)
+        * scn.gravity
+        * b.length**3
+        / (48 * b.youngs_modulus * b.second_moment_of_area)
+    )
+    atol = np.full(md.size, atol_scale * static)
+    atol[scn.modes : 2 * scn.modes] *= md.omega[0]
+    y = np.zeros(md.size)
+    t_ev = events(scn)
+    ch = 1 + 6 * len(scn.subsystems)
+    values, times = np.zeros(ch), np.zeros(ch)
+    t_series = np.linspace(0.0, scn.window, samples) if samples else np.zeros(0)
+    series = np.zeros((ch, samples)) if samples else None
+    nfev = 0
+    w_max = float(md.omega[-1])
+    for mt in md.mats:
+        w_max = max(w_max, float(np.abs(np.linalg.eigvals(mt.A)).max()))
+    for k, (t0, t1) in enumerate(itertools.pairwise(t_ev)):
+        if t1 <= t0:
+            continue
+        active = on_beam(scn, 0.5 * (t0 + t1))
+        sol = solve_ivp(
+            md.rhs,
+            (t0, t1),
+            y,
+            method=method,
+            rtol=rtol,
+            atol=atol,
+            dense_output=True,
+            args=(active,),
+        )
+        if not sol.success:
+            raise RuntimeError(f"time integration failed: {sol.message}")
+        nfev += sol.nfev
+        n = int(max(16, np.ceil((t1 - t0) * w_max * SAMPLES_PER_PERIOD / (2 * np.pi)) + 1))
+        tg = np.union1d(np.linspace(t0, t1, n), sol.t)
+
+        def out(tt: Real, sol: object = sol, active: list[int] = active) -> Real:
+            return md.outputs(tt, sol.sol(tt), active)  # type: ignore[attr-defined]
+
+        x = np.abs(out(tg))
+        _update(values, times, x, tg, out, refine)
+        if series is not None:
+            last = k == len(t_ev) - 2
+            m = (t_series >= t0) & ((t_series < t1) | last)
+            if m.any():
+                series[:, m] = out(t_series[m])
+        y = sol.y[:, -1]
+    return Integrated(values, times, series, nfev)
+
+
+def _update(
+    values: Real,
+    times: Real,
+    x: Real,
+    t: Real,
+    out: Callable[[Real], Real],
+    refine: bool,
+) -> None:
+    for c in range(x.shape[0]):
+        i = int(x[c].argmax())
+        v, tv = x[c, i], t[i]
+        if refine and v > 0:
+            lo, hi = t[max(i - 1, 0)], t[min(i + 1, t.size - 1)]
+            if hi > lo:
+                r = minimize_scalar(
+                    lambda s, c=c: -abs(out(np.array([s]))[c, 0]),
+                    bounds=(lo, hi),
+                    method="bounded",
+                    options={"xatol": 1e-13 * max(1.0, hi)},
+                )
+                if -r.fun > v:
+                    v, tv = -r.fun, float(r.x)
+        if v > values[c]:
+            values[c], times[c] = v, tv

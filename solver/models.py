@@ -1,0 +1,272 @@
+"""Input and result models of the solver: the JSON contract v1.
+
+The same pydantic models validate Python calls and HTTP bodies. All quantities are SI.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
+
+#: Largest number of beam modes a scenario may ask for.
+MAX_MODES = 500
+#: Largest number of moving loads in one scenario.
+MAX_LOADS = 50
+#: Largest number of subsystems in one scenario.
+MAX_SUBSYSTEMS = 16
+#: Largest simulated window, s.
+MAX_DURATION = 3600.0
+#: Bound on ``modes * (loads + subsystems) * duration`` (mode-seconds), the work a scenario asks.
+MAX_WORK = 2.0e5
+#: Largest number of series samples a simulation may return.
+MAX_SAMPLES = 100_000
+
+Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class LoadModel(StrEnum):
+    """How a moving load acts on the beam."""
+
+    moving_force = "moving_force"
+    linear_inertia = "linear_inertia"
+    moving_mass = "moving_mass"
+
+
+class Coupling(StrEnum):
+    """Whether subsystems load the beam back."""
+
+    one_way = "one_way"
+    two_way = "two_way"
+
+
+class Beam(_Model):
+    """Simply supported Euler-Bernoulli beam."""
+
+    length: Positive = Field(description="Span l, m.")
+    youngs_modulus: Positive = Field(description="Young's modulus E, Pa.")
+    second_moment_of_area: Positive = Field(description="Second moment of area I, m^4.")
+    cross_section_area: Positive = Field(description="Cross-section area A, m^2.")
+    density: Positive = Field(description="Density rho, kg/m^3.")
+    damping_ratio: float = Field(
+        0.0, ge=0.0, lt=1.0, allow_inf_nan=False, description="Modal damping ratio zeta, -."
+    )
+
+    @property
+    def mass_per_length(self) -> float:
+        """Mass per unit length rho A, kg/m."""
+        return self.density * self.cross_section_area
+
+    @property
+    def total_mass(self) -> float:
+        """Mass of the span rho A l, kg."""
+        return self.mass_per_length * self.length
+
+
+class MovingLoad(_Model):
+    """A load crossing the beam at constant speed, from x = 0 to x = l."""
+
+    mass: Positive = Field(description="Mass M, kg.")
+    speed: Positive = Field(description="Speed v, m/s.")
+    entry_time: NonNegative = Field(0.0, description="Time the load enters at x = 0, s.")
+
+
+class Absorber(_Model):
+    """Dynamic vibration absorber mounted on a subsystem."""
+
+    mass: Positive = Field(description="Absorber mass MA, kg.")
+    stiffness: Positive = Field(description="Absorber stiffness KA, N/m.")
+    damping: NonNegative = Field(description="Absorber damping CA, N s/m.")
+
+
+class Subsystem(_Model):
+    """Mass-spring-damper mounted on the beam at `position` or riding on load `on_load`."""
+
+    mass: Positive = Field(description="Subsystem mass M1, kg.")
+    stiffness: Positive = Field(description="Mount stiffness K1, N/m.")
+    damping: NonNegative = Field(description="Mount damping C1, N s/m.")
+    position: float | None = Field(
+        None, allow_inf_nan=False, description="Mount position along the span, m."
+    )
+    on_load: int | None = Field(None, description="Index of the load the subsystem rides on.")
+    absorber: Absorber | None = None
+
+    @model_validator(mode="after")
+    def _one_mount(self) -> Subsystem:
+        if (self.position is None) == (self.on_load is None):
+            raise ValueError("give exactly one of `position` and `on_load`")
+        return self
+
+
+class Scenario(_Model):
+    """One simulation: a beam, its loads and the subsystems on it."""
+
+    beam: Beam
+    loads: list[MovingLoad] = Field(min_length=1, max_length=MAX_LOADS)
+    load_model: LoadModel = LoadModel.linear_inertia
+    coupling: Coupling = Coupling.one_way
+    subsystems: list[Subsystem] = Field(min_length=1, max_length=MAX_SUBSYSTEMS)
+    duration: float | None = Field(
+        None,
+        gt=0.0,
+        le=MAX_DURATION,
+        allow_inf_nan=False,
+        description="Simulated window from t = 0, s; default: until the last load has left.",
+    )
+    modes: int = Field(20, ge=1, le=MAX_MODES, description="Number of beam modes.")
+    gravity: Positive = Field(9.81, description="Gravitational acceleration g, m/s^2.")
+
+    @field_validator("subsystems")
+    @classmethod
+    def _mounts(cls, subs: list[Subsystem], info: ValidationInfo) -> list[Subsystem]:
+        beam, loads = info.data.get("beam"), info.data.get("loads")
+        for j, sub in enumerate(subs):
+            if beam is not None and sub.position is not None:
+                if not 0.0 <= sub.position <= beam.length:
+                    raise ValueError(
+                        f"subsystems[{j}].position: {sub.position} m is outside the span "
+                        f"[0, {beam.length}] m"
+                    )
+            if loads is not None and sub.on_load is not None:
+                if not 0 <= sub.on_load < len(loads):
+                    raise ValueError(
+                        f"subsystems[{j}].on_load: {sub.on_load} is not the index of one of "
+                        f"the {len(loads)} loads"
+                    )
+        return subs
+
+    @field_validator("duration")
+    @classmethod
+    def _window(cls, duration: float | None, info: ValidationInfo) -> float | None:
+        beam, loads = info.data.get("beam"), info.data.get("loads")
+        if duration is None and beam is not None and loads:
+            end = _last_exit(beam, loads)
+            if end > MAX_DURATION:
+                raise ValueError(
+                    f"the last load leaves at {end:.6g} s, beyond {MAX_DURATION:.0f} s; "
+                    "set a shorter `duration` or faster loads"
+                )
+        return duration
+
+    @field_validator("modes")
+    @classmethod
+    def _work(cls, modes: int, info: ValidationInfo) -> int:
+        beam, loads, subs = (info.data.get(k) for k in ("beam", "loads", "subsystems"))
+        if beam is None or not loads or not subs or "duration" not in info.data:
+            return modes
+        end = info.data["duration"] or _last_exit(beam, loads)
+        work = modes * (len(loads) + len(subs)) * end
+        if work > MAX_WORK:
+            raise ValueError(
+                f"modes x (loads + subsystems) x duration = {work:.3g} mode-seconds exceeds "
+                f"{MAX_WORK:.3g}; use fewer modes or a shorter duration"
+            )
+        return modes
+
+    @property
+    def window(self) -> float:
+        """Simulated window, s: `duration`, or the time the last load leaves."""
+        if self.duration is not None:
+            return self.duration
+        return _last_exit(self.beam, self.loads)
+
+
+def _last_exit(beam: Beam, loads: list[MovingLoad]) -> float:
+    """Time the last load leaves the span, s."""
+    return max(ld.entry_time + beam.length / ld.speed for ld in loads)
+
+
+class Peak(_Model):
+    """Largest absolute value of a history and the time it occurs."""
+
+    value: float = Field(description="max |x(t)| over the window, in the quantity's unit.")
+    time: float = Field(description="Time of the peak, s.")
+
+
+QUANTITIES = (
+    "displacement",
+    "velocity",
+    "acceleration",
+    "relative_displacement",
+    "absorber_stroke",
+    "beam_deflection",
+)
+"""Names of the reported subsystem quantities (m, m/s, m/s^2, m, m, m)."""
+
+Quantity = Literal[
+    "displacement",
+    "velocity",
+    "acceleration",
+    "relative_displacement",
+    "absorber_stroke",
+    "beam_deflection",
+]
+
+
+class SubsystemPeaks(_Model):
+    """Peaks of one subsystem's histories."""
+
+    displacement: Peak = Field(description="Absolute displacement X, m.")
+    velocity: Peak = Field(description="Absolute velocity X', m/s.")
+    acceleration: Peak = Field(description="Absolute acceleration X'', m/s^2.")
+    relative_displacement: Peak = Field(description="X - Y, m.")
+    absorber_stroke: Peak | None = Field(None, description="XA - X, m; absent without absorber.")
+    beam_deflection: Peak = Field(description="Base motion Y, m.")
+
+
+class SubsystemResult(_Model):
+    """Results for one subsystem."""
+
+    natural_frequencies: list[float] = Field(description="Rigid-base natural frequencies, Hz.")
+    damping_ratios: list[float] = Field(description="Rigid-base modal damping ratios, -.")
+    peaks: SubsystemPeaks
+
+
+class BeamResult(_Model):
+    """Results for the beam."""
+
+    natural_frequencies: list[float] = Field(description="Unloaded natural frequencies, Hz.")
+    midspan_deflection: Peak
+
+
+class SubsystemSeries(_Model):
+    """Sampled histories of one subsystem."""
+
+    displacement: list[float]
+    velocity: list[float]
+    acceleration: list[float]
+    relative_displacement: list[float]
+    absorber_stroke: list[float] | None = None
+    beam_deflection: list[float]
+
+
+class Series(_Model):
+    """Histories on `samples` evenly spaced times over the window."""
+
+    time: list[float] = Field(description="Times, s.")
+    midspan_deflection: list[float] = Field(description="u(l/2, t), m.")
+    subsystems: list[SubsystemSeries]
+
+
+class SolverInfo(_Model):
+    """Which path computed the result."""
+
+    method: Literal["closed_form", "time_integration"]
+    modes: int
+    wall_time: float = Field(description="Wall time of the simulation, s.")
+
+
+class SimulationResult(_Model):
+    """Response of a scenario."""
+
+    duration: float = Field(description="Simulated window, s.")
+    beam: BeamResult
+    subsystems: list[SubsystemResult]
+    series: Series | None = None
+    solver: SolverInfo

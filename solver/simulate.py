@@ -1,0 +1,106 @@
+"""`simulate`: the front door of the solver."""
+
+from __future__ import annotations
+
+import time
+from typing import Literal
+
+import numpy as np
+
+from solver import closed_form
+from solver.expsum import Real
+from solver.integrate import integrate
+from solver.models import (
+    MAX_SAMPLES,
+    QUANTITIES,
+    BeamResult,
+    Peak,
+    Scenario,
+    Series,
+    SimulationResult,
+    SolverInfo,
+    SubsystemPeaks,
+    SubsystemResult,
+    SubsystemSeries,
+)
+from solver.peaks import peaks, sample
+from solver.system import beam_omegas, rigid_base_modes, subsystem_matrices
+
+Method = Literal["auto", "closed_form", "time_integration"]
+
+
+def simulate(scenario: Scenario, samples: int = 0, *, method: Method = "auto") -> SimulationResult:
+    """Response of `scenario`: peaks of every reported quantity, and histories if asked.
+
+    Parameters
+    ----------
+    scenario : the beam, loads and subsystems.
+    samples : number of evenly spaced series samples over the window; 0 for none.
+    method : "auto" takes the closed form whenever it applies, else time integration.
+
+    Returns
+    -------
+    SimulationResult, with `solver.method` the path used.
+    """
+    if not 0 <= samples <= MAX_SAMPLES:
+        raise ValueError(f"`samples` must be in [0, {MAX_SAMPLES}], got {samples}")
+    if method == "auto":
+        method = "closed_form" if closed_form.applies(scenario) else "time_integration"
+    start = time.perf_counter()
+    t_series = np.linspace(0.0, scenario.window, samples)
+    if method == "closed_form":
+        segs = closed_form.segments(scenario)
+        values, times = peaks(segs)
+        series = sample(segs, t_series) if samples else None
+    elif method == "time_integration":
+        res = integrate(scenario, samples)
+        values, times, series = res.values, res.times, res.series
+    else:
+        raise ValueError(f"`method` must be auto, closed_form or time_integration, got {method!r}")
+    wall = time.perf_counter() - start
+    return _result(scenario, method, values, times, t_series, series, wall)
+
+
+def _result(
+    scn: Scenario,
+    method: Literal["closed_form", "time_integration"],
+    values: Real,
+    times: Real,
+    t_series: Real,
+    series: Real | None,
+    wall: float,
+) -> SimulationResult:
+    subs, sub_series = [], []
+    for j, sub in enumerate(scn.subsystems):
+        freqs, ratios = rigid_base_modes(subsystem_matrices(sub))
+        base = 1 + 6 * j
+        pk = {
+            name: Peak(value=float(values[base + i]), time=float(times[base + i]))
+            for i, name in enumerate(QUANTITIES)
+        }
+        if sub.absorber is None:
+            pk.pop("absorber_stroke")
+        subs.append(
+            SubsystemResult(
+                natural_frequencies=freqs, damping_ratios=ratios, peaks=SubsystemPeaks(**pk)
+            )
+        )
+        if series is not None:
+            hist = {name: series[base + i].tolist() for i, name in enumerate(QUANTITIES)}
+            if sub.absorber is None:
+                hist.pop("absorber_stroke")
+            sub_series.append(SubsystemSeries(**hist))
+    return SimulationResult(
+        duration=scn.window,
+        beam=BeamResult(
+            natural_frequencies=(beam_omegas(scn) / (2 * np.pi)).tolist(),
+            midspan_deflection=Peak(value=float(values[0]), time=float(times[0])),
+        ),
+        subsystems=subs,
+        series=None
+        if series is None
+        else Series(
+            time=t_series.tolist(), midspan_deflection=series[0].tolist(), subsystems=sub_series
+        ),
+        solver=SolverInfo(method=method, modes=scn.modes, wall_time=wall),
+    )

@@ -1,0 +1,131 @@
+"""Equations shared by the closed-form and time-integration paths."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from solver.models import Absorber, LoadModel, Scenario, Subsystem
+
+Real = NDArray[np.float64]
+
+
+def beam_omegas(scn: Scenario) -> Real:
+    """Unloaded natural circular frequencies of the beam modes, rad/s, shape (modes,)."""
+    b = scn.beam
+    m = np.arange(1, scn.modes + 1)
+    return (m * np.pi / b.length) ** 2 * np.sqrt(
+        b.youngs_modulus * b.second_moment_of_area / b.mass_per_length
+    )
+
+
+def mode_shapes(scn: Scenario, x: float | Real) -> Real:
+    """``phi_m(x) = sin(m pi x / l)``, shape (modes,) or (modes, len(x))."""
+    m = np.arange(1, scn.modes + 1)
+    return np.sin(np.multiply.outer(m * np.pi / scn.beam.length, x))
+
+
+def wavenumbers(scn: Scenario) -> Real:
+    """``m pi / l`` of the beam modes, 1/m."""
+    return np.arange(1, scn.modes + 1, dtype=float) * (np.pi / scn.beam.length)
+
+
+def events(scn: Scenario) -> Real:
+    """Sorted times (s) in ``[0, window]`` where a load enters or leaves, with both ends."""
+    end = scn.window
+    times = [0.0, end]
+    for ld in scn.loads:
+        times += [ld.entry_time, ld.entry_time + scn.beam.length / ld.speed]
+    t = np.unique(np.clip(times, 0.0, end))
+    return t
+
+
+def on_beam(scn: Scenario, t: float) -> list[int]:
+    """Indices of the loads on the beam at time `t` (s)."""
+    return [
+        i
+        for i, ld in enumerate(scn.loads)
+        if ld.entry_time <= t <= ld.entry_time + scn.beam.length / ld.speed
+    ]
+
+
+def inertia_ratio(scn: Scenario, active: list[int]) -> float:
+    """``R`` of the linear-inertia model: mass of the loads on the beam over the beam's, -."""
+    if scn.load_model is not LoadModel.linear_inertia:
+        return 0.0
+    return sum(scn.loads[i].mass for i in active) / scn.beam.total_mass
+
+
+@dataclass(frozen=True)
+class SubsystemMatrices:
+    """``x' = A x + b_y Y + b_v Y'`` with ``x = [X, X', (XA, XA')]``.
+
+    `force_x`, `force_y` give the mount force on the beam (N, downward):
+    ``force_x @ x - K1 Y - C1 Y'`` with ``force_x = [K1, C1, 0, 0]``.
+    """
+
+    A: Real
+    b_y: Real
+    b_v: Real
+    stiffness: float
+    damping: float
+
+    @property
+    def size(self) -> int:
+        """State dimension, 2 or 4."""
+        return int(self.A.shape[0])
+
+    @property
+    def force_x(self) -> Real:
+        """Weights of the state in the mount force, N per state unit."""
+        out = np.zeros(self.size)
+        out[:2] = self.stiffness, self.damping
+        return out
+
+    @property
+    def outputs(self) -> Real:
+        """Weights of the state for displacement, velocity, absorber_stroke, shape (3, size)."""
+        w = np.zeros((3, self.size))
+        w[0, 0] = w[1, 1] = 1.0
+        if self.size == 4:
+            w[2, 2], w[2, 0] = 1.0, -1.0
+        return w
+
+
+def subsystem_matrices(sub: Subsystem, absorber: Absorber | None = None) -> SubsystemMatrices:
+    """State matrices of a subsystem with `absorber` (default: its own)."""
+    ab = sub.absorber if absorber is None else absorber
+    m1, k1, c1 = sub.mass, sub.stiffness, sub.damping
+    if ab is None:
+        A = np.array([[0.0, 1.0], [-k1 / m1, -c1 / m1]])
+        return SubsystemMatrices(A, np.array([0.0, k1 / m1]), np.array([0.0, c1 / m1]), k1, c1)
+    ma, ka, ca = ab.mass, ab.stiffness, ab.damping
+    A = np.array(
+        [
+            [0.0, 1.0, 0.0, 0.0],
+            [-(k1 + ka) / m1, -(c1 + ca) / m1, ka / m1, ca / m1],
+            [0.0, 0.0, 0.0, 1.0],
+            [ka / ma, ca / ma, -ka / ma, -ca / ma],
+        ]
+    )
+    return SubsystemMatrices(
+        A, np.array([0.0, k1 / m1, 0.0, 0.0]), np.array([0.0, c1 / m1, 0.0, 0.0]), k1, c1
+    )
+
+
+def rigid_base_modes(mats: SubsystemMatrices) -> tuple[list[float], list[float]]:
+    """Natural frequencies (Hz) and damping ratios of a subsystem on a rigid base, ascending."""
+    lam = np.linalg.eigvals(mats.A)
+    pairs: list[tuple[float, float]] = []
+    real = sorted(float(x.real) for x in lam if x.imag == 0)
+    for x in lam:
+        if x.imag > 0:
+            w = abs(x)
+            pairs.append((w, -x.real / w))
+    for lo, hi in zip(real[::2], real[1::2], strict=True):
+        w = float(np.sqrt(lo * hi))
+        pairs.append((w, -(lo + hi) / (2 * w)))
+    pairs.sort()
+    return [w / (2 * np.pi) for w, _ in pairs], [z for _, z in pairs]

@@ -1,0 +1,140 @@
+"""The contract's models: names, defaults, and rejection of bad input naming the field."""
+
+from __future__ import annotations
+
+import copy
+import json
+from typing import Any
+
+import pytest
+from pydantic import ValidationError
+
+from service.errors import field_errors
+from solver import Scenario, simulate
+from tests.conftest import ROOT
+
+CONTRACT = json.loads((ROOT / "examples" / "parametric_10m.json").read_text())
+
+
+def test_contract_round_trip() -> None:
+    scn = Scenario.model_validate(CONTRACT)
+    assert scn.model_dump(mode="json") == CONTRACT
+
+
+def test_defaults() -> None:
+    body = copy.deepcopy(CONTRACT)
+    for key in ("load_model", "coupling", "duration", "modes", "gravity"):
+        del body[key]
+    del body["beam"]["damping_ratio"]
+    del body["loads"][0]["entry_time"]
+    scn = Scenario.model_validate(body)
+    assert (scn.load_model.value, scn.coupling.value, scn.duration, scn.modes, scn.gravity) == (
+        "linear_inertia",
+        "one_way",
+        None,
+        20,
+        9.81,
+    )
+    assert scn.window == pytest.approx(20.0 / 4.0)
+
+
+def test_result_contract_names() -> None:
+    res = simulate(Scenario.model_validate(CONTRACT), samples=3).model_dump(mode="json")
+    assert set(res) == {"duration", "beam", "subsystems", "series", "solver"}
+    assert set(res["beam"]) == {"natural_frequencies", "midspan_deflection"}
+    sub = res["subsystems"][0]
+    assert set(sub) == {"natural_frequencies", "damping_ratios", "peaks"}
+    assert set(sub["peaks"]) == {
+        "displacement",
+        "velocity",
+        "acceleration",
+        "relative_displacement",
+        "absorber_stroke",
+        "beam_deflection",
+    }
+    assert set(sub["peaks"]["displacement"]) == {"value", "time"}
+    assert set(res["series"]) == {"time", "midspan_deflection", "subsystems"}
+    assert len(res["series"]["time"]) == 3
+    assert set(res["solver"]) == {"method", "modes", "wall_time"}
+
+
+def test_no_absorber_has_no_stroke() -> None:
+    body = copy.deepcopy(CONTRACT)
+    body["subsystems"][0]["absorber"] = None
+    res = simulate(Scenario.model_validate(body), samples=2)
+    assert res.subsystems[0].peaks.absorber_stroke is None
+    assert res.series is not None and res.series.subsystems[0].absorber_stroke is None
+
+
+def _with(path: tuple[Any, ...], value: Any) -> dict[str, Any]:
+    body = copy.deepcopy(CONTRACT)
+    node = body
+    for p in path[:-1]:
+        node = node[p]
+    if value is _DELETE:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
+    return body
+
+
+_DELETE = object()
+
+INVALID = [
+    (("beam", "length"), 0.0, ("beam", "length"), "greater than 0"),
+    (("beam", "youngs_modulus"), -1.0, ("beam", "youngs_modulus"), "greater than 0"),
+    (("beam", "density"), float("nan"), ("beam", "density"), "finite"),
+    (("beam", "second_moment_of_area"), float("inf"), ("beam", "second_moment_of_area"), "finite"),
+    (("beam", "cross_section_area"), "big", ("beam", "cross_section_area"), "number"),
+    (("beam", "damping_ratio"), 1.0, ("beam", "damping_ratio"), "less than 1"),
+    (("beam", "damping_ratio"), -0.1, ("beam", "damping_ratio"), "greater than or equal"),
+    (("beam", "colour"), "red", ("beam", "colour"), "Extra inputs"),
+    (("loads",), [], ("loads",), "at least 1"),
+    (("loads", 0, "speed"), 0.0, ("loads", 0, "speed"), "greater than 0"),
+    (("loads", 0, "mass"), -5.0, ("loads", 0, "mass"), "greater than 0"),
+    (("loads", 0, "entry_time"), -1.0, ("loads", 0, "entry_time"), "greater than or equal"),
+    (("subsystems",), [], ("subsystems",), "at least 1"),
+    (("subsystems", 0, "position"), 25.0, ("subsystems",), r"subsystems\[0\].position"),
+    (("subsystems", 0, "position"), _DELETE, ("subsystems", 0), "exactly one"),
+    (("subsystems", 0, "on_load"), 0, ("subsystems", 0), "exactly one"),
+    (("subsystems", 0, "damping"), -1.0, ("subsystems", 0, "damping"), "greater than or equal"),
+    (("subsystems", 0, "absorber", "mass"), 0.0, ("subsystems", 0, "absorber", "mass"), "greater"),
+    (("load_model",), "rigid", ("load_model",), "moving_force"),
+    (("coupling",), "both", ("coupling",), "one_way"),
+    (("modes",), 0, ("modes",), "greater than or equal to 1"),
+    (("modes",), 501, ("modes",), "less than or equal to 500"),
+    (("modes",), 2.5, ("modes",), "integer"),
+    (("duration",), 0.0, ("duration",), "greater than 0"),
+    (("duration",), 1e5, ("duration",), "less than or equal"),
+    (("gravity",), 0.0, ("gravity",), "greater than 0"),
+    (("loads", 0, "speed"), 1e-4, ("duration",), "last load leaves"),
+    (("modes",), 500, ("modes",), "mode-seconds"),
+]
+
+
+@pytest.mark.parametrize(("path", "value", "loc", "match"), INVALID, ids=lambda x: str(x))
+def test_invalid_scenario_names_field(
+    path: tuple[Any, ...], value: Any, loc: tuple[Any, ...], match: str
+) -> None:
+    body = _with(path, value)
+    if path == ("modes",) and value == 500:
+        body["duration"] = 1000.0
+    with pytest.raises(ValidationError, match=match) as info:
+        Scenario.model_validate(body)
+    locs = [tuple(e["loc"]) for e in field_errors(info.value)]
+    assert loc in locs
+
+
+def test_riding_index_checked() -> None:
+    body = _with(("subsystems", 0, "position"), _DELETE)
+    body["subsystems"][0]["on_load"] = 3
+    with pytest.raises(ValidationError, match=r"subsystems\[0\].on_load: 3"):
+        Scenario.model_validate(body)
+
+
+def test_samples_bounded() -> None:
+    scn = Scenario.model_validate(CONTRACT)
+    with pytest.raises(ValueError, match="`samples`"):
+        simulate(scn, samples=10**7)
+    with pytest.raises(ValueError, match="`samples`"):
+        simulate(scn, samples=-1)
