@@ -4,6 +4,7 @@ Physics and numerics only: no HTTP, no storage. The front door is `simulate`; th
 use `batch_peaks`.
 """
 
+from solver.batch import batch_peaks
 from solver.models import (
     QUANTITIES,
     Absorber,
@@ -29,5 +30,6 @@ __all__ = [
     "Scenario",
     "SimulationResult",
     "Subsystem",
+    "batch_peaks",
     "simulate",
 ]

@@ -78,13 +78,10 @@ def segments(scn: Scenario, absorbers: Sequence[Absorber | None] | None = None) 
         if length <= 0.0:
             continue
         active = on_beam(scn, 0.5 * (t0 + t1))
-        forcing = _beam_forcing(scn, active, float(t0))
         if two_way:
-            outputs, z_beam, z_subs = _coupled(scn, mats, active, forcing, z_beam, z_subs, length)
+            outputs, z_beam, z_subs = _coupled(scn, mats, active, float(t0), z_beam, z_subs, length)
         else:
-            outputs, z_beam, z_subs = _cascade(
-                scn, mats, active, forcing, float(t0), z_beam, z_subs, length
-            )
+            outputs, z_beam, z_subs = _cascade(scn, mats, active, float(t0), z_beam, z_subs, length)
         out.append(Segment(float(t0), length, outputs))
     return out
 
@@ -166,33 +163,61 @@ def _riding_base(q: ExpSum, omegas: Real, phases: Real) -> ExpSum:
     ).merged()
 
 
+def _beam(
+    scn: Scenario, active: list[int], t0: float, z_beam: Real, length: float
+) -> tuple[ExpSum, ExpSum]:
+    """Uncoupled beam state ``[q_1, q_1', ...]`` and modal displacements q on one segment."""
+    n = scn.modes
+    ratio = inertia_ratio(scn, active)
+    eig = _beam_eigen(beam_omegas(scn), scn.beam.damping_ratio, ratio)
+    forcing = _beam_forcing(scn, active, t0)
+    beam = respond(eig, forcing.project(np.eye(2 * n) / (1.0 + ratio)), z_beam, length)
+    return beam, beam.project(_q_rows(n, 2 * n))
+
+
+def _base(scn: Scenario, j: int, q: ExpSum, active: list[int], t0: float) -> ExpSum:
+    """Base motion Y (m) of subsystem j from the modal displacements q on one segment."""
+    sub = scn.subsystems[j]
+    if sub.position is not None:
+        return q.project(mode_shapes(scn, sub.position)[None, :])
+    if sub.on_load in active:
+        ld = scn.loads[sub.on_load]
+        omega = wavenumbers(scn) * ld.speed
+        return _riding_base(q, omega, omega * (t0 - ld.entry_time))
+    return ExpSum.zero(1)
+
+
+def base_motions(scn: Scenario, j: int) -> list[tuple[float, float, ExpSum]]:
+    """``(start, length, Y)`` per segment for subsystem j under one-way coupling."""
+    if not applies(scn) or scn.coupling is Coupling.two_way:
+        raise ValueError("`scn`: base motions exist apart from the absorber only one-way")
+    z_beam = np.zeros(2 * scn.modes)
+    out = []
+    t = events(scn)
+    for t0, t1 in itertools.pairwise(t):
+        if t1 <= t0:
+            continue
+        active = on_beam(scn, 0.5 * (t0 + t1))
+        beam, q = _beam(scn, active, float(t0), z_beam, float(t1 - t0))
+        out.append((float(t0), float(t1 - t0), _base(scn, j, q, active, float(t0))))
+        z_beam = beam(np.array([t1 - t0]))[:, 0]
+    return out
+
+
 def _cascade(
     scn: Scenario,
     mats: list[SubsystemMatrices],
     active: list[int],
-    forcing: ExpSum,
     t0: float,
     z_beam: Real,
     z_subs: list[Real],
     length: float,
 ) -> tuple[ExpSum, Real, list[Real]]:
-    n = scn.modes
-    ratio = inertia_ratio(scn, active)
-    eig = _beam_eigen(beam_omegas(scn), scn.beam.damping_ratio, ratio)
-    beam = respond(eig, forcing.project(np.eye(2 * n) / (1.0 + ratio)), z_beam, length)
-    q = beam.project(_q_rows(n, 2 * n))
-    kappa = wavenumbers(scn)
+    beam, q = _beam(scn, active, t0, z_beam, length)
     parts = [q.project(mode_shapes(scn, 0.5 * scn.beam.length)[None, :])]
     new_subs = []
-    for sub, mt, x0 in zip(scn.subsystems, mats, z_subs, strict=True):
-        if sub.position is not None:
-            y = q.project(mode_shapes(scn, sub.position)[None, :])
-        elif sub.on_load in active:
-            ld = scn.loads[sub.on_load]
-            omega = kappa * ld.speed
-            y = _riding_base(q, omega, omega * (t0 - ld.entry_time))
-        else:
-            y = ExpSum.zero(1)
+    for j, (mt, x0) in enumerate(zip(mats, z_subs, strict=True)):
+        y = _base(scn, j, q, active, t0)
         x = respond(Eigen.of(mt.A), _base_input(y, mt), x0, length)
         parts.append(_subsystem_outputs(x, y, mt))
         new_subs.append(x(np.array([length]))[:, 0])
@@ -203,7 +228,7 @@ def _coupled(
     scn: Scenario,
     mats: list[SubsystemMatrices],
     active: list[int],
-    forcing: ExpSum,
+    t0: float,
     z_beam: Real,
     z_subs: list[Real],
     length: float,
@@ -211,6 +236,7 @@ def _coupled(
     n = scn.modes
     ratio = inertia_ratio(scn, active)
     omega = beam_omegas(scn)
+    forcing = _beam_forcing(scn, active, t0)
     total = 2 * n + sum(m.size for m in mats)
     F = np.zeros((total, total))
     i = np.arange(n)

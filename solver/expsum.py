@@ -62,13 +62,24 @@ class ExpSum:
             e *= np.power.outer(t, self.q).T
         return e
 
-    def __call__(self, t: Real) -> Real:
+    def uniform(self, step: float, n: int, start: float = 0.0) -> Real:
+        """Values on the uniform local grid ``t_j = start + j * step``, j < n, shape (C, n)."""
+        if self.q.any():
+            return self(start + step * np.arange(n))
+        out = np.empty((self.channels, n))
+        for i in range(0, n, _BLOCK):
+            m = min(_BLOCK, n - i)
+            a = self.a * np.exp(self.s * (start + i * step))
+            out[:, i : i + m] = (a @ uniform_basis(self.s, self.q, step, m)).real
+        return out
+
+    def __call__(self, t: NDArray[np.floating]) -> Real:
         """Values on local times `t` (s), shape (C, T)."""
-        t = np.asarray(t, float)
-        out = np.empty((self.channels, t.size))
-        for i in range(0, t.size, _BLOCK):
-            tb = t[i : i + _BLOCK]
-            out[:, i : i + tb.size] = (self.a @ self.basis(tb)).real
+        tt: Real = np.asarray(t, dtype=np.float64)
+        out = np.empty((self.channels, tt.size))
+        for i in range(0, tt.size, _BLOCK):
+            tb = tt[i : i + _BLOCK]
+            out[:, i : i + tb.size] = np.real(self.a @ self.basis(tb))
         return out
 
     def derivative(self) -> ExpSum:
@@ -97,13 +108,32 @@ class ExpSum:
         """The same signal with equal ``(s, q)`` terms summed."""
         if self.s.size == 0:
             return self
-        keys = np.stack([self.s.real, self.s.imag, self.q.astype(float)], axis=1)
-        uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
-        if uniq.shape[0] == self.s.size:
+        order = np.lexsort((self.q, self.s.imag, self.s.real))
+        s, q = self.s[order], self.q[order]
+        new = np.ones(s.size, bool)
+        new[1:] = (s[1:] != s[:-1]) | (q[1:] != q[:-1])
+        if new.all():
             return self
-        a = np.zeros((self.channels, uniq.shape[0]), complex)
-        np.add.at(a.T, inverse.ravel(), self.a.T)
-        return ExpSum(uniq[:, 0] + 1j * uniq[:, 1], uniq[:, 2].astype(np.int64), a)
+        group = np.cumsum(new) - 1
+        a = np.zeros((self.channels, int(group[-1]) + 1), complex)
+        np.add.at(a.T, group, self.a[:, order].T)
+        return ExpSum(s[new], q[new], a)
+
+
+def uniform_basis(s: Complex, q: Int, step: float, n: int) -> Complex:
+    """``t**q exp(s t)`` on ``t_j = j * step``, shape (K, n), with two exponentials a sample.
+
+    ``exp(s (B b + i) h) = exp(s B b h) exp(s i h)``: blocks of B samples share one factor,
+    which costs one complex product per sample instead of one exponential, at full accuracy.
+    """
+    width = 64
+    blocks = -(-n // width)
+    big = np.exp(np.multiply.outer(s, step * width * np.arange(blocks)))
+    small = np.exp(np.multiply.outer(s, step * np.arange(width)))
+    e = (big[:, :, None] * small[:, None, :]).reshape(s.size, blocks * width)[:, :n]
+    if q.any():
+        e *= np.power.outer(step * np.arange(n), q).T
+    return e
 
 
 def concat(*parts: ExpSum) -> ExpSum:

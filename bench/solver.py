@@ -1,0 +1,82 @@
+"""Solver benchmark: closed form against solve_ivp, and batched absorber designs.
+
+Run: ``python bench/solver.py``. Prints medians measured in this run and their ratios; the
+machines are noisy, so only ratios measured side by side mean anything.
+"""
+
+from __future__ import annotations
+
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from bench.scenarios import crane_bench
+from solver import QUANTITIES, Absorber, simulate
+from solver.batch import batch_peaks
+from solver.integrate import integrate
+
+
+def median_time(fn, repeat: int) -> float:  # type: ignore[no-untyped-def]
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def main() -> None:
+    scn = crane_bench()
+    print("scenario: paper Table 3 crane, zeta 2 %, 20 modes, 20 s, cab with absorber")
+    fast = simulate(scn)
+    ref = integrate(scn, method="DOP853", rtol=1e-8)
+    t_fast = median_time(lambda: simulate(scn), 50)
+    t_ref = median_time(lambda: integrate(scn, method="DOP853", rtol=1e-8), 3)
+    print(f"simulate (closed form)      median {t_fast * 1e3:9.3f} ms")
+    print(f"solve_ivp DOP853 rtol 1e-8  median {t_ref * 1e3:9.1f} ms  ({ref.nfev} rhs calls)")
+    print(f"ratio                       {t_ref / t_fast:9.0f} x   (target >= 5000 x)")
+    worst = 0.0
+    vals = [fast.beam.midspan_deflection.value] + [
+        getattr(fast.subsystems[0].peaks, q).value for q in QUANTITIES
+    ]
+    for i, v in enumerate(vals):
+        worst = max(worst, abs(v / ref.values[i] - 1))
+    print(f"worst peak difference vs solve_ivp rtol 1e-8: {worst:.2e} (target <= 1e-6)")
+
+    rng = np.random.default_rng(0)
+    n = 20_000
+    lo, hi = np.log([3.0, 100.0, 1.0]), np.log([30.0, 1e5, 2000.0])
+    designs = np.exp(rng.uniform(lo, hi, size=(n, 3)))
+    for names, label in [
+        (None, "all six quantities"),
+        (["relative_displacement", "absorber_stroke"], "objective + stroke"),
+    ]:
+        t = time.perf_counter()
+        out = batch_peaks(scn, designs, quantities=names)  # type: ignore[arg-type]
+        el = time.perf_counter() - t
+        print(f"batch_peaks, {label:20s} {n / el:9.0f} designs/s  (target >= 20000)")
+    check = rng.choice(n, 40, replace=False)
+    err = 0.0
+    sub = scn.subsystems[0]
+    for i in check:
+        m, k, c = designs[i]
+        s2 = scn.model_copy(
+            update={
+                "subsystems": [
+                    sub.model_copy(update={"absorber": Absorber(mass=m, stiffness=k, damping=c)})
+                ]
+            }
+        )
+        p = simulate(s2).subsystems[0].peaks
+        for q in out:
+            err = max(err, abs(out[q][i] / getattr(p, q).value - 1))
+    print(f"batch worst relative difference vs simulate on 40 designs: {err:.2e} (target <= 1e-4)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,362 @@
+"""Batched peaks of one subsystem for many absorber designs at once.
+
+Under one-way coupling the base motion Y(t) of a subsystem does not depend on its absorber:
+it is computed once as an exponential sum, and the response of every design follows from the
+design's 4 x 4 eigen-decomposition. On a common time grid the histories of a whole chunk of
+designs are one real matrix product; each peak is the best sample refined by one Newton step
+on the sampled derivatives and evaluated exactly there. Accuracy: about 1e-5 relative to the
+full-accuracy `solver.simulate` peaks (tested to 1e-4).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+
+from solver import closed_form
+from solver.expsum import RESONANCE, ExpSum, Real, concat, uniform_basis
+from solver.models import QUANTITIES, Absorber, Coupling, Quantity, Scenario
+from solver.peaks import segment_peaks
+
+#: Samples per period of the highest significant frequency in the fine windows.
+SAMPLES_PER_PERIOD = 12
+#: Samples per period of the cut rate on the coarse grid.
+COARSE_SAMPLES_PER_PERIOD = 16
+#: Base-motion terms below this fraction of the total amplitude are dropped.
+PRUNE = 1e-10
+#: Terms above the coarse grid's cut rate hold at most this fraction of a design's amplitude.
+TAIL = 3e-2
+#: Terms below this fraction of a design's amplitude do not set the fine step.
+SIGNIFICANT = 1e-7
+#: Coarse intervals sampled finely per design at most (those whose bound reaches the best).
+WINDOWS = 24
+#: Newton steps on the exact derivatives.
+NEWTON_STEPS = 3
+#: Largest grid, coarse or fine.
+MAX_GRID = 200_000
+#: Designs evaluated together (bounds memory).
+CHUNK = 256
+#: Largest number of designs per call.
+MAX_DESIGNS = 1_000_000
+
+
+def batch_peaks(
+    scenario: Scenario,
+    designs: NDArray[np.floating],
+    subsystem: int = 0,
+    *,
+    quantities: Iterable[Quantity] | None = None,
+) -> Mapping[str, Real]:
+    """Peaks of subsystem `subsystem` for every absorber design.
+
+    Parameters
+    ----------
+    scenario : the scenario; its own absorber on that subsystem is replaced by each design.
+    designs : (n, 3) absorber mass (kg), stiffness (N/m), damping (N s/m).
+    subsystem : index of the subsystem carrying the absorber.
+    quantities : names from `solver.models.QUANTITIES` to compute (default: all).
+
+    Returns
+    -------
+    Mapping from quantity name to an (n,) array of peak values ``max |x(t)|``.
+    """
+    d = np.asarray(designs, float)
+    if d.ndim != 2 or d.shape[1] != 3:
+        raise ValueError(f"`designs` must have shape (n, 3), got {d.shape}")
+    if d.shape[0] > MAX_DESIGNS:
+        raise ValueError(f"`designs` holds {d.shape[0]} rows; at most {MAX_DESIGNS} per call")
+    if not np.isfinite(d).all() or (d[:, :2] <= 0).any() or (d[:, 2] < 0).any():
+        raise ValueError("`designs`: mass and stiffness must be finite and > 0, damping >= 0")
+    if not 0 <= subsystem < len(scenario.subsystems):
+        raise ValueError(f"`subsystem` must index one of {len(scenario.subsystems)} subsystems")
+    names = list(QUANTITIES if quantities is None else quantities)
+    unknown = set(names) - set(QUANTITIES)
+    if unknown:
+        raise ValueError(f"`quantities`: unknown {sorted(unknown)}; choose from {QUANTITIES}")
+    if scenario.coupling is Coupling.two_way or not closed_form.applies(scenario):
+        return _one_by_one(scenario, d, subsystem, names)
+    sub = scenario.subsystems[subsystem]
+    bases = closed_form.base_motions(scenario, subsystem)
+    out = {k: np.zeros(d.shape[0]) for k in names}
+    if "beam_deflection" in names:
+        best = 0.0
+        for _, length, y in bases:
+            best = max(best, float(segment_peaks(y, length)[0][0]))
+        out["beam_deflection"][:] = best
+    dynamic = [k for k in names if k != "beam_deflection"]
+    if not dynamic:
+        return out
+    # chunks of similar absorber frequency share grids that suit them
+    order = np.argsort(d[:, 1] / d[:, 0])
+    for i in range(0, d.shape[0], CHUNK):
+        rows = order[i : i + CHUNK]
+        res = _chunk(sub.mass, sub.stiffness, sub.damping, d[rows], bases, dynamic)
+        for k in dynamic:
+            out[k][rows] = res[k]
+    return out
+
+
+def _one_by_one(scn: Scenario, d: Real, j: int, names: list[str]) -> dict[str, Real]:
+    """Fallback for two-way coupling and time integration: one simulation per design."""
+    from solver.simulate import simulate
+
+    out = {k: np.zeros(d.shape[0]) for k in names}
+    for r, (m, k, c) in enumerate(d):
+        subs = list(scn.subsystems)
+        subs[j] = subs[j].model_copy(update={"absorber": Absorber(mass=m, stiffness=k, damping=c)})
+        res = simulate(scn.model_copy(update={"subsystems": subs}))
+        for name in names:
+            out[name][r] = getattr(res.subsystems[j].peaks, name).value
+    return out
+
+
+def _matrices(m1: float, k1: float, c1: float, d: Real) -> Real:
+    ma, ka, ca = d[:, 0], d[:, 1], d[:, 2]
+    A = np.zeros((d.shape[0], 4, 4))
+    A[:, 0, 1] = A[:, 2, 3] = 1.0
+    A[:, 1, 0] = -(k1 + ka) / m1
+    A[:, 1, 1] = -(c1 + ca) / m1
+    A[:, 1, 2] = ka / m1
+    A[:, 1, 3] = ca / m1
+    A[:, 3, 0] = ka / ma
+    A[:, 3, 1] = ca / ma
+    A[:, 3, 2] = -ka / ma
+    A[:, 3, 3] = -ca / ma
+    return A
+
+
+def _pairs(g: ExpSum) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Basis of the particular response: each input term k with degrees p = 0..q_k."""
+    if g.s.size == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    parent = np.repeat(np.arange(g.s.size), g.q + 1)
+    first = np.cumsum(np.concatenate([[0], g.q[:-1] + 1]))
+    degree = np.arange(parent.size) - np.repeat(first, g.q + 1)
+    return parent, degree
+
+
+def _chunk(
+    m1: float,
+    k1: float,
+    c1: float,
+    d: Real,
+    bases: list[tuple[float, float, ExpSum]],
+    names: list[str],
+) -> dict[str, Real]:
+    n = d.shape[0]
+    lam, V = np.linalg.eig(_matrices(m1, k1, c1, d))
+    Vinv = np.linalg.inv(V)
+    x0 = np.zeros((n, 4))
+    best = {k: np.zeros(n) for k in names}
+    W = {
+        "displacement": np.array([1.0, 0, 0, 0]),
+        "relative_displacement": np.array([1.0, 0, 0, 0]),
+        "velocity": np.array([0.0, 1, 0, 0]),
+        "acceleration": np.array([0.0, 1, 0, 0]),
+        "absorber_stroke": np.array([-1.0, 0, 1, 0]),
+    }
+    for _, length, y in bases:
+        both = _prune(concat(y, y.derivative()))
+        g = both.a[0] * (k1 / m1) + both.a[1] * (c1 / m1)  # forcing of the X' equation
+        parent, degree = _pairs(both)
+        s, qd = both.s[parent], degree
+        top = both.q[parent]
+        f = Vinv[:, :, 1][:, :, None] * g[None, None, :]  # (n, 4, K)
+        delta = both.s[None, None, :] - lam[:, :, None]
+        tiny = np.abs(delta) * length < RESONANCE
+        delta = np.where(tiny, RESONANCE / length, delta)  # resonance: nudged, see module
+        power = top - qd
+        fact = np.array([_falling(int(q), int(p)) for q, p in zip(top, qd, strict=True)])
+        c = f[:, :, parent] * ((-1.0) ** power * fact) / delta[:, :, parent] ** (power + 1)
+        P = np.einsum("nij,njk->nik", V, c)  # particular state coefficients (n, 4, K')
+        h = np.einsum("nij,nj->ni", Vinv, x0 - P[:, :, qd == 0].sum(axis=2).real)
+        H = V * h[:, None, :]  # homogeneous: state i, pole j
+        y_pairs = np.where(qd == top, both.a[0][parent], 0.0)
+        D = _derivative_matrix(s, qd, parent)
+        for name in names:
+            pc = np.einsum("i,nik->nk", W[name], P)
+            hc = np.einsum("i,nij->nj", W[name], H)
+            if name == "relative_displacement":
+                pc = pc - y_pairs[None, :]
+            if name == "acceleration":
+                pc, hc = pc @ D.T, hc * lam
+            value = _channel_peaks(pc, hc, s, qd, lam, D, length)
+            best[name] = np.maximum(best[name], value)
+        # state at the end of the segment, for the next one
+        end_p = np.exp(s * length) * np.power(length, qd)
+        x0 = (P @ end_p).real + np.einsum("nij,nj->ni", H, np.exp(lam * length)).real
+    return best
+
+
+def _channel_peaks(
+    pc: NDArray[np.complex128],
+    hc: NDArray[np.complex128],
+    s: NDArray[np.complex128],
+    qd: NDArray[np.int64],
+    lam: NDArray[np.complex128],
+    D: NDArray[np.complex128],
+    length: float,
+) -> Real:
+    """Per design, ``max |x|`` on ``[0, length]`` of ``Re(pc . basis + hc . exp(lam t))``.
+
+    A coarse grid resolves the terms below a cut rate; the rest is bounded by the sum of its
+    amplitudes. The `WINDOWS` coarse intervals with the highest upper bound are sampled finely,
+    and the best fine sample is refined by Newton steps on the exact derivatives.
+    """
+    n = pc.shape[0]
+    hc, lam = _fold(hc, lam)
+    rate_p = np.abs(s) + qd / length
+    amp_p = np.abs(pc) * np.power(max(length, 1.0), qd)[None, :]
+    amp_h = np.abs(hc)
+    rate_h = np.abs(lam)
+    total = amp_p.sum(axis=1) + amp_h.sum(axis=1)
+    cut = _cut(amp_p, rate_p, amp_h, rate_h, total)
+    low_p, low_h = rate_p <= cut, rate_h <= cut
+    tail = (amp_p * ~low_p).sum(axis=1) + (amp_h * ~low_h).sum(axis=1)
+    count = _samples(length, cut, COARSE_SAMPLES_PER_PERIOD)
+    h_c = length / (count - 1)
+    Ep = uniform_basis(s, qd, h_c, count)
+    Eh = _pole_grid(lam, h_c, count)
+    both = _real_gemm(np.concatenate([pc * low_p, pc * ~low_p]), Ep).reshape(2, n, count)
+    hh = np.stack([hc * low_h, hc * ~low_h], axis=1)  # (n, 2, poles)
+    both += np.matmul(hh, Eh).real.transpose(1, 0, 2)
+    x_low = both[0]
+    x_all = both[0] + both[1]
+    best_coarse = np.abs(x_all).max(axis=1)
+    curv = ((amp_p * low_p) * rate_p**2).sum(axis=1) + ((amp_h * low_h) * rate_h**2).sum(axis=1)
+    chord = np.maximum(np.abs(x_low[:, :-1]), np.abs(x_low[:, 1:]))
+    upper = chord + (curv * h_c**2 / 8.0 + tail)[:, None]
+    # every interval whose bound reaches the best sample may hold the peak
+    need = int((upper >= best_coarse[:, None]).sum(axis=1).max())
+    k = max(1, min(WINDOWS, need, count - 1))
+    win = np.argpartition(-upper, k - 1, axis=1)[:, :k]  # (n, k) interval indices
+    # fine samples in the chosen intervals, resolving every significant term
+    sig_p = (amp_p >= SIGNIFICANT * total[:, None]).any(axis=0)
+    sig_h = amp_h >= SIGNIFICANT * total[:, None]
+    fine = max(
+        float(np.abs(s.imag)[sig_p].max(initial=0.0)),
+        float(np.where(sig_h, np.abs(lam.imag), 0.0).max()),
+    )
+    per = _samples(h_c, fine, SAMPLES_PER_PERIOD)
+    h_f = h_c / (per - 1)
+    t0 = win * h_c  # (n, k)
+    if qd.any():
+        tt = t0[:, :, None] + h_f * np.arange(per)  # (n, k, per)
+        x_f = np.einsum("nk,nwfk->nwf", pc, _basis_at(s, qd, tt)).real
+    else:
+        shifted = pc[:, None, :] * np.exp(t0[:, :, None] * s[None, None, :])
+        x_f = _real_gemm(shifted.reshape(n * k, -1), uniform_basis(s, qd, h_f, per))
+        x_f = x_f.reshape(n, k, per)
+    hs = hc[:, None, :] * np.exp(t0[:, :, None] * lam[:, None, :])  # (n, k, 4)
+    x_f += np.matmul(hs, _pole_grid(lam, h_f, per)).real
+    flat = np.abs(x_f).reshape(n, -1)
+    j = flat.argmax(axis=1)
+    t = t0[np.arange(n), j // per] + h_f * (j % per)
+    lo, hi = np.maximum(t - h_f, 0.0), np.minimum(t + h_f, length)
+    p1, h1 = pc @ D.T, hc * lam
+    p2, h2 = p1 @ D.T, h1 * lam
+    for _ in range(NEWTON_STEPS):
+        g = _value(p1, h1, s, qd, lam, t)
+        gg = _value(p2, h2, s, qd, lam, t)
+        t = np.clip(t - np.where(gg != 0, g / np.where(gg != 0, gg, 1.0), 0.0), lo, hi)
+    exact = np.abs(_value(pc, hc, s, qd, lam, t))
+    return np.maximum.reduce([exact, flat.max(axis=1), best_coarse])
+
+
+def _fold(
+    hc: NDArray[np.complex128], lam: NDArray[np.complex128]
+) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """Keep one pole of each conjugate pair, doubled: the homogeneous part is real."""
+    weight = np.where(lam.imag > 0, 2.0, np.where(lam.imag == 0, 1.0, 0.0))
+    order = np.argsort(-weight, axis=1, kind="stable")
+    keep = int((weight > 0).sum(axis=1).max())
+    take = order[:, :keep]
+    return (
+        np.take_along_axis(hc * weight, take, axis=1),
+        np.take_along_axis(lam, take, axis=1),
+    )
+
+
+def _value(
+    pc: NDArray[np.complex128],
+    hc: NDArray[np.complex128],
+    s: NDArray[np.complex128],
+    qd: NDArray[np.int64],
+    lam: NDArray[np.complex128],
+    t: Real,
+) -> Real:
+    """Design n's history at its own time ``t[n]``."""
+    bp = _basis_at(s, qd, t)
+    return (
+        np.einsum("nk,nk->n", pc, bp) + np.einsum("nj,nj->n", hc, np.exp(lam * t[:, None]))
+    ).real
+
+
+def _basis_at(s: NDArray[np.complex128], qd: NDArray[np.int64], t: Real) -> NDArray[np.complex128]:
+    """``t**q exp(s t)`` at times of any shape, with the term axis last."""
+    e = np.exp(t[..., None] * s)
+    if qd.any():
+        e *= np.power(t[..., None], qd)
+    return e
+
+
+def _real_gemm(c: NDArray[np.complex128], e: NDArray[np.complex128]) -> Real:
+    """``Re(c @ e)`` as one real matrix product."""
+    return np.hstack([c.real, -c.imag]) @ np.vstack([e.real, e.imag])
+
+
+def _cut(amp_p: Real, rate_p: Real, amp_h: Real, rate_h: Real, total: Real) -> float:
+    """Lowest rate (1/s) above which every design's terms hold at most `TAIL` of its amplitude."""
+    amp = np.concatenate([amp_p, amp_h], axis=1)
+    rates = np.concatenate([np.broadcast_to(rate_p, amp_p.shape), rate_h], axis=1)
+    order = np.argsort(rates, axis=1)
+    a = np.take_along_axis(amp, order, axis=1)
+    r = np.take_along_axis(rates, order, axis=1)
+    above = np.cumsum(a[:, ::-1], axis=1)[:, ::-1]  # above[:, i]: terms i and higher
+    ok = above <= TAIL * total[:, None]
+    first = np.where(ok.any(axis=1), ok.argmax(axis=1), a.shape[1])
+    cut = np.where(first > 0, r[np.arange(r.shape[0]), np.maximum(first - 1, 0)], 0.0)
+    return float(cut.max())
+
+
+def _samples(length: float, omega: float, per_period: int) -> int:
+    return int(min(MAX_GRID, max(16, np.ceil(length * omega * per_period / (2 * np.pi)) + 1)))
+
+
+def _pole_grid(lam: NDArray[np.complex128], step: float, count: int) -> NDArray[np.complex128]:
+    """``exp(lam t_j)`` on the uniform grid, (n, 4, count), two exponentials a block."""
+    width = 64
+    blocks = -(-count // width)
+    big = np.exp(lam[:, :, None] * (step * width * np.arange(blocks)))
+    small = np.exp(lam[:, :, None] * (step * np.arange(width)))
+    e = big[:, :, :, None] * small[:, :, None, :]
+    return e.reshape(*lam.shape, blocks * width)[:, :, :count]
+
+
+def _derivative_matrix(
+    s: NDArray[np.complex128], qd: NDArray[np.int64], parent: NDArray[np.int64]
+) -> NDArray[np.complex128]:
+    """``D`` with ``coef' = D @ coef`` for the time derivative in the pair basis."""
+    K = s.size
+    D = np.diag(s).astype(complex)
+    for i in range(K):
+        j = i + 1  # the next pair of the same parent has degree + 1
+        if j < K and parent[j] == parent[i]:
+            D[i, j] = qd[j]
+    return D
+
+
+def _prune(e: ExpSum) -> ExpSum:
+    amp = np.abs(e.a).max(axis=0)
+    keep = amp >= PRUNE * amp.sum()
+    return ExpSum(e.s[keep], e.q[keep], e.a[:, keep])
+
+
+def _falling(q: int, p: int) -> float:
+    """``q! / p!``."""
+    out = 1.0
+    for i in range(p + 1, q + 1):
+        out *= i
+    return out
