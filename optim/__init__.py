@@ -1,5 +1,7 @@
-"""dvatune optimisation: absorber tuning on top of `solver`."""
+"""dvatune optimisation: absorber tuning on top of `solver`; no HTTP here."""
 
 from optim.baselines import den_hartog
+from optim.optimize import optimize
+from optim.problem import DesignProblem, DesignResult, Status
 
-__all__ = ["den_hartog"]
+__all__ = ["DesignProblem", "DesignResult", "Status", "den_hartog", "optimize"]

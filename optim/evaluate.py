@@ -1,0 +1,190 @@
+"""Objective evaluation shared by every method: batched screening, full accuracy, budgets."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from optim.problem import DesignProblem, HistoryPoint, ScenarioValue, log_box
+from solver import Absorber, Scenario, simulate
+from solver.batch import batch_peaks
+
+Real = NDArray[np.float64]
+
+#: Progress callback: ``(evaluations, best objective so far)``; returning True asks to stop.
+Progress = Callable[[int, float], bool | None]
+
+
+class Stop(Exception):  # noqa: N818 (a signal, not an error)
+    """Raised inside a method when the budget is spent or a stop was asked."""
+
+
+@dataclass(frozen=True)
+class Verified:
+    """Full-accuracy values of one design over the problem's scenarios."""
+
+    design: tuple[float, float, float]
+    objective: float
+    stroke: float
+    scenarios: list[ScenarioValue]
+    times: list[tuple[float, float]]  # per scenario: time of the objective and stroke peaks, s
+
+    def feasible(self, limit: float | None) -> bool:
+        """Whether the worst stroke (m) respects `limit`."""
+        return limit is None or self.stroke <= limit * (1 + 1e-9)
+
+    def violation(self, limit: float | None) -> float:
+        """How far the worst stroke exceeds `limit`, m (0 when feasible)."""
+        return 0.0 if limit is None else max(0.0, self.stroke - limit)
+
+
+def with_absorber(scn: Scenario, j: int, design: tuple[float, float, float] | None) -> Scenario:
+    """`scn` with subsystem j's absorber replaced by `design` (None: no absorber)."""
+    subs = list(scn.subsystems)
+    ab = (
+        None if design is None else Absorber(mass=design[0], stiffness=design[1], damping=design[2])
+    )
+    subs[j] = subs[j].model_copy(update={"absorber": ab})
+    return scn.model_copy(update={"subsystems": subs})
+
+
+@dataclass
+class Evaluator:
+    """Evaluates designs of `problem`, counting them against its budgets.
+
+    Designs are physical ``(mass, stiffness, damping)``; methods search ``z = log(design)``
+    over the free variables (`to_design`, `to_z`). Every call counts each design once.
+    """
+
+    problem: DesignProblem
+    progress: Progress | None = None
+    evaluations: int = 0
+    best: float = float("inf")
+    history: list[HistoryPoint] = field(default_factory=list)
+    started: float = field(default_factory=time.perf_counter)
+
+    def __post_init__(self) -> None:
+        lo, hi, free = log_box(self.problem)
+        self.lo, self.hi, self.free = np.array(lo), np.array(hi), np.array(free)
+        self.fixed = np.exp(self.lo)  # value of fixed variables (lo == hi)
+        self._cache: dict[tuple[float, float, float], Verified] = {}
+
+    # --- coordinates -------------------------------------------------------------------
+    @property
+    def dim(self) -> int:
+        """Number of free variables."""
+        return int(self.free.sum())
+
+    def to_design(self, z: NDArray[np.floating]) -> Real:
+        """Physical designs (n, 3) from log coordinates of the free variables (n, dim)."""
+        z = np.atleast_2d(np.asarray(z, float))
+        out = np.tile(self.fixed, (z.shape[0], 1))
+        out[:, self.free] = np.exp(np.clip(z, self.lo[self.free], self.hi[self.free]))
+        return out
+
+    def to_z(self, design: NDArray[np.floating]) -> Real:
+        """Log coordinates of the free variables of physical designs (n, 3)."""
+        d = np.atleast_2d(np.asarray(design, float))
+        return np.clip(np.log(d[:, self.free]), self.lo[self.free], self.hi[self.free])
+
+    @contextmanager
+    def fixing(self, index: int, value: float) -> Iterator[None]:
+        """Within the block, variable `index` (0 mass, 1 stiffness, 2 damping) is fixed."""
+        saved = self.lo.copy(), self.hi.copy(), self.free.copy(), self.fixed.copy()
+        self.lo[index] = self.hi[index] = math.log(value)
+        self.free[index] = False
+        self.fixed[index] = value
+        try:
+            yield
+        finally:
+            self.lo, self.hi, self.free, self.fixed = saved
+
+    @property
+    def verified(self) -> list[Verified]:
+        """Every design verified so far."""
+        return list(self._cache.values())
+
+    # --- budgets -----------------------------------------------------------------------
+    @property
+    def elapsed(self) -> float:
+        """Wall time since the evaluator was made, s."""
+        return time.perf_counter() - self.started
+
+    def remaining(self) -> float:
+        """Remaining fraction of the tighter budget, in [0, 1]."""
+        t = 1.0 - self.elapsed / self.problem.time_limit
+        cap = self.problem.max_evaluations
+        e = 1.0 if cap is None else 1.0 - self.evaluations / cap
+        return max(0.0, min(t, e))
+
+    def _count(self, n: int, best: float) -> None:
+        self.evaluations += n
+        if best < self.best:
+            self.best = best
+            self.history.append(HistoryPoint(evaluations=self.evaluations, objective=best))
+        if self.progress is not None and self.progress(self.evaluations, self.best):
+            raise Stop("stopped on request")
+        if self.remaining() <= 0.0:
+            raise Stop("budget exhausted")
+
+    def count(self, n: int, best: float = float("inf")) -> None:
+        """Count `n` evaluations made elsewhere (the casadi twin); may raise `Stop`."""
+        self._count(n, best)
+
+    # --- evaluation --------------------------------------------------------------------
+    def screen(self, designs: NDArray[np.floating]) -> tuple[Real, Real]:
+        """Batched objective and worst stroke (m) of designs (n, 3), about 1e-5 accurate."""
+        p = self.problem
+        d = np.asarray(designs, float)
+        per_obj, per_stroke = [], []
+        for scn in p.scenarios:
+            peaks = batch_peaks(scn, d, p.subsystem, quantities=[p.objective, "absorber_stroke"])
+            per_obj.append(peaks[p.objective])
+            per_stroke.append(peaks["absorber_stroke"])
+        obj = np.max(per_obj, axis=0) if p.aggregate == "max" else np.mean(per_obj, axis=0)
+        stroke = np.max(per_stroke, axis=0)
+        ok = self.feasible_mask(stroke)
+        self._count(d.shape[0], float(np.min(obj[ok], initial=np.inf)))
+        return obj, stroke
+
+    def feasible_mask(self, stroke: Real) -> NDArray[np.bool_]:
+        """Which strokes respect the problem's limit."""
+        limit = self.problem.max_absorber_stroke
+        return np.ones(stroke.shape, bool) if limit is None else stroke <= limit
+
+    def verify(self, design: NDArray[np.floating] | tuple[float, float, float]) -> Verified:
+        """Full-accuracy objective of one design (`solver.simulate` on every scenario)."""
+        key = tuple(float(x) for x in np.asarray(design, float).ravel())
+        assert len(key) == 3
+        if key in self._cache:
+            return self._cache[key]
+        res = evaluate(self.problem, (key[0], key[1], key[2]))
+        self._cache[key] = res
+        best = res.objective if res.feasible(self.problem.max_absorber_stroke) else np.inf
+        self._count(1, float(best))
+        return res
+
+
+def evaluate(problem: DesignProblem, design: tuple[float, float, float] | None) -> Verified:
+    """Full-accuracy values of `design` (None: no absorber) over `problem`'s scenarios."""
+    values, times = [], []
+    for scn in problem.scenarios:
+        res = simulate(with_absorber(scn, problem.subsystem, design))
+        pk = res.subsystems[problem.subsystem].peaks
+        obj = getattr(pk, problem.objective)
+        st = pk.absorber_stroke
+        values.append(
+            ScenarioValue(objective=obj.value, absorber_stroke=0.0 if st is None else st.value)
+        )
+        times.append((obj.time, 0.0 if st is None else st.time))
+    objs = [v.objective for v in values]
+    agg = max(objs) if problem.aggregate == "max" else float(np.mean(objs))
+    stroke = max(v.absorber_stroke for v in values)
+    d = (0.0, 0.0, 0.0) if design is None else design
+    return Verified(d, float(agg), float(stroke), values, times)

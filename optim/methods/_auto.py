@@ -1,0 +1,37 @@
+"""``auto``: a short global search, then IPOPT from the best points; the best verified wins."""
+
+from __future__ import annotations
+
+from optim.evaluate import Evaluator
+from optim.methods._base import Design, Outcome
+from optim.methods._ipopt import run_ipopt
+from optim.methods._optuna import run_optuna
+
+#: Trials of the global search.
+GLOBAL_TRIALS = 256
+#: IPOPT starts taken from the global search.
+POLISH = 3
+
+
+def run_auto(ev: Evaluator, starts: list[Design]) -> Outcome:
+    """TPE, then IPOPT from its best distinct designs and from the given starts."""
+    trials = GLOBAL_TRIALS
+    if ev.problem.max_evaluations is not None:
+        trials = max(16, min(trials, ev.problem.max_evaluations // 2))
+    found = run_optuna(ev, starts, trials=trials)
+    polish = run_ipopt(ev, _distinct(found.candidates, POLISH) + starts[:1])
+    return Outcome(
+        found.candidates + polish.candidates,
+        polish.converged,
+        f"{found.message}; IPOPT: {polish.message}",
+    )
+
+
+def _distinct(designs: list[Design], n: int) -> list[Design]:
+    out: list[Design] = []
+    for d in designs:
+        if all(max(abs(a / b - 1) for a, b in zip(d, o, strict=True)) > 1e-3 for o in out):
+            out.append(d)
+        if len(out) == n:
+            break
+    return out

@@ -1,0 +1,48 @@
+"""What every method returns, and helpers the methods share."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from optim.evaluate import Evaluator, Verified
+from optim.problem import FrontPoint
+
+Design = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """Designs a method proposes, how it ended, and (pareto) the front."""
+
+    candidates: list[Design]
+    converged: bool
+    message: str
+    front: list[FrontPoint] | None = field(default=None)
+
+
+def better(a: Verified, b: Verified | None, limit: float | None) -> bool:
+    """Whether `a` beats `b`: feasible first, then lower objective, else lower violation."""
+    if b is None:
+        return True
+    fa, fb = a.feasible(limit), b.feasible(limit)
+    if fa != fb:
+        return fa
+    if fa:
+        return a.objective < b.objective
+    return a.violation(limit) < b.violation(limit)
+
+
+def design(x: np.ndarray) -> Design:
+    """A physical design as a tuple of floats."""
+    m, k, c = (float(v) for v in np.asarray(x, float).ravel())
+    return (m, k, c)
+
+
+def random_starts(ev: Evaluator, n: int, seed: int) -> list[Design]:
+    """`n` seeded designs spread over the log box (Latin hypercube strata)."""
+    rng = np.random.default_rng(seed)
+    lo, hi = ev.lo[ev.free], ev.hi[ev.free]
+    u = (rng.permuted(np.tile(np.arange(n), (ev.dim, 1)), axis=1).T + rng.random((n, ev.dim))) / n
+    return [design(d) for d in ev.to_design(lo + u * (hi - lo))]

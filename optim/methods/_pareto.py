@@ -1,0 +1,56 @@
+"""``pareto``: the front of absorber mass against objective.
+
+For a ladder of masses across the mass bounds, stiffness and damping are tuned by IPOPT
+(started from Den Hartog's tuning for that mass); the non-dominated designs form the front.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from optim.baselines import den_hartog
+from optim.evaluate import Evaluator
+from optim.methods._base import Design, Outcome, better
+from optim.methods._ipopt import solve_from
+from optim.problem import FrontPoint
+from optim.twin import Twin
+from solver import Absorber
+
+#: Masses on the ladder.
+MASSES = 6
+
+
+def run_pareto(ev: Evaluator, starts: list[Design]) -> Outcome:
+    """One IPOPT solve per mass with the mass fixed; the front is what no other dominates."""
+    p = ev.problem
+    lo, hi = p.bounds.mass
+    masses = np.geomspace(lo, hi, MASSES) if hi > lo else np.array([lo])
+    sub = p.scenarios[0].subsystems[p.subsystem]
+    points = []
+    twin = Twin(p)
+    for m in masses:
+        dh = den_hartog(sub, float(m))
+        with ev.fixing(0, float(m)):
+            start = ev.to_design(ev.to_z(np.array([dh.mass, dh.stiffness, dh.damping])))[0]
+            best, _, _ = solve_from(ev, twin, (float(m), float(start[1]), float(start[2])))
+        points.append(best)
+    limit = p.max_absorber_stroke
+    feasible = [v for v in points if v.feasible(limit)] or points
+    front: list[FrontPoint] = []
+    best_so_far = np.inf
+    for v in sorted(feasible, key=lambda v: v.design[0]):
+        if v.objective < best_so_far:  # heavier only belongs if it is better
+            best_so_far = v.objective
+            front.append(
+                FrontPoint(
+                    absorber=Absorber(mass=v.design[0], stiffness=v.design[1], damping=v.design[2]),
+                    objective=v.objective,
+                )
+            )
+    top = points[0]
+    for v in points[1:]:
+        if better(v, top, limit):
+            top = v
+    return Outcome(
+        [top.design], True, f"front of {len(front)} designs over {len(masses)} masses", front
+    )

@@ -1,0 +1,154 @@
+"""``slp``: minimax sequential linear programming with cvxpy and a trust region.
+
+At ``z`` every sampled ``+-x_k`` near the peaks is linearised with the twin's Jacobian ``J_k``
+and ``min t  s.t.  +-(x_k + J_k d) <= t, |d|_inf <= rho`` is solved (Clarabel through cvxpy,
+HiGHS as fallback). The step is followed further while the sampled peak keeps falling by a fair
+share of the predicted fall; ``rho`` grows after good steps and shrinks after poor ones. When
+the trust region closes, the design is verified at full accuracy; a true peak between samples
+adds its time to the samples and the iteration goes on.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import cvxpy as cp
+import numpy as np
+
+from optim.evaluate import Evaluator, Verified
+from optim.methods._base import Design, Outcome, better, design
+from optim.twin import Twin
+
+#: LP iterations in all at most.
+MAX_ITER = 80
+#: Initial and smallest trust-region radius, in log units.
+RHO0, RHO_MIN = 0.3, 1e-8
+#: Samples below this fraction of their scenario's peak stay out of the LP.
+ACTIVE = 0.3
+#: Verification rounds (sample re-refinement) at most.
+ROUNDS = 4
+
+
+def run_slp(ev: Evaluator, starts: list[Design]) -> Outcome:
+    """SLP from each start; the best verified design of each is a candidate."""
+    results = [_from(ev, s) for s in starts]
+    return Outcome(
+        [r.design for r, _, _ in results],
+        any(ok for _, ok, _ in results),
+        "; ".join(dict.fromkeys(m for _, _, m in results)),
+    )
+
+
+def _from(ev: Evaluator, start: Design) -> tuple[Verified, bool, str]:
+    p = ev.problem
+    limit = p.max_absorber_stroke
+    twin = Twin(p)
+    best = ev.verify(start)
+    extra: list[list[float]] = [[] for _ in p.scenarios]
+    z = ev.to_z(np.array(best.design))[0]
+    iterations, converged, message = 0, False, "iteration limit"
+    for _ in range(ROUNDS):
+        for i, (a, b) in enumerate(best.times):
+            extra[i] += [a, b]
+        lin, owner = _linearisation(ev, twin, extra)
+        z, merit, iterations, closed = _iterate(ev, lin, owner, z, iterations)
+        v = ev.verify(design(ev.to_design(z)[0]))
+        if better(v, best, limit):
+            best = v
+        if closed and abs(v.objective - merit) <= 1e-6 * v.objective:
+            converged, message = True, "trust region closed"
+            break
+        if iterations >= MAX_ITER:
+            break
+    return best, converged, message
+
+
+def _linearisation(
+    ev: Evaluator, twin: Twin, extra: list[list[float]]
+) -> tuple[ca.Function, np.ndarray]:
+    """``z -> [values..., jacobians...]`` of the objective (and stroke) samples."""
+    p = ev.problem
+    channels = [p.objective] + (["absorber_stroke"] if p.max_absorber_stroke is not None else [])
+    samples = [twin.grid(i, extra[i]) for i in range(len(p.scenarios))]
+    fun = twin.function(channels, samples)
+    z = ca.MX.sym("z", 3)
+    outs = fun.call([z])
+    lin = ca.Function("linearised", [z], [*outs, *[ca.jacobian(o, z) for o in outs]])
+    owner = np.concatenate([np.full(s.global_times().size, i) for i, s in enumerate(samples)])
+    return lin, owner
+
+
+def _merit(ev: Evaluator, x: np.ndarray, owner: np.ndarray) -> float:
+    peaks = [np.abs(x[owner == i]).max() for i in range(len(ev.problem.scenarios))]
+    return float(max(peaks) if ev.problem.aggregate == "max" else np.mean(peaks))
+
+
+def _iterate(
+    ev: Evaluator, lin: ca.Function, owner: np.ndarray, z: np.ndarray, iterations: int
+) -> tuple[np.ndarray, float, int, bool]:
+    """Trust-region LP steps on the twin; the final z, its sampled merit, iterations, closed."""
+    p = ev.problem
+    limit = p.max_absorber_stroke
+    n_scen = len(p.scenarios)
+    rho = RHO0
+
+    def at(z: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        full = ev.lo.copy()
+        full[ev.free] = z
+        res = [np.array(r) for r in lin(full)]
+        ev.count(1)
+        n = len(res) // 2
+        return [r.ravel() for r in res[:n]], [r[:, ev.free] for r in res[n:]]
+
+    vals, jacs = at(z)
+    merit = _merit(ev, vals[0], owner)
+    scale = max(merit, 1e-300)
+    while iterations < MAX_ITER:
+        iterations += 1
+        x, J = vals[0] / scale, jacs[0] / scale
+        d = cp.Variable(ev.dim)
+        n_t = 1 if p.aggregate == "max" else n_scen
+        t = cp.Variable(n_t)
+        cons = [cp.abs(d) <= rho, z + d >= ev.lo[ev.free], z + d <= ev.hi[ev.free]]
+        for i in range(n_scen):
+            mine = owner == i
+            rows = mine & (np.abs(x) >= ACTIVE * np.abs(x[mine]).max())
+            cons.append(cp.abs(x[rows] + J[rows] @ d) <= (t[0] if n_t == 1 else t[i]))
+        if limit is not None:
+            s, Js = vals[1] / limit, jacs[1] / limit
+            rows = np.abs(s) >= ACTIVE * np.abs(s).max()
+            cons.append(cp.abs(s[rows] + Js[rows] @ d) <= 1.0)
+        goal = t[0] if n_t == 1 else cp.sum(t) / n_t
+        lp = cp.Problem(cp.Minimize(goal), cons)
+        try:
+            lp.solve(solver=cp.CLARABEL)
+        except cp.SolverError:
+            lp.solve(solver=cp.HIGHS)
+        if d.value is None:  # infeasible stroke model: shrink towards the current design
+            rho /= 4
+        else:
+            predicted = merit - float(lp.value) * scale
+            step = np.asarray(d.value)
+            accepted = False
+            alpha = 1.0
+            while alpha <= 64.0:  # a valley bends away from the box: follow the step further
+                trial = np.clip(z + alpha * step, ev.lo[ev.free], ev.hi[ev.free])
+                v_new, j_new = at(trial)
+                new = _merit(ev, v_new[0], owner)
+                ok_stroke = limit is None or np.abs(v_new[1]).max() <= limit * (1 + 1e-9)
+                gain = merit - new
+                if not (ok_stroke and predicted > 0 and gain >= 0.1 * alpha * predicted):
+                    break
+                best_step = (trial, v_new, j_new, new, gain)
+                accepted = True
+                alpha *= 2.0
+            if accepted:
+                z, vals, jacs, merit, gain = best_step
+                if gain >= 0.75 * predicted:
+                    rho = min(2 * rho, 2.0)
+            else:
+                rho /= 4
+            if 0 <= predicted <= 1e-12 * merit:
+                return z, merit, iterations, True
+        if rho < RHO_MIN:
+            return z, merit, iterations, True
+    return z, merit, iterations, False

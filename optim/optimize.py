@@ -1,0 +1,120 @@
+"""`optimize`: the front door of the optimisers."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from optim.baselines import den_hartog
+from optim.evaluate import Evaluator, Progress, Stop, Verified, evaluate
+from optim.methods import METHODS
+from optim.methods._base import Design, better, random_starts
+from optim.problem import Baselines, DesignProblem, DesignResult, Status
+from optim.twin import supported
+from solver import Absorber
+
+#: Designs of the seeded Latin-hypercube screen that picks the local methods' starts...
+SCREEN = 128
+#: ...and how many of its best join Den Hartog's tuning as starts.
+SCREENED_STARTS = 2
+
+
+def optimize(problem: DesignProblem, *, progress: Progress | None = None) -> DesignResult:
+    """Tune the absorber of `problem`: the best verified design and how good it is.
+
+    Parameters
+    ----------
+    problem : the design problem (validated).
+    progress : called as ``progress(evaluations, best)``; returning True stops the run, which
+        then reports the best design found so far.
+
+    Returns
+    -------
+    DesignResult. Numerical trouble is reported in `status` and `message`, not raised.
+    """
+    ev = Evaluator(problem, progress=progress)
+    method = problem.method
+    if method in ("ipopt", "slp", "auto", "pareto") and not all(
+        supported(s) for s in problem.scenarios
+    ):
+        method = "optuna"  # the twin needs one-way coupling on the closed form
+    status, message, front = Status.converged, "", None
+    candidates: list[Design] = []
+    starts = [dh_start(ev)]
+    try:
+        starts += screened_starts(ev, problem.seed)
+        outcome = METHODS[method](ev, starts)
+        candidates, front, message = outcome.candidates, outcome.front, outcome.message
+        if not outcome.converged:
+            status = Status.failed
+        if method != problem.method:
+            message = f"{problem.method} needs the casadi twin; used optuna. {message}"
+    except Stop as stop:
+        status, message = Status.budget_exhausted, str(stop)
+    except (ValueError, RuntimeError) as exc:  # numerical trouble: report, do not raise
+        status, message = Status.failed, f"{type(exc).__name__}: {exc}"
+    best = _best(ev, candidates, starts[0])
+    limit = problem.max_absorber_stroke
+    feasible = best.feasible(limit)
+    if not feasible:
+        status = Status.infeasible
+        message = (
+            f"no design met max_absorber_stroke = {limit} m; least violating has a stroke of "
+            f"{best.stroke:.6g} m. {message}"
+        )
+    bare = evaluate(problem, None)
+    dh = den_hartog(problem.scenarios[0].subsystems[problem.subsystem], best.design[0])
+    dh_val = evaluate(problem, (dh.mass, dh.stiffness, dh.damping))
+    return DesignResult(
+        absorber=Absorber(mass=best.design[0], stiffness=best.design[1], damping=best.design[2]),
+        objective=best.objective,
+        baselines=Baselines(no_absorber=bare.objective, den_hartog=dh_val.objective),
+        reduction=1.0 - best.objective / bare.objective if bare.objective > 0 else 0.0,
+        absorber_stroke=best.stroke,
+        feasible=feasible,
+        scenarios=best.scenarios,
+        front=front,
+        method=problem.method,
+        status=status,
+        message=message.strip() or status.value,
+        evaluations=ev.evaluations,
+        wall_time=ev.elapsed,
+        seed=problem.seed,
+        history=ev.history,
+    )
+
+
+def dh_start(ev: Evaluator) -> Design:
+    """Den Hartog's tuning for the middle (geometric) mass, clipped into the box."""
+    p = ev.problem
+    mass = float(np.exp(0.5 * (ev.lo[0] + ev.hi[0])))
+    ab = den_hartog(p.scenarios[0].subsystems[p.subsystem], mass)
+    d = ev.to_design(ev.to_z(np.array([ab.mass, ab.stiffness, ab.damping])))[0]
+    return (float(d[0]), float(d[1]), float(d[2]))
+
+
+def screened_starts(ev: Evaluator, seed: int) -> list[Design]:
+    """The best designs of a seeded Latin-hypercube screen, feasible ones first."""
+    if ev.dim == 0:
+        return []
+    pool = random_starts(ev, SCREEN, seed)
+    obj, stroke = ev.screen(np.array(pool))
+    order = np.lexsort((obj, ~ev.feasible_mask(stroke)))
+    return [pool[i] for i in order[:SCREENED_STARTS]]
+
+
+def _best(ev: Evaluator, candidates: list[Design], fallback: Design) -> Verified:
+    """The best of the candidates and of everything verified, at full accuracy."""
+    limit = ev.problem.max_absorber_stroke
+    pool = list(ev.verified)
+    for d in candidates:
+        try:
+            pool.append(ev.verify(d))
+        except Stop:
+            pool.append(evaluate(ev.problem, d))
+    if not pool:
+        pool.append(evaluate(ev.problem, fallback))
+    best = pool[0]
+    for v in pool[1:]:
+        if better(v, best, limit):
+            best = v
+    return best

@@ -1,0 +1,165 @@
+"""Design problems and results: the optimisation part of the JSON contract v1."""
+
+from __future__ import annotations
+
+import math
+from enum import StrEnum
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
+
+from solver.models import Absorber, Scenario
+
+#: Largest number of scenarios in one problem.
+MAX_SCENARIOS = 64
+#: Largest `time_limit`, s.
+MAX_TIME_LIMIT = 24 * 3600.0
+#: Largest `max_evaluations`.
+MAX_EVALUATIONS = 10_000_000
+
+Objective = Literal["displacement", "velocity", "acceleration", "relative_displacement"]
+Method = Literal["auto", "ipopt", "optuna", "slp", "pareto"]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+Interval = Annotated[
+    tuple[
+        Annotated[float, Field(ge=0.0, allow_inf_nan=False)],
+        Annotated[float, Field(ge=0.0, allow_inf_nan=False)],
+    ],
+    Field(description="[lo, hi]; equal bounds fix the variable."),
+]
+
+
+class Bounds(_Model):
+    """Search box of the absorber parameters; searched in log scale."""
+
+    mass: Interval = Field(description="Absorber mass MA bounds, kg (lo > 0).")
+    stiffness: Interval = Field(description="Absorber stiffness KA bounds, N/m (lo > 0).")
+    damping: Interval = Field(description="Absorber damping CA bounds, N s/m.")
+
+    @field_validator("mass", "stiffness", "damping")
+    @classmethod
+    def _ordered(cls, v: tuple[float, float], info: ValidationInfo) -> tuple[float, float]:
+        lo, hi = v
+        if lo > hi:
+            raise ValueError(f"lower bound {lo} exceeds upper bound {hi}")
+        if info.field_name in ("mass", "stiffness") and lo <= 0.0:
+            raise ValueError(f"lower bound must be > 0, got {lo}")
+        if hi <= 0.0:
+            raise ValueError(f"upper bound must be > 0, got {hi}")
+        return v
+
+    def as_rows(self) -> list[tuple[float, float]]:
+        """``[(lo, hi)]`` for mass, stiffness, damping."""
+        return [self.mass, self.stiffness, self.damping]
+
+
+class DesignProblem(_Model):
+    """Tune the absorber of one subsystem over one or more scenarios."""
+
+    scenarios: list[Scenario] = Field(min_length=1, max_length=MAX_SCENARIOS)
+    subsystem: int = Field(0, ge=0, description="Index of the subsystem carrying the absorber.")
+    objective: Objective = Field(
+        "relative_displacement", description="Peak quantity of the subsystem to minimise."
+    )
+    aggregate: Literal["max", "mean"] = Field(
+        "max", description="Over scenarios: worst case (max) or mean of the peaks."
+    )
+    bounds: Bounds
+    max_absorber_stroke: float | None = Field(
+        None, gt=0.0, allow_inf_nan=False, description="Upper limit of the peak stroke, m."
+    )
+    method: Method = "auto"
+    seed: int = Field(0, ge=0, le=2**32 - 1, description="Seed of every random choice.")
+    max_evaluations: int | None = Field(
+        None, ge=1, le=MAX_EVALUATIONS, description="Budget of design evaluations."
+    )
+    time_limit: float = Field(
+        60.0, gt=0.0, le=MAX_TIME_LIMIT, allow_inf_nan=False, description="Wall-time budget, s."
+    )
+
+    @field_validator("subsystem")
+    @classmethod
+    def _subsystem_exists(cls, j: int, info: ValidationInfo) -> int:
+        for i, scn in enumerate(info.data.get("scenarios") or []):
+            if j >= len(scn.subsystems):
+                raise ValueError(
+                    f"scenarios[{i}] has {len(scn.subsystems)} subsystems; no index {j}"
+                )
+        return j
+
+
+class Status(StrEnum):
+    """How an optimisation ended."""
+
+    converged = "converged"
+    budget_exhausted = "budget_exhausted"
+    infeasible = "infeasible"
+    failed = "failed"
+
+
+class ScenarioValue(_Model):
+    """Full-accuracy values of the design on one scenario."""
+
+    objective: float = Field(description="Peak of the objective quantity, its unit.")
+    absorber_stroke: float = Field(description="Peak absorber stroke, m.")
+
+
+class Baselines(_Model):
+    """Aggregated objective of the reference designs."""
+
+    no_absorber: float
+    den_hartog: float = Field(description="Den Hartog tuning with the optimum's absorber mass.")
+
+
+class FrontPoint(_Model):
+    """One design of the mass-objective Pareto front."""
+
+    absorber: Absorber
+    objective: float
+
+
+class HistoryPoint(_Model):
+    """Best objective found after a number of evaluations."""
+
+    evaluations: int
+    objective: float
+
+
+class DesignResult(_Model):
+    """The tuned absorber and how good it is."""
+
+    absorber: Absorber
+    objective: float = Field(description="Full-accuracy aggregated objective of `absorber`.")
+    baselines: Baselines
+    reduction: float = Field(description="1 - objective / baselines.no_absorber.")
+    absorber_stroke: float = Field(description="Worst peak stroke over scenarios, m.")
+    feasible: bool
+    scenarios: list[ScenarioValue]
+    front: list[FrontPoint] | None = None
+    method: Method
+    status: Status
+    message: str
+    evaluations: int
+    wall_time: float = Field(description="s.")
+    seed: int
+    history: list[HistoryPoint]
+
+
+def log_box(problem: DesignProblem) -> tuple[list[float], list[float], list[bool]]:
+    """Log-scale box ``(lo, hi, free)`` per variable; a zero damping bound maps to a tiny one.
+
+    Zero lies at minus infinity in log scale: a damping lower bound of 0 is searched from
+    ``1e-6 * hi`` (a damping ratio of about a millionth of the upper one).
+    """
+    lo, hi, free = [], [], []
+    for a, b in problem.bounds.as_rows():
+        a_eff = a if a > 0 else b * 1e-6
+        lo.append(math.log(a_eff))
+        hi.append(math.log(b))
+        free.append(b > a)
+    return lo, hi, free

@@ -1,0 +1,210 @@
+"""The optimisers: against a dense grid, each other, their promises and bad problems."""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import json
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from optim import DesignProblem, Status, den_hartog, optimize
+from optim.evaluate import Evaluator, evaluate
+from optim.methods._ipopt import solve_from
+from optim.optimize import dh_start
+from optim.twin import Twin
+from service.errors import field_errors
+from tests.conftest import ROOT
+from tests.optim.problems import crane_cab, fixed_mass, grid_optimum
+
+METHODS = ["ipopt", "optuna", "slp", "auto"]
+
+
+@pytest.fixture(scope="module")
+def results() -> dict[str, object]:
+    p = fixed_mass("displacement")
+    return {m: optimize(p.model_copy(update={"method": m})) for m in METHODS}
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_within_grid_optimum(results: dict[str, object], method: str) -> None:
+    res = results[method]
+    tol = 1e-3 if method == "auto" else 5e-3
+    assert res.objective <= grid_optimum("displacement") * (1 + tol)  # type: ignore[attr-defined]
+    assert res.absorber.mass == pytest.approx(30.0, rel=1e-12)  # type: ignore[attr-defined]
+
+
+def test_methods_agree(results: dict[str, object]) -> None:
+    values = [r.objective for r in results.values()]  # type: ignore[attr-defined]
+    assert max(values) / min(values) - 1 < 5e-3
+
+
+def test_result_is_complete_and_verified(results: dict[str, object]) -> None:
+    res = results["auto"]
+    p = fixed_mass("displacement")
+    ab = res.absorber  # type: ignore[attr-defined]
+    again = evaluate(p, (ab.mass, ab.stiffness, ab.damping))
+    assert res.objective == pytest.approx(again.objective, rel=1e-12)  # type: ignore[attr-defined]
+    assert res.baselines.no_absorber == pytest.approx(evaluate(p, None).objective, rel=1e-12)  # type: ignore[attr-defined]
+    dh = den_hartog(p.scenarios[0].subsystems[0], 30.0)
+    dh_value = evaluate(p, (dh.mass, dh.stiffness, dh.damping)).objective
+    assert res.baselines.den_hartog == pytest.approx(dh_value, rel=1e-12)  # type: ignore[attr-defined]
+    assert res.objective < res.baselines.den_hartog < res.baselines.no_absorber  # type: ignore[attr-defined]
+    assert res.reduction == pytest.approx(1 - res.objective / res.baselines.no_absorber)  # type: ignore[attr-defined]
+    assert res.status is Status.converged and res.feasible  # type: ignore[attr-defined]
+    hist = [h.objective for h in res.history]  # type: ignore[attr-defined]
+    assert hist == sorted(hist, reverse=True) and hist[-1] >= res.objective * (1 - 1e-4)  # type: ignore[attr-defined]
+    assert res.evaluations >= len(hist)  # type: ignore[attr-defined]
+    body = json.loads(res.model_dump_json())  # type: ignore[attr-defined]
+    assert set(body) >= {
+        "absorber",
+        "objective",
+        "baselines",
+        "reduction",
+        "absorber_stroke",
+        "feasible",
+        "scenarios",
+        "front",
+        "method",
+        "status",
+        "message",
+        "evaluations",
+        "wall_time",
+        "seed",
+        "history",
+    }
+
+
+def test_ipopt_never_worse_than_start() -> None:
+    p = fixed_mass("relative_displacement")
+    ev = Evaluator(p)
+    start = dh_start(ev)
+    best, _, _ = solve_from(ev, Twin(p), start)
+    assert best.objective <= evaluate(p, start).objective
+
+
+def test_same_seed_same_result() -> None:
+    p = fixed_mass("displacement").model_copy(update={"method": "optuna", "seed": 7})
+    a, b = optimize(p), optimize(p)
+    assert a.absorber == b.absorber and a.objective == b.objective
+
+
+def _robust_problem(aggregate: str = "max") -> DesignProblem:
+    p = fixed_mass("displacement")
+    base = p.scenarios[0]
+    scns = [
+        base.model_copy(
+            update={
+                "loads": [base.loads[0].model_copy(update={"mass": m, "speed": v})],
+                "duration": 40.0 / v + 8.0,
+            }
+        )
+        for m, v in [(10000.0, 2.0), (15000.0, 3.0), (15000.0, 4.0)]
+    ]
+    return p.model_copy(update={"scenarios": scns, "aggregate": aggregate, "method": "auto"})
+
+
+def test_robust_no_worse_than_nominal() -> None:
+    robust = _robust_problem()
+    res = optimize(robust)
+    nominal = optimize(robust.model_copy(update={"scenarios": robust.scenarios[1:2]}))
+    ab = nominal.absorber
+    nominal_worst = evaluate(robust, (ab.mass, ab.stiffness, ab.damping)).objective
+    assert res.objective <= nominal_worst * (1 + 1e-9)
+    assert len(res.scenarios) == 3
+    assert res.objective == pytest.approx(max(s.objective for s in res.scenarios), rel=1e-12)
+
+
+def test_mean_aggregate() -> None:
+    res = optimize(
+        _robust_problem("mean").model_copy(update={"method": "optuna", "max_evaluations": 200})
+    )
+    assert res.objective == pytest.approx(np.mean([s.objective for s in res.scenarios]), rel=1e-12)
+
+
+def test_stroke_constraint_holds() -> None:
+    free = crane_cab(objective="displacement")
+    unconstrained = optimize(free)
+    limit = 0.7 * unconstrained.absorber_stroke
+    res = optimize(free.model_copy(update={"max_absorber_stroke": limit}))
+    assert res.feasible and res.status is not Status.infeasible
+    ab = res.absorber
+    again = evaluate(free, (ab.mass, ab.stiffness, ab.damping))
+    assert again.stroke <= limit * (1 + 1e-9)
+    assert res.absorber_stroke == pytest.approx(again.stroke, rel=1e-12)
+
+
+def test_impossible_stroke_is_infeasible_not_an_error() -> None:
+    p = crane_cab(
+        objective="displacement", max_absorber_stroke=1e-9, method="optuna", max_evaluations=128
+    )
+    res = optimize(p)
+    assert res.status is Status.infeasible and not res.feasible
+    assert "least violating" in res.message
+    assert res.absorber_stroke > 1e-9
+
+
+def test_budget_exhausted_reports_best_so_far() -> None:
+    res = optimize(crane_cab(method="optuna", max_evaluations=70))
+    assert res.status is Status.budget_exhausted
+    assert res.evaluations >= 70 and res.objective < res.baselines.no_absorber
+
+
+def test_pareto_front_is_monotone() -> None:
+    res = optimize(crane_cab(objective="displacement", method="pareto"))
+    assert res.front is not None and len(res.front) >= 2
+    masses = [f.absorber.mass for f in res.front]
+    values = [f.objective for f in res.front]
+    assert masses == sorted(masses)
+    assert all(b < a for a, b in itertools.pairwise(values))
+    assert res.objective == pytest.approx(min(values), rel=1e-12)
+
+
+CONTRACT = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
+
+INVALID = [
+    ({"scenarios": []}, ("scenarios",), "at least 1"),
+    ({"subsystem": 2}, ("subsystem",), "no index 2"),
+    ({"objective": "absorber_stroke"}, ("objective",), "displacement"),
+    ({"aggregate": "median"}, ("aggregate",), "max"),
+    (
+        {"bounds": {"mass": [5.0, 3.0], "stiffness": [1.0, 2.0], "damping": [0, 1]}},
+        ("bounds", "mass"),
+        "exceeds",
+    ),
+    (
+        {"bounds": {"mass": [0.0, 3.0], "stiffness": [1.0, 2.0], "damping": [0, 1]}},
+        ("bounds", "mass"),
+        "> 0",
+    ),
+    (
+        {"bounds": {"mass": [1.0, 3.0], "stiffness": [1.0, float("inf")], "damping": [0, 1]}},
+        ("bounds", "stiffness", 1),
+        "finite",
+    ),
+    (
+        {"bounds": {"mass": [1.0, 3.0], "stiffness": [1.0, 2.0], "damping": [-1, 1]}},
+        ("bounds", "damping", 0),
+        "greater than or equal",
+    ),
+    ({"max_absorber_stroke": 0.0}, ("max_absorber_stroke",), "greater than 0"),
+    ({"method": "newton"}, ("method",), "ipopt"),
+    ({"seed": -1}, ("seed",), "greater than or equal"),
+    ({"max_evaluations": 0}, ("max_evaluations",), "greater than or equal to 1"),
+    ({"time_limit": 1e9}, ("time_limit",), "less than or equal"),
+    ({"time_limit": 0}, ("time_limit",), "greater than 0"),
+    ({"colour": 1}, ("colour",), "Extra inputs"),
+]
+
+
+@pytest.mark.parametrize(("update", "loc", "match"), INVALID, ids=lambda x: str(x))
+def test_invalid_problem_names_field(
+    update: dict[str, object], loc: tuple[object, ...], match: str
+) -> None:
+    body = copy.deepcopy(CONTRACT)
+    body.update(update)
+    with pytest.raises(ValidationError, match=match) as info:
+        DesignProblem.model_validate(body)
+    assert loc in [tuple(e["loc"]) for e in field_errors(info.value)]

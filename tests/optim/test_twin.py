@@ -1,0 +1,65 @@
+"""The casadi twin against the numpy closed form: values and derivatives."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from optim.evaluate import with_absorber
+from optim.twin import CHANNELS, Twin
+from solver import closed_form
+from solver.peaks import sample
+from tests.optim.problems import crane_cab
+
+#: Output channel of `solver.closed_form.Segment` for each twin channel.
+INDEX = {name: 1 + i for i, name in enumerate(CHANNELS[:4])} | {"absorber_stroke": 5}
+DESIGN = np.array([15.0, 2500.0, 60.0])
+
+
+def _numpy(problem: object, design: np.ndarray, times: np.ndarray) -> np.ndarray:
+    scn = with_absorber(problem.scenarios[0], 0, tuple(design))  # type: ignore[attr-defined]
+    return sample(closed_form.segments(scn), times)
+
+
+@pytest.fixture(scope="module")
+def setup() -> tuple[object, Twin, ca.Function, np.ndarray]:
+    p = crane_cab()
+    tw = Twin(p)
+    smp = [tw.grid(0, extra=[3.3, 11.7])]
+    return p, tw, tw.function(list(CHANNELS), smp), smp[0].global_times()
+
+
+def test_values_match_numpy(setup: tuple[object, Twin, ca.Function, np.ndarray]) -> None:
+    p, _, fun, times = setup
+    got = [np.array(v).ravel() for v in fun(np.log(DESIGN))]
+    ref = _numpy(p, DESIGN, times)
+    for name, g in zip(CHANNELS, got, strict=True):
+        r = ref[INDEX[name]]
+        np.testing.assert_allclose(g, r, rtol=0, atol=1e-9 * np.abs(r).max(), err_msg=name)
+
+
+def test_gradients_match_finite_differences(
+    setup: tuple[object, Twin, ca.Function, np.ndarray],
+) -> None:
+    p, _, fun, times = setup
+    z = ca.MX.sym("z", 3)
+    jac = ca.Function("J", [z], [ca.jacobian(o, z) for o in fun(z)])
+    J = [np.array(j) for j in jac(np.log(DESIGN))]
+    h = 1e-5
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = h
+        up = _numpy(p, DESIGN * np.exp(e), times)
+        down = _numpy(p, DESIGN * np.exp(-e), times)
+        for name, jk in zip(CHANNELS, J, strict=True):
+            fd = (up[INDEX[name]] - down[INDEX[name]]) / (2 * h)
+            scale = np.abs(fd).max()
+            np.testing.assert_allclose(jk[:, k], fd, rtol=0, atol=1e-6 * scale, err_msg=name)
+
+
+def test_twin_rejects_two_way() -> None:
+    p = crane_cab()
+    scn = p.scenarios[0].model_copy(update={"coupling": "two_way"})
+    with pytest.raises(ValueError, match="one-way"):
+        Twin(p.model_copy(update={"scenarios": [scn]}))
