@@ -12,8 +12,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from optim.problem import DesignProblem, HistoryPoint, ScenarioValue, log_box
-from solver import Absorber, Scenario, simulate
+from solver import Absorber, Scenario, closed_form, simulate
 from solver.batch import batch_peaks
+from solver.peaks import peaks_and_contenders
 
 Real = NDArray[np.float64]
 
@@ -33,7 +34,7 @@ class Verified:
     objective: float
     stroke: float
     scenarios: list[ScenarioValue]
-    times: list[tuple[float, float]]  # per scenario: time of the objective and stroke peaks, s
+    times: list[list[float]]  # per scenario: times of the objective and stroke peaks and rivals
 
     def feasible(self, limit: float | None) -> bool:
         """Whether the worst stroke (m) respects `limit`."""
@@ -174,15 +175,23 @@ class Evaluator:
 def evaluate(problem: DesignProblem, design: tuple[float, float, float] | None) -> Verified:
     """Full-accuracy values of `design` (None: no absorber) over `problem`'s scenarios."""
     values, times = [], []
+    j = problem.subsystem
     for scn in problem.scenarios:
-        res = simulate(with_absorber(scn, problem.subsystem, design))
-        pk = res.subsystems[problem.subsystem].peaks
-        obj = getattr(pk, problem.objective)
-        st = pk.absorber_stroke
-        values.append(
-            ScenarioValue(objective=obj.value, absorber_stroke=0.0 if st is None else st.value)
-        )
-        times.append((obj.time, 0.0 if st is None else st.time))
+        s = with_absorber(scn, j, design)
+        if closed_form.applies(s):
+            v, t, rivals = peaks_and_contenders(closed_form.segments(s))
+            io, ist = (
+                closed_form.channel(j, problem.objective),
+                closed_form.channel(j, "absorber_stroke"),
+            )
+            obj, stroke = float(v[io]), float(v[ist]) if design is not None else 0.0
+            times.append([float(t[io]), *rivals[io].tolist(), float(t[ist]), *rivals[ist].tolist()])
+        else:
+            pk = simulate(s).subsystems[j].peaks
+            st = pk.absorber_stroke
+            obj, stroke = getattr(pk, problem.objective).value, 0.0 if st is None else st.value
+            times.append([getattr(pk, problem.objective).time, 0.0 if st is None else st.time])
+        values.append(ScenarioValue(objective=obj, absorber_stroke=stroke))
     objs = [v.objective for v in values]
     agg = max(objs) if problem.aggregate == "max" else float(np.mean(objs))
     stroke = max(v.absorber_stroke for v in values)

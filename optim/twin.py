@@ -264,8 +264,12 @@ def _homogeneous(A: ca.SX, r: ca.SX, step: float, count: int, extra: Real, norm:
         block = ca.reshape(ca.mtimes(stacked, x), 4, width)
         cols.append(block[:, : min(width, count - b)])
         x = ca.mtimes(jump, x)
+    grid = ca.horzcat(*cols)
+    # an extra time steps from the grid sample just before it: a short, cheap exponential
     for t in extra:
-        cols.append(ca.mtimes(_expm(A * float(t), norm * float(t)), r))
+        j = min(int(float(t) // step), count - 1)
+        dt = float(t) - j * step
+        cols.append(ca.mtimes(_expm(A * dt, norm * dt), grid[:, j]))
     return ca.horzcat(*cols)
 
 

@@ -10,6 +10,9 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
+from optim import DesignProblem, DesignResult, optimize
+from optim.evaluate import with_absorber
+from optim.problem import Method
 from service.errors import describe
 from solver import QUANTITIES, Scenario, SimulationResult, simulate
 
@@ -22,15 +25,28 @@ class UsageError(Exception):
     """Bad input: reported on stderr with exit status 2."""
 
 
-def _load_scenario(path: str) -> Scenario:
+def _read(path: str) -> str:
     try:
-        text = Path(path).read_text()
+        return Path(path).read_text()
     except OSError as exc:
         raise UsageError(f"{path}: {exc.strerror}") from exc
+
+
+def _load_scenario(path: str) -> Scenario:
     try:
-        return Scenario.model_validate_json(text)
+        return Scenario.model_validate_json(_read(path))
     except ValidationError as exc:
         raise UsageError(f"{path}: invalid scenario\n{describe(exc)}") from exc
+
+
+def _load_problem(path: str, method: str | None) -> DesignProblem:
+    try:
+        problem = DesignProblem.model_validate_json(_read(path))
+        if method is not None:
+            problem = DesignProblem.model_validate({**problem.model_dump(), "method": method})
+        return problem
+    except ValidationError as exc:
+        raise UsageError(f"{path}: invalid design problem\n{describe(exc)}") from exc
 
 
 def peak_table(results: dict[str, SimulationResult]) -> str:
@@ -98,7 +114,79 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _demo(args: argparse.Namespace) -> int:
+def design_table(res: DesignResult) -> str:
+    """A text summary of a design result."""
+    ab = res.absorber
+    rows = [
+        ("absorber mass", f"{ab.mass:.6g} kg"),
+        ("absorber stiffness", f"{ab.stiffness:.6g} N/m"),
+        ("absorber damping", f"{ab.damping:.6g} N s/m"),
+        ("objective", f"{res.objective:.6g}"),
+        ("no absorber", f"{res.baselines.no_absorber:.6g}"),
+        ("Den Hartog (same mass)", f"{res.baselines.den_hartog:.6g}"),
+        ("reduction vs no absorber", f"{100 * res.reduction:.2f} %"),
+        (
+            "reduction vs Den Hartog",
+            f"{100 * (1 - res.objective / res.baselines.den_hartog):.2f} %",
+        ),
+        ("worst absorber stroke", f"{res.absorber_stroke:.6g} m"),
+        ("feasible", str(res.feasible)),
+        ("method / status", f"{res.method} / {res.status.value}"),
+        ("evaluations, wall time", f"{res.evaluations}, {res.wall_time:.2f} s"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k.ljust(width)}  {v}" for k, v in rows)
+
+
+def plot_design(problem: DesignProblem, res: DesignResult, path: str, title: str) -> None:
+    """PNG of the objective history of scenario 0 without absorber, Den Hartog and optimum."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from optim.baselines import den_hartog
+
+    j = problem.subsystem
+    scn = problem.scenarios[0]
+    dh = den_hartog(scn.subsystems[j], res.absorber.mass)
+    ab = res.absorber
+    cases = {
+        "no absorber": None,
+        f"Den Hartog ({res.baselines.den_hartog:.4g})": (dh.mass, dh.stiffness, dh.damping),
+        f"optimum ({res.objective:.4g})": (ab.mass, ab.stiffness, ab.damping),
+    }
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    for label, design in cases.items():
+        r = simulate(with_absorber(scn, j, design), samples=PLOT_SAMPLES)
+        assert r.series is not None
+        ax.plot(r.series.time, getattr(r.series.subsystems[j], problem.objective), label=label)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(problem.objective.replace("_", " "))
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _optimize(args: argparse.Namespace) -> int:
+    problem = _load_problem(args.problem, args.method)
+    res = optimize(problem)
+    if args.json:
+        print(json.dumps(res.model_dump(mode="json")))
+    else:
+        print(design_table(res))
+    if args.plot:
+        plot_design(problem, res, args.plot, Path(args.problem).stem)
+        print(f"plot written to {args.plot}", file=sys.stderr)
+    return 0
+
+
+def _main_job(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
     scn = _load_scenario(str(EXAMPLES / "parametric_10m.json"))
     bare = scn.model_copy(
         update={"subsystems": [s.model_copy(update={"absorber": None}) for s in scn.subsystems]}
@@ -109,8 +197,14 @@ def _demo(args: argparse.Namespace) -> int:
     }
     print("Paper parametric case (Hamza et al. 2020, Table 4): subsystem at 10 m")
     print(peak_table(results))
-    plot_histories(results, args.plot, "Paper parametric case, subsystem at 10 m")
-    print(f"plot written to {args.plot}")
+    plot_histories(results, str(out / "paper_case.png"), "Paper parametric case, 10 m")
+    for name in ("parametric_problem", "crane_cab"):
+        problem = _load_problem(str(EXAMPLES / f"{name}.json"), None)
+        res = optimize(problem)
+        print(f"\nOptimised absorber: examples/{name}.json ({problem.objective}, {res.method})")
+        print(design_table(res))
+        plot_design(problem, res, str(out / f"{name}.png"), name)
+    print(f"\nplots written to {out}/")
     return 0
 
 
@@ -124,9 +218,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--plot", default=None, help="write a PNG of the histories here")
     s.add_argument("--json", action="store_true", help="print the SimulationResult as JSON")
     s.set_defaults(func=_simulate)
-    d = sub.add_parser("demo", help="the paper's parametric case with and without absorber")
-    d.add_argument("--plot", default="dvatune-demo.png", help="PNG output path")
-    d.set_defaults(func=_demo)
+    o = sub.add_parser("optimize", help="tune the absorber of a DesignProblem JSON file")
+    o.add_argument("problem", help="path to a DesignProblem JSON file")
+    o.add_argument("--method", choices=list(Method.__args__), default=None)  # type: ignore[attr-defined]
+    o.add_argument("--plot", default=None, help="write a PNG of the histories here")
+    o.add_argument("--json", action="store_true", help="print the DesignResult as JSON")
+    o.set_defaults(func=_optimize)
+    d = sub.add_parser("demo", help="the paper's case simulated, then two problems optimised")
+    d.add_argument("--out", default="dvatune-demo", help="directory for the PNG plots")
+    d.set_defaults(func=_main_job)
     return p
 
 

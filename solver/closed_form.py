@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from solver.expsum import Eigen, ExpSum, Real, concat, respond
-from solver.models import Absorber, Coupling, LoadModel, Scenario
+from solver.models import QUANTITIES, Absorber, Coupling, LoadModel, Scenario
 from solver.system import (
     SubsystemMatrices,
     beam_omegas,
@@ -29,6 +29,11 @@ from solver.system import (
 
 #: Output channels per subsystem, in `solver.models.QUANTITIES` order.
 PER_SUBSYSTEM = 6
+
+
+def channel(j: int, quantity: str) -> int:
+    """Index of subsystem j's `quantity` among a `Segment`'s output channels."""
+    return 1 + PER_SUBSYSTEM * j + QUANTITIES.index(quantity)
 
 
 def applies(scn: Scenario) -> bool:

@@ -82,16 +82,23 @@ def _refine(
 
 def segment_peaks(e: ExpSum, length: float) -> tuple[Real, Real]:
     """Per channel, ``max |x|`` on ``[0, length]`` (s) and its local time (s)."""
+    values, times, _ = _segment(e, length)
+    return values, times
+
+
+def _segment(e: ExpSum, length: float) -> tuple[Real, Real, tuple[np.ndarray, Real, Real]]:
+    """Peaks per channel, and every refined contender: (channel, value, local time) arrays."""
     chans = e.channels
+    none = (np.zeros(0, int), np.zeros(0), np.zeros(0))
     values, times = np.zeros(chans), np.zeros(chans)
     if e.s.size == 0 or length <= 0:
-        return values, times
+        return values, times, none
     rate = np.abs(e.s) + e.q / max(length, 1e-300)
     amp = np.abs(e.a) * np.power(max(length, 1.0), e.q)[None, :]
     total = amp.sum(axis=1, keepdims=True)
     significant = (amp >= SIGNIFICANT * total) & (amp > 0)
     if not significant.any():
-        return values, times
+        return values, times, none
     fine = float(np.abs(e.s.imag[significant.any(axis=0)]).max())
 
     # coarse pass: the cut is the lowest rate whose tail holds at most TAIL of every channel
@@ -143,14 +150,15 @@ def segment_peaks(e: ExpSum, length: float) -> tuple[Real, Real]:
             lo_l.append(t[np.maximum(idx - 1, 0)])
             hi_l.append(t[np.minimum(idx + 1, count - 1)])
     rows = np.concatenate(rows_l).astype(int)
-    if rows.size:
-        val, tc = _refine(
-            e, rows, np.concatenate(tc_l), np.concatenate(lo_l), np.concatenate(hi_l), length
-        )
-        for r, v, tt in zip(rows, val, tc, strict=True):
-            if v > values[r]:
-                values[r], times[r] = v, tt
-    return values, times
+    if not rows.size:
+        return values, times, none
+    val, tc = _refine(
+        e, rows, np.concatenate(tc_l), np.concatenate(lo_l), np.concatenate(hi_l), length
+    )
+    for r, v, tt in zip(rows, val, tc, strict=True):
+        if v > values[r]:
+            values[r], times[r] = v, tt
+    return values, times, (rows, val, tc)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -162,13 +170,23 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 def peaks(pieces: Sequence[Piece]) -> tuple[Real, Real]:
     """Per channel, the peak ``max |x(t)|`` over all pieces and its time (s)."""
+    values, times, _ = peaks_and_contenders(pieces)
+    return values, times
+
+
+def peaks_and_contenders(pieces: Sequence[Piece]) -> tuple[Real, Real, list[Real]]:
+    """Peaks and times per channel, and per channel the times (s) of every local maximum that
+    came within `CANDIDATE_RATIO` of its segment's best: the peak's rivals."""
     channels = pieces[0].outputs.channels
     values, times = np.zeros(channels), np.zeros(channels)
+    rivals: list[list[Real]] = [[] for _ in range(channels)]
     for p in pieces:
-        v, t = segment_peaks(p.outputs, p.length)
+        v, t, (rows, _, tc) = _segment(p.outputs, p.length)
         better = v > values
         values[better], times[better] = v[better], p.start + t[better]
-    return values, times
+        for c in range(channels):
+            rivals[c].append(p.start + tc[rows == c])
+    return values, times, [np.concatenate(r) for r in rivals]
 
 
 def sample(pieces: Sequence[Piece], t: Real) -> Real:

@@ -9,17 +9,17 @@ from optim.methods._optuna import run_optuna
 
 #: Trials of the global search.
 GLOBAL_TRIALS = 256
-#: IPOPT starts taken from the global search.
-POLISH = 3
+#: IPOPT starts taken from the global search (its best distinct designs).
+POLISH = 2
 
 
 def run_auto(ev: Evaluator, starts: list[Design]) -> Outcome:
-    """TPE, then IPOPT from its best distinct designs and from the given starts."""
+    """TPE (the starts enqueued first), then IPOPT from its best distinct designs."""
     trials = GLOBAL_TRIALS
     if ev.problem.max_evaluations is not None:
         trials = max(16, min(trials, ev.problem.max_evaluations // 2))
     found = run_optuna(ev, starts, trials=trials)
-    polish = run_ipopt(ev, _distinct(found.candidates, POLISH) + starts[:1])
+    polish = run_ipopt(ev, _distinct(found.candidates, POLISH))
     return Outcome(
         found.candidates + polish.candidates,
         polish.converged,

@@ -47,8 +47,8 @@ def _from(ev: Evaluator, start: Design) -> tuple[Verified, bool, str]:
     z = ev.to_z(np.array(best.design))[0]
     iterations, converged, message = 0, False, "iteration limit"
     for _ in range(ROUNDS):
-        for i, (a, b) in enumerate(best.times):
-            extra[i] += [a, b]
+        for i, times in enumerate(best.times):
+            extra[i] += times
         lin, owner = _linearisation(ev, twin, extra)
         z, merit, iterations, closed = _iterate(ev, lin, owner, z, iterations)
         v = ev.verify(design(ev.to_design(z)[0]))

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from optim import DesignResult
 from service.cli import main
 from solver import SimulationResult
 from tests.conftest import ROOT
@@ -30,12 +31,34 @@ def test_simulate_plot(tmp_path: Path) -> None:
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_demo(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    png = tmp_path / "demo.png"
-    assert main(["demo", "--plot", str(png)]) == 0
+def test_main_job(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["demo", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "no absorber" in out and "paper absorber" in out
-    assert png.stat().st_size > 10_000
+    assert out.count("reduction vs no absorber") == 2
+    for name in ("paper_case", "parametric_problem", "crane_cab"):
+        assert (tmp_path / f"{name}.png").stat().st_size > 10_000
+
+
+def test_optimize_json_and_plot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    body = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
+    body["max_evaluations"] = 128
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(body))
+    png = tmp_path / "p.png"
+    assert main(["optimize", str(path), "--method", "optuna", "--json", "--plot", str(png)]) == 0
+    res = DesignResult.model_validate_json(capsys.readouterr().out)
+    assert res.method == "optuna" and res.objective < res.baselines.no_absorber
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_optimize_bad_problem_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    body = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
+    body["bounds"]["mass"] = [30.0, 3.0]
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(body))
+    assert main(["optimize", str(path)]) == 2
+    assert "bounds.mass" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
