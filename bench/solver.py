@@ -34,11 +34,13 @@ def main() -> None:
     scn = crane_bench()
     print("scenario: paper Table 3 crane, zeta 2 %, 20 modes, 20 s, cab with absorber")
     fast = simulate(scn)
-    ref = integrate(scn, method="DOP853", rtol=1e-8)
+    # the reference: rtol 1e-8 and atol 1e-8 of the static midspan deflection
+    ref = integrate(scn, method="DOP853", rtol=1e-8, atol_scale=1e-8)
     t_fast = median_time(lambda: simulate(scn), 50)
-    t_ref = median_time(lambda: integrate(scn, method="DOP853", rtol=1e-8), 3)
+    t_ref = median_time(lambda: integrate(scn, method="DOP853", rtol=1e-8, atol_scale=1e-8), 3)
     print(f"simulate (closed form)      median {t_fast * 1e3:9.3f} ms")
     print(f"solve_ivp DOP853 rtol 1e-8  median {t_ref * 1e3:9.1f} ms  ({ref.nfev} rhs calls)")
+    print("  (atol 1e-8 x static deflection; velocities x omega_1)")
     print(f"ratio                       {t_ref / t_fast:9.0f} x   (target >= 5000 x)")
     worst = 0.0
     vals = [fast.beam.midspan_deflection.value] + [

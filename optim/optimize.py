@@ -41,6 +41,8 @@ def optimize(problem: DesignProblem, *, progress: Progress | None = None) -> Des
     candidates: list[Design] = []
     starts = [dh_start(ev)]
     try:
+        if ev.dim == 0:  # every variable fixed: nothing to search, only to evaluate
+            raise _Fixed
         starts += screened_starts(ev, problem.seed)
         outcome = METHODS[method](ev, starts)
         candidates, front, message = outcome.candidates, outcome.front, outcome.message
@@ -48,6 +50,8 @@ def optimize(problem: DesignProblem, *, progress: Progress | None = None) -> Des
             status = Status.failed
         if method != problem.method:
             message = f"{problem.method} needs the casadi twin; used optuna. {message}"
+    except _Fixed:
+        message = "every variable is fixed by its bounds; the design was evaluated"
     except Stop as stop:
         status, message = Status.budget_exhausted, str(stop)
     except (ValueError, RuntimeError) as exc:  # numerical trouble: report, do not raise
@@ -81,6 +85,10 @@ def optimize(problem: DesignProblem, *, progress: Progress | None = None) -> Des
         seed=problem.seed,
         history=ev.history,
     )
+
+
+class _Fixed(Exception):  # noqa: N818 (control flow, not an error)
+    """No free variable."""
 
 
 def dh_start(ev: Evaluator) -> Design:

@@ -11,6 +11,7 @@ full-accuracy `solver.simulate` peaks (tested to 1e-4).
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -177,36 +178,65 @@ def _chunk(
         D = _derivative_matrix(s, qd, parent)
         for name in names:
             pc = np.einsum("i,nik->nk", W[name], P)
-            hc = np.einsum("i,nij->nj", W[name], H)
             if name == "relative_displacement":
                 pc = pc - y_pairs[None, :]
+            hist = _Histories(pc, np.einsum("i,nij->nj", W[name], H), s, qd, lam, D)
             if name == "acceleration":
-                pc, hc = pc @ D.T, hc * lam
-            value = _channel_peaks(pc, hc, s, qd, lam, D, length)
-            best[name] = np.maximum(best[name], value)
+                hist = hist.derivative()
+            best[name] = np.maximum(best[name], _channel_peaks(hist.folded(), length))
         # state at the end of the segment, for the next one
         end_p = np.exp(s * length) * np.power(length, qd)
         x0 = (P @ end_p).real + np.einsum("nij,nj->ni", H, np.exp(lam * length)).real
     return best
 
 
-def _channel_peaks(
-    pc: NDArray[np.complex128],
-    hc: NDArray[np.complex128],
-    s: NDArray[np.complex128],
-    qd: NDArray[np.int64],
-    lam: NDArray[np.complex128],
-    D: NDArray[np.complex128],
-    length: float,
-) -> Real:
-    """Per design, ``max |x|`` on ``[0, length]`` of ``Re(pc . basis + hc . exp(lam t))``.
+@dataclass(frozen=True)
+class _Histories:
+    """One history per design: ``Re(pc . t**qd exp(s t) + hc . exp(lam t))``.
+
+    `pc` (n, K) are coefficients on the basis ``(s, qd)`` shared by all designs; `hc` and `lam`
+    (n, J) are each design's homogeneous coefficients and poles; ``coef' = D @ coef`` on the
+    shared basis.
+    """
+
+    pc: NDArray[np.complex128]
+    hc: NDArray[np.complex128]
+    s: NDArray[np.complex128]
+    qd: NDArray[np.int64]
+    lam: NDArray[np.complex128]
+    D: NDArray[np.complex128]
+
+    def derivative(self) -> _Histories:
+        """Time derivatives, exact."""
+        return replace(self, pc=self.pc @ self.D.T, hc=self.hc * self.lam)
+
+    def folded(self) -> _Histories:
+        """Keep one pole of each conjugate pair, doubled: the homogeneous part is real."""
+        weight = np.where(self.lam.imag > 0, 2.0, np.where(self.lam.imag == 0, 1.0, 0.0))
+        order = np.argsort(-weight, axis=1, kind="stable")
+        take = order[:, : int((weight > 0).sum(axis=1).max())]
+        return replace(
+            self,
+            hc=np.take_along_axis(self.hc * weight, take, axis=1),
+            lam=np.take_along_axis(self.lam, take, axis=1),
+        )
+
+    def at(self, t: Real) -> Real:
+        """Design n's value at its own time ``t[n]`` (s)."""
+        bp = _basis_at(self.s, self.qd, t)
+        homog = np.einsum("nj,nj->n", self.hc, np.exp(self.lam * t[:, None]))
+        return (np.einsum("nk,nk->n", self.pc, bp) + homog).real
+
+
+def _channel_peaks(hist: _Histories, length: float) -> Real:
+    """Per design, ``max |x|`` of `hist` on ``[0, length]`` (s).
 
     A coarse grid resolves the terms below a cut rate; the rest is bounded by the sum of its
     amplitudes. The `WINDOWS` coarse intervals with the highest upper bound are sampled finely,
     and the best fine sample is refined by Newton steps on the exact derivatives.
     """
+    pc, hc, s, qd, lam = hist.pc, hist.hc, hist.s, hist.qd, hist.lam
     n = pc.shape[0]
-    hc, lam = _fold(hc, lam)
     rate_p = np.abs(s) + qd / length
     amp_p = np.abs(pc) * np.power(max(length, 1.0), qd)[None, :]
     amp_h = np.abs(hc)
@@ -255,43 +285,13 @@ def _channel_peaks(
     j = flat.argmax(axis=1)
     t = t0[np.arange(n), j // per] + h_f * (j % per)
     lo, hi = np.maximum(t - h_f, 0.0), np.minimum(t + h_f, length)
-    p1, h1 = pc @ D.T, hc * lam
-    p2, h2 = p1 @ D.T, h1 * lam
+    d1 = hist.derivative()
+    d2 = d1.derivative()
     for _ in range(NEWTON_STEPS):
-        g = _value(p1, h1, s, qd, lam, t)
-        gg = _value(p2, h2, s, qd, lam, t)
+        g, gg = d1.at(t), d2.at(t)
         t = np.clip(t - np.where(gg != 0, g / np.where(gg != 0, gg, 1.0), 0.0), lo, hi)
-    exact = np.abs(_value(pc, hc, s, qd, lam, t))
+    exact = np.abs(hist.at(t))
     return np.maximum.reduce([exact, flat.max(axis=1), best_coarse])
-
-
-def _fold(
-    hc: NDArray[np.complex128], lam: NDArray[np.complex128]
-) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
-    """Keep one pole of each conjugate pair, doubled: the homogeneous part is real."""
-    weight = np.where(lam.imag > 0, 2.0, np.where(lam.imag == 0, 1.0, 0.0))
-    order = np.argsort(-weight, axis=1, kind="stable")
-    keep = int((weight > 0).sum(axis=1).max())
-    take = order[:, :keep]
-    return (
-        np.take_along_axis(hc * weight, take, axis=1),
-        np.take_along_axis(lam, take, axis=1),
-    )
-
-
-def _value(
-    pc: NDArray[np.complex128],
-    hc: NDArray[np.complex128],
-    s: NDArray[np.complex128],
-    qd: NDArray[np.int64],
-    lam: NDArray[np.complex128],
-    t: Real,
-) -> Real:
-    """Design n's history at its own time ``t[n]``."""
-    bp = _basis_at(s, qd, t)
-    return (
-        np.einsum("nk,nk->n", pc, bp) + np.einsum("nj,nj->n", hc, np.exp(lam * t[:, None]))
-    ).real
 
 
 def _basis_at(s: NDArray[np.complex128], qd: NDArray[np.int64], t: Real) -> NDArray[np.complex128]:

@@ -29,6 +29,8 @@ from solver.system import (
 
 #: Samples per period of the highest beam mode when scanning dense output for peaks.
 SAMPLES_PER_PERIOD = 12
+#: Largest number of explicit steps a time integration may need (its time bound).
+MAX_STEPS = 5_000_000
 
 
 @dataclass(frozen=True)
@@ -156,6 +158,16 @@ def integrate(
     refine : refine peaks on the dense output with a bounded scalar search.
     """
     md = _model(scn)
+    w_top = max(
+        [float(md.omega[-1])] + [float(np.abs(np.linalg.eigvals(m.A)).max()) for m in md.mats]
+    )
+    steps = w_top * scn.window / 3.0  # an explicit step is stable up to |h lambda| ~ 3
+    if steps > MAX_STEPS:
+        raise ValueError(
+            f"`modes`: time integration would need about {steps:.3g} steps (highest frequency "
+            f"{w_top / (2 * np.pi):.3g} Hz over {scn.window:.3g} s), more than {MAX_STEPS:.0e}; "
+            "use fewer modes, a shorter duration or a load model with a closed form"
+        )
     b = scn.beam
     static = (
         max(ld.mass for ld in scn.loads)
@@ -172,9 +184,7 @@ def integrate(
     t_series = np.linspace(0.0, scn.window, samples) if samples else np.zeros(0)
     series = np.zeros((ch, samples)) if samples else None
     nfev = 0
-    w_max = float(md.omega[-1])
-    for mt in md.mats:
-        w_max = max(w_max, float(np.abs(np.linalg.eigvals(mt.A)).max()))
+    w_max = w_top
     for k, (t0, t1) in enumerate(itertools.pairwise(t_ev)):
         if t1 <= t0:
             continue

@@ -22,6 +22,10 @@ class Outcome:
     front: list[FrontPoint] | None = field(default=None)
 
 
+#: Methods aim this far inside the stroke limit, so that verified designs meet it.
+STROKE_MARGIN = 1e-7
+
+
 def better(a: Verified, b: Verified | None, limit: float | None) -> bool:
     """Whether `a` beats `b`: feasible first, then lower objective, else lower violation."""
     if b is None:

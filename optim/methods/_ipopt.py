@@ -13,7 +13,7 @@ import casadi as ca
 import numpy as np
 
 from optim.evaluate import Evaluator, Verified
-from optim.methods._base import Design, Outcome, better, design
+from optim.methods._base import STROKE_MARGIN, Design, Outcome, better, design
 from optim.twin import Twin
 
 #: Sample re-refinement rounds per start at most.
@@ -21,7 +21,7 @@ ROUNDS = 6
 #: Relative agreement of the epigraph with the verified peak that ends the rounds.
 AGREEMENT = 1e-6
 #: IPOPT iterations per solve at most.
-MAX_ITER = 100
+MAX_ITER = 150
 
 
 def run_ipopt(ev: Evaluator, starts: list[Design]) -> Outcome:
@@ -106,7 +106,7 @@ class _Epigraph:
         g = [x - tt, -x - tt]
         self.limit = p.max_absorber_stroke
         if self.limit is not None:
-            st = outs[1] / self.limit
+            st = outs[1] / (self.limit * (1 - STROKE_MARGIN))
             g += [st - 1.0, -st - 1.0]
         f = tees[0] if self.n_t == 1 else ca.sum1(tees) / n_scen
         self.solver = ca.nlpsol(
@@ -118,6 +118,7 @@ class _Epigraph:
                 "ipopt.print_level": 0,
                 "ipopt.sb": "yes",
                 "ipopt.tol": 1e-10,
+                "ipopt.constr_viol_tol": 1e-10,
                 "ipopt.max_iter": MAX_ITER,
                 "ipopt.mu_strategy": "adaptive",
             },

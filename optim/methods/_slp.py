@@ -15,7 +15,7 @@ import cvxpy as cp
 import numpy as np
 
 from optim.evaluate import Evaluator, Verified
-from optim.methods._base import Design, Outcome, better, design
+from optim.methods._base import STROKE_MARGIN, Design, Outcome, better, design
 from optim.twin import Twin
 
 #: LP iterations in all at most.
@@ -24,6 +24,8 @@ MAX_ITER = 80
 RHO0, RHO_MIN = 0.3, 1e-8
 #: Samples below this fraction of their scenario's peak stay out of the LP.
 ACTIVE = 0.3
+#: Weight of the relative stroke excess against the (scaled) objective.
+PENALTY = 10.0
 #: Verification rounds (sample re-refinement) at most.
 ROUNDS = 4
 
@@ -77,9 +79,16 @@ def _linearisation(
     return lin, owner
 
 
-def _merit(ev: Evaluator, x: np.ndarray, owner: np.ndarray) -> float:
+def _merit(ev: Evaluator, vals: list[np.ndarray], owner: np.ndarray, scale: float) -> float:
+    """Sampled objective plus `PENALTY` times the relative stroke excess (elastic mode)."""
+    x = vals[0]
     peaks = [np.abs(x[owner == i]).max() for i in range(len(ev.problem.scenarios))]
-    return float(max(peaks) if ev.problem.aggregate == "max" else np.mean(peaks))
+    value = float(max(peaks) if ev.problem.aggregate == "max" else np.mean(peaks))
+    limit = ev.problem.max_absorber_stroke
+    if limit is not None:
+        excess = np.abs(vals[1]).max() / (limit * (1 - STROKE_MARGIN)) - 1.0
+        value += PENALTY * scale * max(0.0, float(excess))
+    return value
 
 
 def _iterate(
@@ -100,8 +109,8 @@ def _iterate(
         return [r.ravel() for r in res[:n]], [r[:, ev.free] for r in res[n:]]
 
     vals, jacs = at(z)
-    merit = _merit(ev, vals[0], owner)
-    scale = max(merit, 1e-300)
+    scale = max(float(np.abs(vals[0]).max()), 1e-300)
+    merit = _merit(ev, vals, owner, scale)
     while iterations < MAX_ITER:
         iterations += 1
         x, J = vals[0] / scale, jacs[0] / scale
@@ -113,17 +122,20 @@ def _iterate(
             mine = owner == i
             rows = mine & (np.abs(x) >= ACTIVE * np.abs(x[mine]).max())
             cons.append(cp.abs(x[rows] + J[rows] @ d) <= (t[0] if n_t == 1 else t[i]))
-        if limit is not None:
-            s, Js = vals[1] / limit, jacs[1] / limit
-            rows = np.abs(s) >= ACTIVE * np.abs(s).max()
-            cons.append(cp.abs(s[rows] + Js[rows] @ d) <= 1.0)
         goal = t[0] if n_t == 1 else cp.sum(t) / n_t
+        if limit is not None:  # elastic: a penalised slack keeps the LP feasible
+            scale_s = limit * (1 - STROKE_MARGIN)
+            s, Js = vals[1] / scale_s, jacs[1] / scale_s
+            rows = np.abs(s) >= ACTIVE * np.abs(s).max()
+            slack = cp.Variable(nonneg=True)
+            cons.append(cp.abs(s[rows] + Js[rows] @ d) <= 1.0 + slack)
+            goal = goal + PENALTY * slack
         lp = cp.Problem(cp.Minimize(goal), cons)
         try:
             lp.solve(solver=cp.CLARABEL)
         except cp.SolverError:
             lp.solve(solver=cp.HIGHS)
-        if d.value is None:  # infeasible stroke model: shrink towards the current design
+        if d.value is None:  # the LP failed numerically: shrink the trust region
             rho /= 4
         else:
             predicted = merit - float(lp.value) * scale
@@ -133,10 +145,9 @@ def _iterate(
             while alpha <= 64.0:  # a valley bends away from the box: follow the step further
                 trial = np.clip(z + alpha * step, ev.lo[ev.free], ev.hi[ev.free])
                 v_new, j_new = at(trial)
-                new = _merit(ev, v_new[0], owner)
-                ok_stroke = limit is None or np.abs(v_new[1]).max() <= limit * (1 + 1e-9)
+                new = _merit(ev, v_new, owner, scale)
                 gain = merit - new
-                if not (ok_stroke and predicted > 0 and gain >= 0.1 * alpha * predicted):
+                if not (predicted > 0 and gain >= 0.1 * alpha * predicted):
                     break
                 best_step = (trial, v_new, j_new, new, gain)
                 accepted = True

@@ -208,3 +208,12 @@ def test_invalid_problem_names_field(
     with pytest.raises(ValidationError, match=match) as info:
         DesignProblem.model_validate(body)
     assert loc in [tuple(e["loc"]) for e in field_errors(info.value)]
+
+
+def test_all_fixed_is_evaluated() -> None:
+    p = crane_cab(
+        bounds={"mass": [10.0, 10.0], "stiffness": [3000.0, 3000.0], "damping": [20.0, 20.0]}
+    )
+    res = optimize(p)
+    assert res.status is Status.converged and "fixed" in res.message
+    assert res.objective == pytest.approx(evaluate(p, (10.0, 3000.0, 20.0)).objective, rel=1e-12)

@@ -138,3 +138,12 @@ def test_samples_bounded() -> None:
         simulate(scn, samples=10**7)
     with pytest.raises(ValueError, match="`samples`"):
         simulate(scn, samples=-1)
+
+
+def test_time_integration_work_is_bounded() -> None:
+    body = copy.deepcopy(CONTRACT)
+    body["load_model"] = "moving_mass"
+    body["modes"] = 400
+    scn = Scenario.model_validate(body)
+    with pytest.raises(ValueError, match="`modes`: time integration would need"):
+        simulate(scn)
