@@ -89,6 +89,12 @@ class Evaluator:
         out[:, self.free] = np.exp(np.clip(z, self.lo[self.free], self.hi[self.free]))
         return out
 
+    def full_log(self, z: NDArray[np.floating]) -> Real:
+        """All three log parameters from the free ones (fixed ones from the bounds)."""
+        out = self.lo.copy()
+        out[self.free] = z
+        return out
+
     def to_z(self, design: NDArray[np.floating]) -> Real:
         """Log coordinates of the free variables of physical designs (n, 3)."""
         d = np.atleast_2d(np.asarray(design, float))

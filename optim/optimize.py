@@ -47,7 +47,7 @@ def optimize(problem: DesignProblem, *, progress: Progress | None = None) -> Des
         outcome = METHODS[method](ev, starts)
         candidates, front, message = outcome.candidates, outcome.front, outcome.message
         if not outcome.converged:
-            status = Status.failed
+            status = Status.not_converged
         if method != problem.method:
             message = f"{problem.method} needs the casadi twin; used optuna. {message}"
     except _Fixed:

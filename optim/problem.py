@@ -97,8 +97,11 @@ class Status(StrEnum):
     """How an optimisation ended."""
 
     converged = "converged"
+    #: the method stopped at its own iteration limit without passing its convergence test
+    not_converged = "not_converged"
     budget_exhausted = "budget_exhausted"
     infeasible = "infeasible"
+    #: numerical trouble (reported in `message`, never raised)
     failed = "failed"
 
 

@@ -54,34 +54,25 @@ def solve_from(ev: Evaluator, twin: Twin, start: Design) -> tuple[Verified, bool
         channels = [p.objective] + (["absorber_stroke"] if limit is not None else [])
         fun = twin.function(channels, samples)
         owner = np.concatenate([np.full(s.global_times().size, i) for i, s in enumerate(samples)])
-        z_new, epigraph, status = _active_solve(ev, fun, owner, z, current)
+        z_new, epigraph, status = _Epigraph(ev, fun, owner, current).solve(z, current)
         v = ev.verify(design(ev.to_design(z_new)[0]))
         if better(v, best, limit):
             best = v
         close = abs(v.objective - epigraph) <= AGREEMENT * max(v.objective, 1e-300)
         z, current = z_new, v
         if close:
-            return best, status.startswith("Solve_Succeeded") or "Acceptable" in status, status
-        if not (status.startswith("Solve_Succeeded") or "Acceptable" in status):
+            return best, _succeeded(status), status
+        if not _succeeded(status):
             return best, False, status  # more samples will not mend a solve that failed
     return best, False, f"{status}; samples still refining after {ROUNDS} rounds"
 
 
-def _active_solve(
-    ev: Evaluator, fun: ca.Function, owner: np.ndarray, z0: np.ndarray, at: Verified
-) -> tuple[np.ndarray, float, str]:
-    """One epigraph solve on every sample of the round."""
-    rows = np.arange(owner.size)
-    srows = rows if ev.problem.max_absorber_stroke is not None else None
-    return _Epigraph(ev, fun, owner, at).solve(z0, at, rows, srows)
+def _succeeded(status: str) -> bool:
+    return status.startswith("Solve_Succeeded") or "Acceptable" in status
 
 
 class _Epigraph:
-    """``min t s.t. -t <= x_k(z) <= t`` over every sample; `solve` bounds the chosen rows only.
-
-    Rows left out get infinite bounds, so one NLP (and one symbolic Hessian) serves every
-    active set of a round.
-    """
+    """``min t s.t. -t <= x_k(z) <= t`` over every sample of a round (and the stroke limit)."""
 
     def __init__(self, ev: Evaluator, fun: ca.Function, owner: np.ndarray, at: Verified):
         p = ev.problem
@@ -120,23 +111,14 @@ class _Epigraph:
                 "ipopt.tol": 1e-10,
                 "ipopt.constr_viol_tol": 1e-10,
                 "ipopt.max_iter": MAX_ITER,
+                "ipopt.max_wall_time": max(1e-3, p.time_limit * ev.remaining()),
                 "ipopt.mu_strategy": "adaptive",
             },
         )
 
-    def solve(
-        self, z0: np.ndarray, at: Verified, rows: np.ndarray, srows: np.ndarray | None
-    ) -> tuple[np.ndarray, float, str]:
-        """One solve from `z0` bounding sample `rows` (stroke: `srows`)."""
-        ev, n = self.ev, self.owner.size
-        active = np.zeros(n, bool)
-        active[rows] = True
-        ubg = [np.where(active, 0.0, np.inf)] * 2
-        if self.limit is not None:
-            sa = np.zeros(n, bool)
-            if srows is not None:
-                sa[srows] = True
-            ubg += [np.where(sa, 0.0, np.inf)] * 2
+    def solve(self, z0: np.ndarray, at: Verified) -> tuple[np.ndarray, float, str]:
+        """One solve from `z0`; the new z, the aggregated epigraph value, IPOPT's status."""
+        ev = self.ev
         peaks = [s.objective / self.scale * 1.01 for s in at.scenarios]
         t0 = [max(peaks)] if self.n_t == 1 else peaks
         lbx = np.concatenate([ev.lo[ev.free], np.zeros(self.n_t)])
@@ -146,16 +128,9 @@ class _Epigraph:
             lbx=lbx,
             ubx=ubx,
             lbg=-np.inf,
-            ubg=np.concatenate(ubg),
+            ubg=0.0,
         )
         stats = self.solver.stats()
         ev.count(int(stats.get("n_call_nlp_g", 0)) or 1)
         w = np.array(sol["x"]).ravel()
         return w[: ev.dim], float(sol["f"]) * self.scale, str(stats.get("return_status", "?"))
-
-
-def _full(ev: Evaluator, z: np.ndarray) -> np.ndarray:
-    """All three log parameters from the free ones."""
-    out = ev.lo.copy()
-    out[ev.free] = z
-    return out

@@ -101,9 +101,7 @@ def _iterate(
     rho = RHO0
 
     def at(z: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
-        full = ev.lo.copy()
-        full[ev.free] = z
-        res = [np.array(r) for r in lin(full)]
+        res = [np.array(r) for r in lin(ev.full_log(z))]
         ev.count(1)
         n = len(res) // 2
         return [r.ravel() for r in res[:n]], [r[:, ev.free] for r in res[n:]]
