@@ -21,6 +21,11 @@ EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 PLOT_SAMPLES = 4000
 
 
+def unit(quantity: str) -> str:
+    """SI unit of a reported quantity."""
+    return {"velocity": "m/s", "acceleration": "m/s^2"}.get(quantity, "m")
+
+
 class UsageError(Exception):
     """Bad input: reported on stderr with exit status 2."""
 
@@ -52,14 +57,13 @@ def _load_problem(path: str, method: str | None) -> DesignProblem:
 def peak_table(results: dict[str, SimulationResult]) -> str:
     """A text table of subsystem 0's peaks, one column per labelled result."""
     labels = list(results)
-    units = {"velocity": "m/s", "acceleration": "m/s^2"}
     rows = [["quantity", "unit", *labels]]
     rows.append(
         ["midspan_deflection", "m"]
         + [f"{r.beam.midspan_deflection.value:.6g}" for r in results.values()]
     )
     for name in QUANTITIES:
-        row = [name, units.get(name, "m")]
+        row = [name, unit(name)]
         for r in results.values():
             pk = getattr(r.subsystems[0].peaks, name)
             row.append("-" if pk is None else f"{pk.value:.6g} @ {pk.time:.3f} s")
@@ -162,7 +166,7 @@ def plot_design(problem: DesignProblem, res: DesignResult, path: str, title: str
         assert r.series is not None
         ax.plot(r.series.time, getattr(r.series.subsystems[j], problem.objective), label=label)
     ax.set_xlabel("time (s)")
-    ax.set_ylabel(problem.objective.replace("_", " "))
+    ax.set_ylabel(f"{problem.objective.replace('_', ' ')} ({unit(problem.objective)})")
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend()

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver import closed_form
-from solver.expsum import RESONANCE, ExpSum, Real, concat, uniform_basis
+from solver.expsum import MAX_CONDITION, RESONANCE, ExpSum, Real, concat, uniform_basis
 from solver.models import QUANTITIES, Absorber, Coupling, Quantity, Scenario
 from solver.peaks import segment_peaks
 
@@ -78,7 +78,6 @@ def batch_peaks(
         raise ValueError(f"`quantities`: unknown {sorted(unknown)}; choose from {QUANTITIES}")
     if scenario.coupling is Coupling.two_way or not closed_form.applies(scenario):
         return _one_by_one(scenario, d, subsystem, names)
-    sub = scenario.subsystems[subsystem]
     bases = closed_form.base_motions(scenario, subsystem)
     out = {k: np.zeros(d.shape[0]) for k in names}
     if "beam_deflection" in names:
@@ -89,9 +88,17 @@ def batch_peaks(
     dynamic = [k for k in names if k != "beam_deflection"]
     if not dynamic:
         return out
+    # designs whose state matrix is (nearly) defective take the time-integration path
+    sub = scenario.subsystems[subsystem]
+    _, V = np.linalg.eig(_matrices(sub.mass, sub.stiffness, sub.damping, d))
+    bad = ~(np.linalg.cond(V) <= MAX_CONDITION)
+    if bad.any():
+        slow = _one_by_one(scenario, d[bad], subsystem, dynamic)
+        for k in dynamic:
+            out[k][bad] = slow[k]
     # chunks of similar absorber frequency share grids that suit them
-    order = np.argsort(d[:, 1] / d[:, 0])
-    for i in range(0, d.shape[0], CHUNK):
+    order = np.flatnonzero(~bad)[np.argsort(d[~bad, 1] / d[~bad, 0])]
+    for i in range(0, order.size, CHUNK):
         rows = order[i : i + CHUNK]
         res = _chunk(sub.mass, sub.stiffness, sub.damping, d[rows], bases, dynamic)
         for k in dynamic:

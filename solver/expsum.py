@@ -26,6 +26,8 @@ Int = NDArray[np.int64]
 RESONANCE = 1e-5
 #: Terms kept in the resonant series ``exp(delta t) = sum_n (delta t)^n / n!``.
 _SERIES_TERMS = 3
+#: Largest condition number of an eigenvector matrix the closed form accepts.
+MAX_CONDITION = 1e8
 #: Block of samples evaluated at once, to bound memory.
 _BLOCK = 4096
 
@@ -171,9 +173,22 @@ class Eigen:
 
     @staticmethod
     def of(F: Real) -> Eigen:
-        """Numerical decomposition of a diagonalisable real matrix `F`."""
+        """Numerical decomposition of a diagonalisable real matrix `F`.
+
+        Raises `DefectiveError` when F is (nearly) defective, e.g. a critically damped oscillator.
+        """
         lam, V = np.linalg.eig(F)
+        cond = float(np.linalg.cond(V))
+        if not np.isfinite(cond) or cond > MAX_CONDITION:
+            raise DefectiveError(
+                f"a state matrix has (nearly) repeated modes (eigenvector condition {cond:.3g}),"
+                " e.g. a critically damped subsystem; the closed form needs distinct modes"
+            )
         return Eigen(lam.astype(complex), V.astype(complex), np.linalg.inv(V).astype(complex))
+
+
+class DefectiveError(ValueError):
+    """A state matrix without a well-conditioned eigen-decomposition."""
 
 
 def respond(eig: Eigen, u: ExpSum, z0: Real, length: float) -> ExpSum:

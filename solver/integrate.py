@@ -29,6 +29,8 @@ from solver.system import (
 
 #: Samples per period of the highest beam mode when scanning dense output for peaks.
 SAMPLES_PER_PERIOD = 12
+#: Local maxima refined per channel and segment at most.
+MAX_CANDIDATES = 8
 #: Largest number of explicit steps a time integration may need (its time bound).
 MAX_STEPS = 5_000_000
 
@@ -227,12 +229,21 @@ def _update(
     out: Callable[[Real], Real],
     refine: bool,
 ) -> None:
+    """Fold one segment's sampled |outputs| `x` into the peaks, refining every contender.
+
+    Between samples a lobe can exceed its best sample by ``1 - cos(pi / SAMPLES_PER_PERIOD)``;
+    every local maximum within that margin of the best may hold the peak.
+    """
+    margin = 1.0 - 2.0 * (1.0 - np.cos(np.pi / SAMPLES_PER_PERIOD))
+    padded = np.pad(x, ((0, 0), (1, 1)), constant_values=-1.0)
+    local = (padded[:, 1:-1] >= padded[:, :-2]) & (padded[:, 1:-1] >= padded[:, 2:])
     for c in range(x.shape[0]):
-        i = int(x[c].argmax())
-        v, tv = x[c, i], t[i]
-        if refine and v > 0:
+        top = x[c].max()
+        idx = np.flatnonzero(local[c] & (x[c] >= margin * top))
+        for i in idx[np.argsort(x[c, idx])[::-1][:MAX_CANDIDATES]]:
+            v, tv = x[c, i], t[i]
             lo, hi = t[max(i - 1, 0)], t[min(i + 1, t.size - 1)]
-            if hi > lo:
+            if refine and v > 0 and hi > lo:
                 r = minimize_scalar(
                     lambda s, c=c: -abs(out(np.array([s]))[c, 0]),
                     bounds=(lo, hi),
@@ -241,5 +252,5 @@ def _update(
                 )
                 if -r.fun > v:
                     v, tv = -r.fun, float(r.x)
-        if v > values[c]:
-            values[c], times[c] = v, tv
+            if v > values[c]:
+                values[c], times[c] = v, tv

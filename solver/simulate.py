@@ -8,7 +8,7 @@ from typing import Literal
 import numpy as np
 
 from solver import closed_form
-from solver.expsum import Real
+from solver.expsum import DefectiveError, Real
 from solver.integrate import integrate
 from solver.models import (
     MAX_SAMPLES,
@@ -44,12 +44,18 @@ def simulate(scenario: Scenario, samples: int = 0, *, method: Method = "auto") -
     """
     if not 0 <= samples <= MAX_SAMPLES:
         raise ValueError(f"`samples` must be in [0, {MAX_SAMPLES}], got {samples}")
-    if method == "auto":
+    auto = method == "auto"
+    if auto:
         method = "closed_form" if closed_form.applies(scenario) else "time_integration"
     start = time.perf_counter()
     t_series = np.linspace(0.0, scenario.window, samples)
     if method == "closed_form":
-        segs = closed_form.segments(scenario)
+        try:
+            segs = closed_form.segments(scenario)
+        except DefectiveError:
+            if not auto:
+                raise
+            return simulate(scenario, samples, method="time_integration")
         values, times = peaks(segs)
         series = sample(segs, t_series) if samples else None
     elif method == "time_integration":

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from solver import QUANTITIES, Absorber, Scenario, simulate
+from solver import QUANTITIES, Absorber, Scenario, batch, simulate
 from solver.batch import batch_peaks
 from tests.conftest import example
 from tests.solver.scenarios import case
@@ -69,3 +69,14 @@ def test_batch_rejects_bad_input(
 ) -> None:
     with pytest.raises(ValueError, match=match):
         batch_peaks(example("parametric_5m"), designs, **kwargs)  # type: ignore[arg-type]
+
+
+def test_batch_routes_ill_conditioned_designs(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Designs above the condition limit go one by one through `simulate`, in place."""
+    scn = case("linear_inertia", 0.03, 1, "fixed", True, "one_way")
+    designs = _designs(4)
+    fast = batch_peaks(scn, designs)
+    monkeypatch.setattr(batch, "MAX_CONDITION", 0.0)  # every design counts as ill-conditioned
+    slow = batch_peaks(scn, designs)
+    for q in QUANTITIES:
+        np.testing.assert_allclose(slow[q], fast[q], rtol=RTOL)

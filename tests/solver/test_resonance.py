@@ -86,3 +86,26 @@ def test_convergence_in_modes() -> None:
     diffs = np.abs(np.diff(values)) / values[-1]
     assert (diffs[1:] < diffs[:-1]).all(), diffs
     assert diffs[-1] < 1e-6
+
+
+def critically_damped(scale: float = 1.0) -> Scenario:
+    """A subsystem at exactly critical damping: its state matrix is defective."""
+    k, m = 3000.0, 3.0
+    return Scenario(
+        beam=BEAM.model_copy(update={"damping_ratio": 0.03}),
+        loads=[MovingLoad(mass=40.0, speed=5.0)],
+        subsystems=[
+            Subsystem(mass=m, stiffness=k, damping=scale * 2 * math.sqrt(k * m), position=6.0)
+        ],
+        duration=4.0,
+        modes=4,
+    )
+
+
+def test_critical_damping_takes_the_integration_path() -> None:
+    res = simulate(critically_damped())
+    assert res.solver.method == "time_integration"
+    near = _peaks(critically_damped(1 + 1e-6))
+    np.testing.assert_allclose(_peaks(critically_damped()), near, rtol=1e-5)
+    with pytest.raises(ValueError, match="repeated modes"):
+        simulate(critically_damped(), method="closed_form")
