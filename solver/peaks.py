@@ -59,8 +59,10 @@ def _at(e: ExpSum, rows: np.ndarray, t: Real) -> Real:
 
 def _local_maxima(x: Real) -> np.ndarray:
     """Mask of samples not below either neighbour, ends included, for each row."""
-    padded = np.pad(x, ((0, 0), (1, 1)), constant_values=-1.0)
-    return (padded[:, 1:-1] >= padded[:, :-2]) & (padded[:, 1:-1] >= padded[:, 2:])
+    out = np.ones(x.shape, bool)
+    out[:, 1:] &= x[:, 1:] >= x[:, :-1]
+    out[:, :-1] &= x[:, :-1] >= x[:, 1:]
+    return out
 
 
 def _refine(
@@ -142,13 +144,14 @@ def _segment(e: ExpSum, length: float) -> tuple[Real, Real, tuple[np.ndarray, Re
             & (xs >= CANDIDATE_RATIO * here[:, None])
             & maybe[:, np.clip((t / h_c).astype(int), a, b - 1)]
         )
-        for c in range(chans):
-            idx = np.flatnonzero(cand[c])
-            idx = idx[np.argsort(xs[c, idx])[::-1][:MAX_CANDIDATES]]
-            rows_l.append(np.full(idx.size, c))
-            tc_l.append(t[idx])
-            lo_l.append(t[np.maximum(idx - 1, 0)])
-            hi_l.append(t[np.minimum(idx + 1, count - 1)])
+        if cand.sum() > MAX_CANDIDATES * chans:  # keep each channel's best few
+            rank = np.argsort(np.argsort(-np.where(cand, xs, -1.0), axis=1), axis=1)
+            cand &= rank < MAX_CANDIDATES
+        rows, idx = np.nonzero(cand)
+        rows_l.append(rows)
+        tc_l.append(t[idx])
+        lo_l.append(t[np.maximum(idx - 1, 0)])
+        hi_l.append(t[np.minimum(idx + 1, count - 1)])
     rows = np.concatenate(rows_l).astype(int)
     if not rows.size:
         return values, times, none
