@@ -212,6 +212,17 @@ def _main_job(args: argparse.Namespace) -> int:
     return 0
 
 
+def _serve(args: argparse.Namespace) -> int:
+    import os
+
+    import uvicorn
+
+    if args.workers is not None:
+        os.environ["DVATUNE_WORKERS"] = str(args.workers)
+    uvicorn.run("service.app:create_app", factory=True, host=args.host, port=args.port)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``dvatune``."""
     p = argparse.ArgumentParser(prog="dvatune", description=__doc__)
@@ -228,6 +239,11 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--plot", default=None, help="write a PNG of the histories here")
     o.add_argument("--json", action="store_true", help="print the DesignResult as JSON")
     o.set_defaults(func=_optimize)
+    v = sub.add_parser("serve", help="serve the HTTP API with uvicorn")
+    v.add_argument("--host", default="127.0.0.1")
+    v.add_argument("--port", type=int, default=8000)
+    v.add_argument("--workers", type=int, default=None, help="solver processes")
+    v.set_defaults(func=_serve)
     d = sub.add_parser("demo", help="the paper's case simulated, then two problems optimised")
     d.add_argument("--out", default="dvatune-demo", help="directory for the PNG plots")
     d.set_defaults(func=_main_job)

@@ -1,0 +1,900 @@
+openapi: 3.1.0
+info:
+  title: dvatune
+  summary: Tune vibration absorbers on beams crossed by moving loads.
+  version: '1'
+paths:
+  /health:
+    get:
+      tags:
+      - service
+      summary: Health
+      description: 'Liveness: answers at once, whatever the workers are doing.'
+      operationId: health
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Health'
+        '401':
+          description: Missing or wrong bearer token.
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '413':
+          description: Request body too large.
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: 'Invalid request: `errors` names every bad field.'
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '500':
+          description: Unexpected server error (no internals disclosed).
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+  /v1/simulate:
+    post:
+      tags:
+      - solver
+      summary: Simulate Endpoint
+      description: 'Simulate a scenario: peaks (value, time) of every quantity, histories
+        if asked.'
+      operationId: simulate
+      parameters:
+      - name: samples
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 100000
+          minimum: 0
+          description: Evenly spaced series samples.
+          default: 0
+          title: Samples
+        description: Evenly spaced series samples.
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/Scenario'
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/SimulationResult'
+        '401':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or wrong bearer token.
+        '413':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Request body too large.
+        '422':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: 'Invalid request: `errors` names every bad field.'
+        '500':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unexpected server error (no internals disclosed).
+  /v1/optimize:
+    post:
+      tags:
+      - optimiser
+      summary: Optimize Endpoint
+      description: Tune the absorber synchronously; `time_limit` (s) is capped, longer
+        runs are jobs.
+      operationId: optimize
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/DesignProblem'
+        required: true
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/DesignResult'
+        '401':
+          description: Missing or wrong bearer token.
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '413':
+          description: Request body too large.
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: 'Invalid request: `errors` names every bad field.'
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '500':
+          description: Unexpected server error (no internals disclosed).
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+components:
+  schemas:
+    Absorber:
+      properties:
+        mass:
+          type: number
+          exclusiveMinimum: 0.0
+          title: Mass
+          description: Absorber mass MA, kg.
+        stiffness:
+          type: number
+          exclusiveMinimum: 0.0
+          title: Stiffness
+          description: Absorber stiffness KA, N/m.
+        damping:
+          type: number
+          minimum: 0.0
+          title: Damping
+          description: Absorber damping CA, N s/m.
+      additionalProperties: false
+      type: object
+      required:
+      - mass
+      - stiffness
+      - damping
+      title: Absorber
+      description: Dynamic vibration absorber mounted on a subsystem.
+    Baselines:
+      properties:
+        no_absorber:
+          type: number
+          title: No Absorber
+        den_hartog:
+          type: number
+          title: Den Hartog
+          description: Den Hartog tuning with the optimum's absorber mass.
+      additionalProperties: false
+      type: object
+      required:
+      - no_absorber
+      - den_hartog
+      title: Baselines
+      description: Aggregated objective of the reference designs.
+    Beam:
+      properties:
+        length:
+          type: number
+          exclusiveMinimum: 0.0
+          title: Length
+          description: Span l, m.
+        youngs_modulus:
+          type: number
+          exclusiveMinimum: 0.0
+          title: Youngs Modulus
+          description: Young's modulus E, Pa.
+        second_moment_of_area:
+          type: number
+          exclusiveMinimum: 0.0
+          title: Second Moment Of Area
+          description: Second moment of area I, m^4.
+        cross_section_area:
+          type: number
+          exclusiveMinimum: 0.0
+          title: Cross Section Area
+          description: Cross-section area A, m^2.
+        density:
+          type: number
+          exclusiveMinimum: 0.0
+          title: Density
+          description: Density rho, kg/m^3.
+        damping_ratio:
+          type: number
+          exclusiveMaximum: 1.0
+          minimum: 0.0
+          title: Damping Ratio
+          description: Modal damping ratio zeta, -.
+          default: 0.0
+      additionalProperties: false
+      type: object
+      required:
+      - length
+      - youngs_modulus
+      - second_moment_of_area
+      - cross_section_area
+      - density
+      title: Beam
+      description: Simply supported Euler-Bernoulli beam.
+    BeamResult:
+      properties:
+        natural_frequencies:
+          items:
+            type: number
+          type: array
+          title: Natural Frequencies
+          description: Unloaded natural frequencies, Hz.
+        midspan_deflection:
+          $ref: '#/components/schemas/Peak'
+      additionalProperties: false
+      type: object
+      required:
+      - natural_frequencies
+      - midspan_deflection
+      title: BeamResult
+      description: Results for the beam.
+    Bounds:
+      properties:
+        mass:
+          prefixItems:
+          - type: number
+            minimum: 0.0
+          - type: number
+            minimum: 0.0
+          type: array
+          maxItems: 2
+          minItems: 2
+          title: Mass
+          description: Absorber mass MA bounds, kg (lo > 0).
+        stiffness:
+          prefixItems:
+          - type: number
+            minimum: 0.0
+          - type: number
+            minimum: 0.0
+          type: array
+          maxItems: 2
+          minItems: 2
+          title: Stiffness
+          description: Absorber stiffness KA bounds, N/m (lo > 0).
+        damping:
+          prefixItems:
+          - type: number
+            minimum: 0.0
+          - type: number
+            minimum: 0.0
+          type: array
+          maxItems: 2
+          minItems: 2
+          title: Damping
+          description: Absorber damping CA bounds, N s/m.
+      additionalProperties: false
+      type: object
+      required:
+      - mass
+      - stiffness
+      - damping
+      title: Bounds
+      description: Search box of the absorber parameters; searched in log scale.
+    Coupling:
+      type: string
+      enum:
+      - one_way
+      - two_way
+      title: Coupling
+      description: Whether subsystems load the beam back.
+    DesignProblem:
+      properties:
+        scenarios:
+          items:
+            $ref: '#/components/schemas/Scenario'
+          type: array
+          maxItems: 64
+          minItems: 1
+          title: Scenarios
+        subsystem:
+          type: integer
+          minimum: 0.0
+          title: Subsystem
+          description: Index of the subsystem carrying the absorber.
+          default: 0
+        objective:
+          type: string
+          enum:
+          - displacement
+          - velocity
+          - acceleration
+          - relative_displacement
+          title: Objective
+          description: Peak quantity of the subsystem to minimise.
+          default: relative_displacement
+        aggregate:
+          type: string
+          enum:
+          - max
+          - mean
+          title: Aggregate
+          description: 'Over scenarios: worst case (max) or mean of the peaks.'
+          default: max
+        bounds:
+          $ref: '#/components/schemas/Bounds'
+        max_absorber_stroke:
+          anyOf:
+          - type: number
+            exclusiveMinimum: 0.0
+          - type: 'null'
+          title: Max Absorber Stroke
+          description: Upper limit of the peak stroke, m.
+        method:
+          type: string
+          enum:
+          - auto
+          - ipopt
+          - optuna
+          - slp
+          - pareto
+          title: Method
+          default: auto
+        seed:
+          type: integer
+          maximum: 4294967295.0
+          minimum: 0.0
+          title: Seed
+          description: Seed of every random choice.
+          default: 0
+        max_evaluations:
+          anyOf:
+          - type: integer
+            maximum: 10000000.0
+            minimum: 1.0
+          - type: 'null'
+          title: Max Evaluations
+          description: Budget of design evaluations.
+        time_limit:
+          type: number
+          maximum: 86400.0
+          exclusiveMinimum: 0.0
+          title: Time Limit
+          description: Wall-time budget, s.
+          default: 60.0
+      additionalProperties: false
+      type: object
+      required:
+      - scenarios
+      - bounds
+      title: DesignProblem
+      description: Tune the absorber of one subsystem over one or more scenarios.
+    DesignResult:
+      properties:
+        absorber:
+          $ref: '#/components/schemas/Absorber'
+        objective:
+          type: number
+          title: Objective
+          description: Full-accuracy aggregated objective of `absorber`.
+        baselines:
+          $ref: '#/components/schemas/Baselines'
+        reduction:
+          type: number
+          title: Reduction
+          description: 1 - objective / baselines.no_absorber.
+        absorber_stroke:
+          type: number
+          title: Absorber Stroke
+          description: Worst peak stroke over scenarios, m.
+        feasible:
+          type: boolean
+          title: Feasible
+        scenarios:
+          items:
+            $ref: '#/components/schemas/ScenarioValue'
+          type: array
+          title: Scenarios
+        front:
+          anyOf:
+          - items:
+              $ref: '#/components/schemas/FrontPoint'
+            type: array
+          - type: 'null'
+          title: Front
+        method:
+          type: string
+          enum:
+          - auto
+          - ipopt
+          - optuna
+          - slp
+          - pareto
+          title: Method
+        status:
+          $ref: '#/components/schemas/Status'
+        message:
+          type: string
+          title: Message
+        evaluations:
+          type: integer
+          title: Evaluations
+        wall_time:
+          type: number
+          title: Wall Time
+          description: s.
+        seed:
+          type: integer
+          title: Seed
+        history:
+          items:
+            $ref: '#/components/schemas/HistoryPoint'
+          type: array
+          title: History
+      additionalProperties: false
+      type: object
+      required:
+      - absorber
+      - objective
+      - baselines
+      - reduction
+      - absorber_stroke
+      - feasible
+      - scenarios
+      - method
+      - status
+      - message
+      - evaluations
+      - wall_time
+      - seed
+      - history
+      title: DesignResult
+      description: The tuned absorber and how good it is.
+    FrontPoint:
+      properties:
+        absorber:
+          $ref: '#/components/schemas/Absorber'
+        objective:
+          type: number
+          title: Objective
+      additionalProperties: false
+      type: object
+      required:
+      - absorber
+      - objective
+      title: FrontPoint
+      description: One design of the mass-objective Pareto front.
+    Health:
+      properties:
+        status:
+          type: string
+          title: Status
+          default: ok
+      type: object
+      title: Health
+      description: Liveness.
+    HistoryPoint:
+      properties:
+        evaluations:
+          type: integer
+          title: Evaluations
+        objective:
+          type: number
+          title: Objective
+      additionalProperties: false
+      type: object
+      required:
+      - evaluations
+      - objective
+      title: HistoryPoint
+      description: Best objective found after a number of evaluations.
+    LoadModel:
+      type: string
+      enum:
+      - moving_force
+      - linear_inertia
+      - moving_mass
+      title: LoadModel
+      description: How a moving load acts on the beam.
+    MovingLoad:
+      properties:
+        mass:
+          type: number
+          exclusiveMinimum: 0.0
+          title: Mass
+          description: Mass M, kg.
+        speed:
+          type: number
+          exclusiveMinimum: 0.0
+          title: Speed
+          description: Speed v, m/s.
+        entry_time:
+          type: number
+          minimum: 0.0
+          title: Entry Time
+          description: Time the load enters at x = 0, s.
+          default: 0.0
+      additionalProperties: false
+      type: object
+      required:
+      - mass
+      - speed
+      title: MovingLoad
+      description: A load crossing the beam at constant speed, from x = 0 to x = l.
+    Peak:
+      properties:
+        value:
+          type: number
+          title: Value
+          description: max |x(t)| over the window, in the quantity's unit.
+        time:
+          type: number
+          title: Time
+          description: Time of the peak, s.
+      additionalProperties: false
+      type: object
+      required:
+      - value
+      - time
+      title: Peak
+      description: Largest absolute value of a history and the time it occurs.
+    Problem:
+      properties:
+        type:
+          type: string
+          title: Type
+          description: URI identifying the problem type.
+          default: about:blank
+        title:
+          type: string
+          title: Title
+        status:
+          type: integer
+          title: Status
+        detail:
+          type: string
+          title: Detail
+        instance:
+          type: string
+          title: Instance
+          description: The request path.
+        errors:
+          anyOf:
+          - items:
+              additionalProperties: true
+              type: object
+            type: array
+          - type: 'null'
+          title: Errors
+          description: 'For 422: every bad field as {loc, msg}.'
+      type: object
+      required:
+      - title
+      - status
+      - detail
+      - instance
+      title: Problem
+      description: An RFC 9457 problem document.
+    Scenario:
+      properties:
+        beam:
+          $ref: '#/components/schemas/Beam'
+        loads:
+          items:
+            $ref: '#/components/schemas/MovingLoad'
+          type: array
+          maxItems: 50
+          minItems: 1
+          title: Loads
+        load_model:
+          $ref: '#/components/schemas/LoadModel'
+          default: linear_inertia
+        coupling:
+          $ref: '#/components/schemas/Coupling'
+          default: one_way
+        subsystems:
+          items:
+            $ref: '#/components/schemas/Subsystem'
+          type: array
+          maxItems: 16
+          minItems: 1
+          title: Subsystems
+        duration:
+          anyOf:
+          - type: number
+            maximum: 3600.0
+            exclusiveMinimum: 0.0
+          - type: 'null'
+          title: Duration
+          description: 'Simulated window from t = 0, s; default: until the last load
+            has left.'
+        modes:
+          type: integer
+          maximum: 500.0
+          minimum: 1.0
+          title: Modes
+          description: Number of beam modes.
+          default: 20
+        gravity:
+          type: number
+          exclusiveMinimum: 0.0
+          title: Gravity
+          description: Gravitational acceleration g, m/s^2.
+          default: 9.81
+      additionalProperties: false
+      type: object
+      required:
+      - beam
+      - loads
+      - subsystems
+      title: Scenario
+      description: 'One simulation: a beam, its loads and the subsystems on it.'
+    ScenarioValue:
+      properties:
+        objective:
+          type: number
+          title: Objective
+          description: Peak of the objective quantity, its unit.
+        absorber_stroke:
+          type: number
+          title: Absorber Stroke
+          description: Peak absorber stroke, m.
+      additionalProperties: false
+      type: object
+      required:
+      - objective
+      - absorber_stroke
+      title: ScenarioValue
+      description: Full-accuracy values of the design on one scenario.
+    Series:
+      properties:
+        time:
+          items:
+            type: number
+          type: array
+          title: Time
+          description: Times, s.
+        midspan_deflection:
+          items:
+            type: number
+          type: array
+          title: Midspan Deflection
+          description: u(l/2, t), m.
+        subsystems:
+          items:
+            $ref: '#/components/schemas/SubsystemSeries'
+          type: array
+          title: Subsystems
+      additionalProperties: false
+      type: object
+      required:
+      - time
+      - midspan_deflection
+      - subsystems
+      title: Series
+      description: Histories on `samples` evenly spaced times over the window.
+    SimulationResult:
+      properties:
+        duration:
+          type: number
+          title: Duration
+          description: Simulated window, s.
+        beam:
+          $ref: '#/components/schemas/BeamResult'
+        subsystems:
+          items:
+            $ref: '#/components/schemas/SubsystemResult'
+          type: array
+          title: Subsystems
+        series:
+          anyOf:
+          - $ref: '#/components/schemas/Series'
+          - type: 'null'
+        solver:
+          $ref: '#/components/schemas/SolverInfo'
+      additionalProperties: false
+      type: object
+      required:
+      - duration
+      - beam
+      - subsystems
+      - solver
+      title: SimulationResult
+      description: Response of a scenario.
+    SolverInfo:
+      properties:
+        method:
+          type: string
+          enum:
+          - closed_form
+          - time_integration
+          title: Method
+        modes:
+          type: integer
+          title: Modes
+        wall_time:
+          type: number
+          title: Wall Time
+          description: Wall time of the simulation, s.
+      additionalProperties: false
+      type: object
+      required:
+      - method
+      - modes
+      - wall_time
+      title: SolverInfo
+      description: Which path computed the result.
+    Status:
+      type: string
+      enum:
+      - converged
+      - not_converged
+      - budget_exhausted
+      - infeasible
+      - failed
+      title: Status
+      description: How an optimisation ended.
+    Subsystem:
+      properties:
+        mass:
+          type: number
+          exclusiveMinimum: 0.0
+          title: Mass
+          description: Subsystem mass M1, kg.
+        stiffness:
+          type: number
+          exclusiveMinimum: 0.0
+          title: Stiffness
+          description: Mount stiffness K1, N/m.
+        damping:
+          type: number
+          minimum: 0.0
+          title: Damping
+          description: Mount damping C1, N s/m.
+        position:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Position
+          description: Mount position along the span, m.
+        on_load:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          title: On Load
+          description: Index of the load the subsystem rides on.
+        absorber:
+          anyOf:
+          - $ref: '#/components/schemas/Absorber'
+          - type: 'null'
+      additionalProperties: false
+      type: object
+      required:
+      - mass
+      - stiffness
+      - damping
+      title: Subsystem
+      description: Mass-spring-damper mounted on the beam at `position` or riding
+        on load `on_load`.
+    SubsystemPeaks:
+      properties:
+        displacement:
+          $ref: '#/components/schemas/Peak'
+          description: Absolute displacement X, m.
+        velocity:
+          $ref: '#/components/schemas/Peak'
+          description: Absolute velocity X', m/s.
+        acceleration:
+          $ref: '#/components/schemas/Peak'
+          description: Absolute acceleration X'', m/s^2.
+        relative_displacement:
+          $ref: '#/components/schemas/Peak'
+          description: X - Y, m.
+        absorber_stroke:
+          anyOf:
+          - $ref: '#/components/schemas/Peak'
+          - type: 'null'
+          description: XA - X, m; absent without absorber.
+        beam_deflection:
+          $ref: '#/components/schemas/Peak'
+          description: Base motion Y, m.
+      additionalProperties: false
+      type: object
+      required:
+      - displacement
+      - velocity
+      - acceleration
+      - relative_displacement
+      - beam_deflection
+      title: SubsystemPeaks
+      description: Peaks of one subsystem's histories.
+    SubsystemResult:
+      properties:
+        natural_frequencies:
+          items:
+            type: number
+          type: array
+          title: Natural Frequencies
+          description: Rigid-base natural frequencies, Hz.
+        damping_ratios:
+          items:
+            type: number
+          type: array
+          title: Damping Ratios
+          description: Rigid-base modal damping ratios, -.
+        peaks:
+          $ref: '#/components/schemas/SubsystemPeaks'
+      additionalProperties: false
+      type: object
+      required:
+      - natural_frequencies
+      - damping_ratios
+      - peaks
+      title: SubsystemResult
+      description: Results for one subsystem.
+    SubsystemSeries:
+      properties:
+        displacement:
+          items:
+            type: number
+          type: array
+          title: Displacement
+        velocity:
+          items:
+            type: number
+          type: array
+          title: Velocity
+        acceleration:
+          items:
+            type: number
+          type: array
+          title: Acceleration
+        relative_displacement:
+          items:
+            type: number
+          type: array
+          title: Relative Displacement
+        absorber_stroke:
+          anyOf:
+          - items:
+              type: number
+            type: array
+          - type: 'null'
+          title: Absorber Stroke
+        beam_deflection:
+          items:
+            type: number
+          type: array
+          title: Beam Deflection
+      additionalProperties: false
+      type: object
+      required:
+      - displacement
+      - velocity
+      - acceleration
+      - relative_displacement
+      - beam_deflection
+      title: SubsystemSeries
+      description: Sampled histories of one subsystem.

@@ -1,0 +1,217 @@
+"""The dvatune HTTP API (FastAPI). ``uvicorn service.app:app`` serves it.
+
+Solver and optimiser work runs in a process pool, never on the event loop. Every error is an
+RFC 9457 problem document (``application/problem+json``); a 422 lists every bad field.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import secrets
+from collections.abc import AsyncIterator, Awaitable, Callable
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import asynccontextmanager
+from typing import Annotated, Any, TypeVar
+
+from fastapi import APIRouter, Depends, FastAPI, Query, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel, Field
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from optim import DesignProblem, DesignResult, optimize
+from service.errors import FieldError
+from service.settings import Settings
+from solver import Scenario, SimulationResult, simulate
+from solver.models import MAX_SAMPLES
+
+PROBLEM = "application/problem+json"
+T = TypeVar("T")
+
+
+class Problem(BaseModel):
+    """An RFC 9457 problem document."""
+
+    type: str = Field("about:blank", description="URI identifying the problem type.")
+    title: str
+    status: int
+    detail: str
+    instance: str = Field(description="The request path.")
+    errors: list[dict[str, Any]] | None = Field(
+        None, description="For 422: every bad field as {loc, msg}."
+    )
+
+
+class Health(BaseModel):
+    """Liveness."""
+
+    status: str = "ok"
+
+
+def problem(
+    request: Request, status: int, title: str, detail: str, errors: list[FieldError] | None = None
+) -> JSONResponse:
+    """A problem+json response."""
+    body = Problem(
+        title=title, status=status, detail=detail, instance=request.url.path, errors=errors
+    )
+    return JSONResponse(body.model_dump(exclude_none=True), status_code=status, media_type=PROBLEM)
+
+
+ERRORS: dict[int | str, dict[str, Any]] = {
+    code: {"model": Problem, "content": {PROBLEM: {}}, "description": text}
+    for code, text in [
+        (401, "Missing or wrong bearer token."),
+        (413, "Request body too large."),
+        (422, "Invalid request: `errors` names every bad field."),
+        (500, "Unexpected server error (no internals disclosed)."),
+    ]
+}
+
+
+class BodyLimit:
+    """ASGI middleware: reject request bodies above `limit` bytes with a 413 problem."""
+
+    def __init__(self, app: ASGIApp, limit: int) -> None:
+        self.app, self.limit = app, limit
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        declared = dict(scope["headers"]).get(b"content-length")
+        if declared is not None and declared.isdigit() and int(declared) > self.limit:
+            await self._reject(scope, receive, send)
+            return
+        seen = 0
+
+        async def counting() -> Message:
+            nonlocal seen
+            msg = await receive()
+            seen += len(msg.get("body", b""))
+            if seen > self.limit:
+                raise _TooLarge
+            return msg
+
+        try:
+            await self.app(scope, counting, send)
+        except _TooLarge:
+            await self._reject(scope, receive, send)
+
+    async def _reject(self, scope: Scope, receive: Receive, send: Send) -> None:
+        response = problem(
+            Request(scope, receive),
+            413,
+            "Payload Too Large",
+            f"request bodies are limited to {self.limit} bytes",
+        )
+        await response(scope, receive, send)
+
+
+class _TooLarge(Exception):  # noqa: N818 (a signal inside the middleware)
+    pass
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """Build the API with `settings` (default: from the environment)."""
+    cfg = settings or Settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        with ProcessPoolExecutor(max_workers=cfg.workers) as pool:
+            app.state.pool = pool
+            yield
+
+    app = FastAPI(
+        title="dvatune",
+        version="1",
+        summary="Tune vibration absorbers on beams crossed by moving loads.",
+        lifespan=lifespan,
+        responses=ERRORS,
+    )
+    app.add_middleware(BodyLimit, limit=cfg.max_body_bytes)
+
+    async def authorised(request: Request) -> None:
+        if cfg.api_token is None:
+            return
+        given = request.headers.get("authorization", "")
+        if not secrets.compare_digest(given.encode(), f"Bearer {cfg.api_token}".encode()):
+            raise StarletteHTTPException(401, "a valid `Authorization: Bearer` token is needed")
+
+    async def run(request: Request, fn: Callable[..., T], *args: Any) -> T:
+        loop = asyncio.get_running_loop()
+        fut: Awaitable[T] = loop.run_in_executor(request.app.state.pool, fn, *args)
+        return await fut
+
+    v1 = APIRouter(prefix="/v1", dependencies=[Depends(authorised)])
+
+    @app.get("/health", operation_id="health", tags=["service"])
+    async def health() -> Health:
+        """Liveness: answers at once, whatever the workers are doing."""
+        return Health()
+
+    @v1.post("/simulate", operation_id="simulate", tags=["solver"])
+    async def simulate_endpoint(
+        request: Request,
+        scenario: Scenario,
+        samples: Annotated[
+            int, Query(ge=0, le=MAX_SAMPLES, description="Evenly spaced series samples.")
+        ] = 0,
+    ) -> SimulationResult:
+        """Simulate a scenario: peaks (value, time) of every quantity, histories if asked."""
+        return await run(request, simulate, scenario, samples)
+
+    @v1.post("/optimize", operation_id="optimize", tags=["optimiser"])
+    async def optimize_endpoint(request: Request, body: DesignProblem) -> DesignResult:
+        """Tune the absorber synchronously; `time_limit` (s) is capped, longer runs are jobs."""
+        if body.time_limit > cfg.max_sync_time_limit:
+            raise RequestValidationError(
+                [
+                    {
+                        "loc": ("body", "time_limit"),
+                        "msg": f"at most {cfg.max_sync_time_limit} s on /v1/optimize; "
+                        "submit longer optimisations to POST /v1/jobs",
+                        "type": "value_error",
+                    }
+                ]
+            )
+        return await run(request, optimize, body)
+
+    app.include_router(v1)
+
+    @app.exception_handler(RequestValidationError)
+    async def invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
+        errors: list[FieldError] = [
+            {
+                "loc": list(e["loc"]),
+                "msg": str(e["msg"]).removeprefix("Value error, "),
+            }
+            for e in exc.errors()
+        ]
+        detail = "; ".join(".".join(map(str, e["loc"])) + ": " + e["msg"] for e in errors)
+        return problem(request, 422, "Unprocessable Content", detail, errors)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        title = {401: "Unauthorized", 404: "Not Found", 405: "Method Not Allowed"}.get(
+            exc.status_code, "Error"
+        )
+        response = problem(request, exc.status_code, title, str(exc.detail))
+        if exc.status_code == 401:
+            response.headers["WWW-Authenticate"] = "Bearer"
+        return response
+
+    @app.exception_handler(ValueError)
+    async def bad_value(request: Request, exc: ValueError) -> JSONResponse:
+        # the solver refuses work beyond its bounds with a ValueError naming the argument
+        return problem(request, 422, "Unprocessable Content", str(exc), None)
+
+    @app.exception_handler(Exception)
+    async def unexpected(request: Request, exc: Exception) -> JSONResponse:
+        return problem(request, 500, "Internal Server Error", "an unexpected error occurred")
+
+    return app
+
+
+app = create_app()

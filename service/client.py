@@ -1,0 +1,151 @@
+"""Typed Python client of the dvatune HTTP API.
+
+Exceptions::
+
+    DvatuneError                 base class
+    ├── TransportError           no answer (connection refused, timeout) after the retries
+    └── APIError                 the service answered with a problem document
+        ├── InvalidRequestError  422: `.errors` lists every bad field as {loc, msg}
+        ├── UnauthorizedError    401
+        └── ServerError          5xx
+
+Every `APIError` carries the `request`, the `response` and the parsed `problem`.
+Idempotent calls (simulate; optimize, which has no side effect) are retried on connection
+errors and 503 with exponential backoff.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, TypeVar
+
+import httpx
+from pydantic import BaseModel
+
+from optim import DesignProblem, DesignResult
+from solver import Scenario, SimulationResult
+
+M = TypeVar("M", bound=BaseModel)
+
+
+class DvatuneError(Exception):
+    """Base class of the client's errors."""
+
+
+class TransportError(DvatuneError):
+    """The service could not be reached."""
+
+
+class APIError(DvatuneError):
+    """The service answered with an error (a problem document)."""
+
+    def __init__(self, request: httpx.Request, response: httpx.Response) -> None:
+        try:
+            self.problem: dict[str, Any] = response.json()
+        except ValueError:
+            self.problem = {"title": response.reason_phrase, "detail": response.text}
+        self.request, self.response = request, response
+        self.status = response.status_code
+        detail = self.problem.get("detail") or self.problem.get("title") or ""
+        super().__init__(f"{self.status} {request.method} {request.url.path}: {detail}")
+
+
+class InvalidRequestError(APIError):
+    """422: the request named in `errors` was invalid."""
+
+    @property
+    def errors(self) -> list[dict[str, Any]]:
+        """Every bad field as ``{loc, msg}``."""
+        return list(self.problem.get("errors") or [])
+
+
+class UnauthorizedError(APIError):
+    """401: missing or wrong bearer token."""
+
+
+class ServerError(APIError):
+    """5xx."""
+
+
+def _error(request: httpx.Request, response: httpx.Response) -> APIError:
+    if response.status_code == 422:
+        return InvalidRequestError(request, response)
+    if response.status_code == 401:
+        return UnauthorizedError(request, response)
+    if response.status_code >= 500:
+        return ServerError(request, response)
+    return APIError(request, response)
+
+
+class Client:
+    """Client of one dvatune service.
+
+    Parameters
+    ----------
+    base_url : the service root, e.g. ``http://127.0.0.1:8000``.
+    token : bearer token when the service sets ``DVATUNE_API_TOKEN``.
+    timeout : per-request timeout, s.
+    retries : extra attempts of idempotent calls on connection errors and 503.
+    http_client : an ``httpx.Client`` to use instead of a new one (tests pass the app's).
+    """
+
+    def __init__(
+        self,
+        base_url: str,
+        *,
+        token: str | None = None,
+        timeout: float = 120.0,
+        retries: int = 3,
+        http_client: httpx.Client | None = None,
+    ) -> None:
+        headers = {"authorization": f"Bearer {token}"} if token else {}
+        self._own = http_client is None
+        self._http = http_client or httpx.Client(base_url=base_url, timeout=timeout)
+        self._http.headers.update(headers)
+        self._retries = retries
+
+    def __enter__(self) -> Client:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Close the connection pool (not a client passed in)."""
+        if self._own:
+            self._http.close()
+
+    def health(self) -> bool:
+        """Whether the service answers ``/health``."""
+        return self._call("GET", "/health", None, {}).json().get("status") == "ok"
+
+    def simulate(self, scenario: Scenario, *, samples: int = 0) -> SimulationResult:
+        """`solver.simulate` on the service."""
+        body = scenario.model_dump(mode="json")
+        r = self._call("POST", "/v1/simulate", body, {"samples": samples})
+        return SimulationResult.model_validate(r.json())
+
+    def optimize(self, problem: DesignProblem) -> DesignResult:
+        """`optim.optimize` on the service (short budgets; longer ones are jobs)."""
+        r = self._call("POST", "/v1/optimize", problem.model_dump(mode="json"), {})
+        return DesignResult.model_validate(r.json())
+
+    def _call(self, method: str, path: str, body: Any, params: dict[str, Any]) -> httpx.Response:
+        delay = 0.2
+        for attempt in range(self._retries + 1):
+            last = attempt == self._retries
+            try:
+                r = self._http.request(method, path, json=body, params=params)
+            except httpx.TransportError as exc:
+                if last:
+                    raise TransportError(f"{method} {path}: {exc}") from exc
+            else:
+                if r.status_code == 503 and not last:
+                    pass
+                elif r.is_error:
+                    raise _error(r.request, r)
+                else:
+                    return r
+            time.sleep(delay)
+            delay *= 2
+        raise AssertionError("unreachable")

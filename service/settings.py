@@ -1,0 +1,21 @@
+"""Service settings, read from ``DVATUNE_*`` environment variables."""
+
+from __future__ import annotations
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    """Limits and resources of one service instance."""
+
+    model_config = SettingsConfigDict(env_prefix="DVATUNE_", frozen=True)
+
+    workers: int = Field(2, ge=1, le=64, description="Solver processes.")
+    max_body_bytes: int = Field(1_000_000, ge=1_000, description="Largest request body, bytes.")
+    max_sync_time_limit: float = Field(
+        10.0, gt=0.0, description="Largest `time_limit` of POST /v1/optimize, s."
+    )
+    api_token: str | None = Field(
+        None, description="Bearer token every endpoint but /health needs."
+    )

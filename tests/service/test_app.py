@@ -1,0 +1,125 @@
+"""The HTTP API in process: contract, problem+json errors, limits, auth, OpenAPI document."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+
+from optim import DesignResult
+from service.app import create_app
+from service.openapi import PATH, document
+from service.settings import Settings
+from solver import Scenario, SimulationResult, simulate
+from tests.conftest import ROOT
+
+SCENARIO = json.loads((ROOT / "examples" / "parametric_10m.json").read_text())
+PROBLEM_BODY = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def client() -> Iterator[TestClient]:
+    with TestClient(create_app(Settings(workers=1, max_body_bytes=200_000))) as c:
+        yield c
+
+
+def _problem(r: Any, status: int) -> dict[str, Any]:
+    assert r.status_code == status, r.text
+    assert r.headers["content-type"].startswith("application/problem+json")
+    body = r.json()
+    assert {"type", "title", "status", "detail", "instance"} <= set(body)
+    assert body["status"] == status
+    return body
+
+
+def test_health(client: TestClient) -> None:
+    assert client.get("/health").json() == {"status": "ok"}
+
+
+def test_simulate_matches_the_library(client: TestClient) -> None:
+    r = client.post("/v1/simulate", json=SCENARIO, params={"samples": 11})
+    assert r.status_code == 200, r.text
+    got = SimulationResult.model_validate(r.json())
+    want = simulate(Scenario.model_validate(SCENARIO), samples=11)
+    assert got.subsystems == want.subsystems and got.beam == want.beam
+    assert got.series is not None and len(got.series.time) == 11
+
+
+@pytest.mark.parametrize(
+    ("mutate", "loc"),
+    [
+        (lambda b: b["loads"][0].update(speed=-1), ["body", "loads", 0, "speed"]),
+        (lambda b: b["beam"].pop("length"), ["body", "beam", "length"]),
+        (lambda b: b.update(colour="red"), ["body", "colour"]),
+        (lambda b: b["subsystems"][0].update(position=99.0), ["body", "subsystems"]),
+    ],
+)
+def test_invalid_scenario_is_a_422_naming_the_field(
+    client: TestClient, mutate: Any, loc: list[Any]
+) -> None:
+    body = json.loads(json.dumps(SCENARIO))
+    mutate(body)
+    problem = _problem(client.post("/v1/simulate", json=body), 422)
+    assert loc in [e["loc"] for e in problem["errors"]]
+    assert problem["instance"] == "/v1/simulate"
+
+
+def test_bad_query_and_malformed_json(client: TestClient) -> None:
+    p = _problem(client.post("/v1/simulate", json=SCENARIO, params={"samples": 10**9}), 422)
+    assert ["query", "samples"] in [e["loc"] for e in p["errors"]]
+    bad = client.post(
+        "/v1/simulate", content=b"{nope", headers={"content-type": "application/json"}
+    )
+    _problem(bad, 422)
+
+
+def test_solver_refusal_is_a_422(client: TestClient) -> None:
+    body = json.loads(json.dumps(SCENARIO))
+    body.update(load_model="moving_mass", modes=400)
+    assert "time integration" in _problem(client.post("/v1/simulate", json=body), 422)["detail"]
+
+
+def test_not_found_and_wrong_method(client: TestClient) -> None:
+    _problem(client.get("/v1/nothing"), 404)
+    _problem(client.get("/v1/simulate"), 405)
+
+
+def test_body_size_limit(client: TestClient) -> None:
+    big = json.dumps(SCENARIO) + " " * 300_000
+    r = client.post("/v1/simulate", content=big, headers={"content-type": "application/json"})
+    _problem(r, 413)
+
+
+def test_optimize_time_limit_points_to_jobs(client: TestClient) -> None:
+    p = _problem(client.post("/v1/optimize", json=PROBLEM_BODY), 422)
+    assert ["body", "time_limit"] in [e["loc"] for e in p["errors"]]
+    assert "/v1/jobs" in p["detail"]
+
+
+def test_optimize_small_budget(client: TestClient) -> None:
+    body = dict(PROBLEM_BODY, method="optuna", max_evaluations=64, time_limit=5.0)
+    r = client.post("/v1/optimize", json=body)
+    assert r.status_code == 200, r.text
+    res = DesignResult.model_validate(r.json())
+    assert res.objective < res.baselines.no_absorber
+
+
+def test_token_guards_everything_but_health() -> None:
+    with TestClient(create_app(Settings(workers=1, api_token="s3cret"))) as c:
+        assert c.get("/health").status_code == 200
+        r = c.post("/v1/simulate", json=SCENARIO)
+        _problem(r, 401)
+        assert r.headers["www-authenticate"] == "Bearer"
+        _problem(c.post("/v1/simulate", json=SCENARIO, headers={"authorization": "Bearer no"}), 401)
+        ok = c.post("/v1/simulate", json=SCENARIO, headers={"authorization": "Bearer s3cret"})
+        assert ok.status_code == 200
+
+
+def test_openapi_file_matches_the_app() -> None:
+    assert PATH.read_text() == document(), "run: python -m service.openapi"
+    spec = create_app(Settings()).openapi()
+    ops = {op["operationId"] for path in spec["paths"].values() for op in path.values()}
+    assert ops == {"health", "simulate", "optimize"}

@@ -1,0 +1,92 @@
+"""The Python client: in process (the app's client injected) and against a real uvicorn."""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+
+import httpx
+import pytest
+from fastapi.testclient import TestClient
+
+from optim import DesignProblem
+from service.app import create_app
+from service.client import Client, InvalidRequestError, TransportError, UnauthorizedError
+from service.settings import Settings
+from solver import Scenario, simulate
+from tests.conftest import ROOT
+
+SCENARIO = Scenario.model_validate_json((ROOT / "examples" / "parametric_5m.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def in_process() -> Iterator[Client]:
+    with TestClient(create_app(Settings(workers=1, api_token="t"))) as http:
+        yield Client("http://testserver", token="t", http_client=http)
+
+
+def test_simulate_returns_the_model(in_process: Client) -> None:
+    res = in_process.simulate(SCENARIO, samples=5)
+    assert res.subsystems == simulate(SCENARIO, samples=5).subsystems
+
+
+def test_invalid_request_carries_the_problem(in_process: Client) -> None:
+    body = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
+    with pytest.raises(InvalidRequestError) as info:
+        in_process.optimize(DesignProblem.model_validate(body))  # time_limit 60 s > 10 s
+    assert ["body", "time_limit"] in [e["loc"] for e in info.value.errors]
+    assert info.value.status == 422 and info.value.request.url.path == "/v1/optimize"
+
+
+def test_wrong_token() -> None:
+    with TestClient(create_app(Settings(workers=1, api_token="t"))) as http:
+        with pytest.raises(UnauthorizedError):
+            Client("http://testserver", token="wrong", http_client=http).simulate(SCENARIO)
+
+
+def test_unreachable_service_raises_after_retries() -> None:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # nothing listens here once closed
+    client = Client(f"http://127.0.0.1:{port}", timeout=1.0, retries=1)
+    with pytest.raises(TransportError):
+        client.simulate(SCENARIO)
+
+
+@pytest.fixture(scope="module")
+def server() -> Iterator[str]:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "service.cli", "serve", "--port", str(port), "--workers", "1"],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    url = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            try:
+                if httpx.get(f"{url}/health", timeout=1.0).status_code == 200:
+                    break
+            except httpx.TransportError:
+                time.sleep(0.2)
+        else:
+            pytest.fail("uvicorn did not start")
+        yield url
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+
+
+def test_against_real_uvicorn(server: str) -> None:
+    with Client(server) as client:
+        assert client.health()
+        res = client.simulate(SCENARIO)
+        assert res.subsystems == simulate(SCENARIO).subsystems
