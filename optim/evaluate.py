@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 from optim.problem import DesignProblem, HistoryPoint, ScenarioValue, log_box
 from solver import Absorber, Scenario, closed_form, simulate
 from solver.batch import batch_peaks
+from solver.expsum import DefectiveError
 from solver.peaks import peaks_and_contenders
 
 Real = NDArray[np.float64]
@@ -182,14 +183,16 @@ def evaluate(problem: DesignProblem, design: tuple[float, float, float] | None) 
     """Full-accuracy values of `design` (None: no absorber) over `problem`'s scenarios."""
     values, times = [], []
     j = problem.subsystem
+    io, ist = closed_form.channel(j, problem.objective), closed_form.channel(j, "absorber_stroke")
     for scn in problem.scenarios:
         s = with_absorber(scn, j, design)
-        if closed_form.applies(s):
-            v, t, rivals = peaks_and_contenders(closed_form.segments(s))
-            io, ist = (
-                closed_form.channel(j, problem.objective),
-                closed_form.channel(j, "absorber_stroke"),
-            )
+        try:
+            # the closed form also gives the peaks' rivals, whose times refine the twin's samples
+            segs = closed_form.segments(s) if closed_form.applies(s) else None
+        except DefectiveError:
+            segs = None
+        if segs is not None:
+            v, t, rivals = peaks_and_contenders(segs)
             obj, stroke = float(v[io]), float(v[ist]) if design is not None else 0.0
             times.append([float(t[io]), *rivals[io].tolist(), float(t[ist]), *rivals[ist].tolist()])
         else:

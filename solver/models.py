@@ -6,7 +6,7 @@ The same pydantic models validate Python calls and HTTP bodies. All quantities a
 from __future__ import annotations
 
 from enum import StrEnum
-from typing import Annotated, Literal
+from typing import Annotated, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
@@ -189,16 +189,6 @@ class Peak(_Model):
     time: float = Field(description="Time of the peak, s.")
 
 
-QUANTITIES = (
-    "displacement",
-    "velocity",
-    "acceleration",
-    "relative_displacement",
-    "absorber_stroke",
-    "beam_deflection",
-)
-"""Names of the reported subsystem quantities (m, m/s, m/s^2, m, m, m)."""
-
 Quantity = Literal[
     "displacement",
     "velocity",
@@ -207,6 +197,8 @@ Quantity = Literal[
     "absorber_stroke",
     "beam_deflection",
 ]
+QUANTITIES: tuple[str, ...] = get_args(Quantity)
+"""Names of the reported subsystem quantities (m, m/s, m/s^2, m, m, m), in output order."""
 
 
 class SubsystemPeaks(_Model):

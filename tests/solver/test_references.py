@@ -7,8 +7,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from solver import Beam, MovingLoad, Scenario, Subsystem, simulate
+from solver import MovingLoad, Scenario, Subsystem, simulate
 from tests.conftest import example
+from tests.solver.scenarios import BEAM
 
 
 def test_table2_natural_frequencies(references: dict[str, Any]) -> None:
@@ -28,13 +29,7 @@ def test_fig9_midspan_peak(references: dict[str, Any]) -> None:
 
 def fryba_scenario(alpha: float, modes: int) -> Scenario:
     """Undamped beam, one constant force at speed ``v = alpha omega_1 l / pi``."""
-    beam = Beam(
-        length=10.0,
-        youngs_modulus=2.117e11,
-        second_moment_of_area=0.04**4 / 12,
-        cross_section_area=16e-4,
-        density=8000.0,
-    )
+    beam = BEAM
     omega1 = (np.pi / beam.length) ** 2 * np.sqrt(
         beam.youngs_modulus * beam.second_moment_of_area / beam.mass_per_length
     )
