@@ -1,0 +1,320 @@
+"""Persistent job store on SQLAlchemy: SQLite by default, PostgreSQL by URL.
+
+Contract (the same for every backend, tested by one suite):
+
+- `submit` stores a queued job; with an idempotency key, the same key and body return the
+  same job, the same key with another body raises `IdempotencyConflict`.
+- `claim` moves the oldest queued job to running atomically: two workers never get one job.
+- `progress`, `succeed`, `fail` act only on running jobs; `cancel` ends a queued job at once
+  and asks a running one to stop (`cancel_requested`), which its worker then ends as
+  cancelled. A cancelled job never carries a result.
+- `recover` puts jobs left running by a dead server back in the queue: nothing submitted is
+  lost.
+- What leaves the store is a frozen `Job` snapshot; listing is cursor-paginated in
+  submission order.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import secrets
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from enum import StrEnum
+from typing import Any
+
+import sqlalchemy as sa
+
+#: Largest page of `list_jobs`.
+MAX_PAGE = 500
+
+
+class JobState(StrEnum):
+    """Lifecycle of a job."""
+
+    queued = "queued"
+    running = "running"
+    succeeded = "succeeded"
+    failed = "failed"
+    cancelled = "cancelled"
+
+
+FINAL = {JobState.succeeded, JobState.failed, JobState.cancelled}
+
+
+class IdempotencyConflict(Exception):  # noqa: N818 (the contract's word)
+    """The idempotency key was used before with another request body."""
+
+
+@dataclass(frozen=True)
+class Job:
+    """Immutable snapshot of a stored job."""
+
+    id: str
+    state: JobState
+    request: dict[str, Any]
+    idempotency_key: str | None
+    evaluations: int
+    best: float | None
+    result: dict[str, Any] | None
+    error: str | None
+    cancel_requested: bool
+    attempts: int
+    created_at: datetime
+    updated_at: datetime
+
+
+_meta = sa.MetaData()
+_jobs = sa.Table(
+    "dvatune_jobs",
+    _meta,
+    sa.Column("seq", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("id", sa.String(32), nullable=False, unique=True),
+    sa.Column("state", sa.String(16), nullable=False, index=True),
+    sa.Column("request", sa.Text, nullable=False),
+    sa.Column("body_hash", sa.String(64), nullable=False),
+    sa.Column("idempotency_key", sa.String(200), unique=True),
+    sa.Column("evaluations", sa.Integer, nullable=False, default=0),
+    sa.Column("best", sa.Float),
+    sa.Column("result", sa.Text),
+    sa.Column("error", sa.Text),
+    sa.Column("cancel_requested", sa.Boolean, nullable=False, default=False),
+    sa.Column("attempts", sa.Integer, nullable=False, default=0),
+    sa.Column("created_at", sa.DateTime(timezone=True), nullable=False),
+    sa.Column("updated_at", sa.DateTime(timezone=True), nullable=False),
+)
+
+
+def canonical_hash(body: dict[str, Any]) -> str:
+    """SHA-256 of the canonical JSON of `body` (sorted keys, no spaces)."""
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _now() -> datetime:
+    return datetime.now(UTC)
+
+
+class JobStore:
+    """Jobs in the database at `url` (any SQLAlchemy URL; tables made on first use).
+
+    Thread- and process-safe: every method is one transaction.
+    """
+
+    def __init__(self, url: str) -> None:
+        self.url = url
+        connect: dict[str, Any] = {"timeout": 30} if url.startswith("sqlite") else {}
+        self.engine = sa.create_engine(url, connect_args=connect)
+        _meta.create_all(self.engine)
+
+    def close(self) -> None:
+        """Release the connection pool."""
+        self.engine.dispose()
+
+    # --- writes ------------------------------------------------------------------------
+    def submit(self, request: dict[str, Any], idempotency_key: str | None = None) -> Job:
+        """Store a queued job for `request`, or return the one stored under the same key."""
+        digest = canonical_hash(request)
+        if idempotency_key is not None:
+            old = self._by("idempotency_key", idempotency_key)
+            if old is not None:
+                return self._same_body(old, digest)
+        now = _now()
+        job_id = secrets.token_urlsafe(18)
+        row = {
+            "id": job_id,
+            "state": JobState.queued.value,
+            "request": json.dumps(request, allow_nan=False),
+            "body_hash": digest,
+            "idempotency_key": idempotency_key,
+            "evaluations": 0,
+            "cancel_requested": False,
+            "attempts": 0,
+            "created_at": now,
+            "updated_at": now,
+        }
+        try:
+            with self.engine.begin() as c:
+                c.execute(_jobs.insert().values(**row))
+        except sa.exc.IntegrityError:  # a concurrent submit won the key
+            old = self._by("idempotency_key", idempotency_key)
+            if old is None:
+                raise
+            return self._same_body(old, digest)
+        job = self.get(job_id)
+        assert job is not None
+        return job
+
+    def _same_body(self, job: Job, digest: str) -> Job:
+        with self.engine.connect() as c:
+            stored = c.execute(
+                sa.select(_jobs.c.body_hash).where(_jobs.c.id == job.id)
+            ).scalar_one()
+        if stored != digest:
+            raise IdempotencyConflict(
+                f"idempotency key {job.idempotency_key!r} was used with another request body"
+            )
+        return job
+
+    def claim(self) -> Job | None:
+        """Move the oldest queued job to running and return it (None when the queue is empty)."""
+        for _ in range(20):
+            with self.engine.begin() as c:
+                seq = c.execute(
+                    sa.select(_jobs.c.seq)
+                    .where(_jobs.c.state == JobState.queued.value)
+                    .order_by(_jobs.c.seq)
+                    .limit(1)
+                ).scalar()
+                if seq is None:
+                    return None
+                done = c.execute(
+                    _jobs.update()
+                    .where(_jobs.c.seq == seq, _jobs.c.state == JobState.queued.value)
+                    .values(
+                        state=JobState.running.value,
+                        attempts=_jobs.c.attempts + 1,
+                        updated_at=_now(),
+                    )
+                ).rowcount
+                if done == 1:
+                    job_id = c.execute(sa.select(_jobs.c.id).where(_jobs.c.seq == seq)).scalar_one()
+                    break
+        else:
+            return None
+        return self.get(job_id)
+
+    def progress(self, job_id: str, evaluations: int, best: float | None) -> bool:
+        """Record progress of a running job; False when it should stop (cancel asked)."""
+        best = best if best is not None and math.isfinite(best) else None
+        with self.engine.begin() as c:
+            c.execute(
+                _jobs.update()
+                .where(_jobs.c.id == job_id, _jobs.c.state == JobState.running.value)
+                .values(evaluations=evaluations, best=best, updated_at=_now())
+            )
+            asked = c.execute(
+                sa.select(_jobs.c.cancel_requested).where(_jobs.c.id == job_id)
+            ).scalar()
+        return not asked
+
+    def succeed(self, job_id: str, result: dict[str, Any]) -> Job:
+        """End a running job with its result; a job whose cancel was asked ends cancelled."""
+        return self._end(job_id, JobState.succeeded, result=json.dumps(result, allow_nan=False))
+
+    def fail(self, job_id: str, error: str) -> Job:
+        """End a running job as failed with an error message."""
+        return self._end(job_id, JobState.failed, error=error)
+
+    def _end(self, job_id: str, state: JobState, **values: Any) -> Job:
+        with self.engine.begin() as c:
+            c.execute(
+                _jobs.update()
+                .where(
+                    _jobs.c.id == job_id,
+                    _jobs.c.state == JobState.running.value,
+                    _jobs.c.cancel_requested.is_(True),
+                )
+                .values(state=JobState.cancelled.value, updated_at=_now())
+            )
+            c.execute(
+                _jobs.update()
+                .where(_jobs.c.id == job_id, _jobs.c.state == JobState.running.value)
+                .values(state=state.value, updated_at=_now(), **values)
+            )
+        job = self.get(job_id)
+        if job is None:
+            raise KeyError(job_id)
+        return job
+
+    def cancel(self, job_id: str) -> Job | None:
+        """Cancel a job: a queued one at once, a running one at its next progress report."""
+        with self.engine.begin() as c:
+            c.execute(
+                _jobs.update()
+                .where(_jobs.c.id == job_id, _jobs.c.state == JobState.queued.value)
+                .values(state=JobState.cancelled.value, updated_at=_now())
+            )
+            c.execute(
+                _jobs.update()
+                .where(_jobs.c.id == job_id, _jobs.c.state == JobState.running.value)
+                .values(cancel_requested=True, updated_at=_now())
+            )
+        return self.get(job_id)
+
+    def recover(self) -> int:
+        """Requeue jobs left running by a dead server (cancel requests end them); how many."""
+        with self.engine.begin() as c:
+            c.execute(
+                _jobs.update()
+                .where(_jobs.c.state == JobState.running.value, _jobs.c.cancel_requested.is_(True))
+                .values(state=JobState.cancelled.value, updated_at=_now())
+            )
+            return int(
+                c.execute(
+                    _jobs.update()
+                    .where(_jobs.c.state == JobState.running.value)
+                    .values(state=JobState.queued.value, updated_at=_now())
+                ).rowcount
+            )
+
+    # --- reads -------------------------------------------------------------------------
+    def get(self, job_id: str) -> Job | None:
+        """Snapshot of one job, or None."""
+        return self._by("id", job_id)
+
+    def _by(self, column: str, value: Any) -> Job | None:
+        with self.engine.connect() as c:
+            row = c.execute(sa.select(_jobs).where(_jobs.c[column] == value)).mappings().first()
+        return None if row is None else _snapshot(row)
+
+    def list_jobs(
+        self, state: JobState | None = None, limit: int = 50, cursor: str | None = None
+    ) -> tuple[list[Job], str | None]:
+        """A page of jobs in submission order and the cursor of the next page (None: last)."""
+        if not 1 <= limit <= MAX_PAGE:
+            raise ValueError(f"`limit` must be in [1, {MAX_PAGE}], got {limit}")
+        after = _decode(cursor)
+        q = sa.select(_jobs).where(_jobs.c.seq > after).order_by(_jobs.c.seq).limit(limit + 1)
+        if state is not None:
+            q = q.where(_jobs.c.state == JobState(state).value)
+        with self.engine.connect() as c:
+            rows = c.execute(q).mappings().all()
+        page = rows[:limit]
+        more = len(rows) > limit
+        return [_snapshot(r) for r in page], (_encode(page[-1]["seq"]) if more else None)
+
+
+def _encode(seq: int) -> str:
+    return f"s{seq}"
+
+
+def _decode(cursor: str | None) -> int:
+    if cursor is None:
+        return 0
+    if not (cursor.startswith("s") and cursor[1:].isdigit()):
+        raise ValueError(f"`cursor` {cursor!r} is not one this service returned")
+    return int(cursor[1:])
+
+
+def _aware(t: datetime) -> datetime:
+    return t if t.tzinfo is not None else t.replace(tzinfo=UTC)  # SQLite drops the zone
+
+
+def _snapshot(row: Any) -> Job:
+    return Job(
+        id=row["id"],
+        state=JobState(row["state"]),
+        request=json.loads(row["request"]),
+        idempotency_key=row["idempotency_key"],
+        evaluations=int(row["evaluations"]),
+        best=row["best"],
+        result=None if row["result"] is None else json.loads(row["result"]),
+        error=row["error"],
+        cancel_requested=bool(row["cancel_requested"]),
+        attempts=int(row["attempts"]),
+        created_at=_aware(row["created_at"]),
+        updated_at=_aware(row["updated_at"]),
+    )

@@ -1,0 +1,134 @@
+"""One contract suite for every job store backend: SQLite and PostgreSQL."""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import sqlalchemy as sa
+
+from service.store import IdempotencyConflict, JobState, JobStore
+
+POSTGRES = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
+BODY = {"scenarios": [], "method": "optuna", "seed": 1}
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def store(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[JobStore]:
+    url = f"sqlite:///{tmp_path / 'jobs.db'}" if request.param == "sqlite" else POSTGRES
+    s = JobStore(url)
+    if request.param == "postgresql":
+        with s.engine.begin() as c:
+            c.execute(sa.text("DELETE FROM dvatune_jobs"))
+    yield s
+    s.close()
+
+
+def test_submit_and_get_snapshot(store: JobStore) -> None:
+    job = store.submit(BODY)
+    assert job.state is JobState.queued and job.request == BODY and len(job.id) >= 20
+    again = store.get(job.id)
+    assert again == job
+    with pytest.raises(AttributeError):
+        job.state = JobState.running  # type: ignore[misc]
+    assert store.get("nope") is None
+
+
+def test_idempotency_key(store: JobStore) -> None:
+    a = store.submit(BODY, idempotency_key="k1")
+    b = store.submit(dict(reversed(list(BODY.items()))), idempotency_key="k1")  # same body
+    assert a.id == b.id
+    with pytest.raises(IdempotencyConflict):
+        store.submit({**BODY, "seed": 2}, idempotency_key="k1")
+    assert store.submit(BODY).id != a.id  # no key: a new job
+
+
+def test_claim_is_fifo_and_exclusive(store: JobStore) -> None:
+    ids = [store.submit({**BODY, "seed": i}).id for i in range(20)]
+    got: list[str] = []
+    lock = threading.Lock()
+
+    def worker() -> None:
+        while (job := store.claim()) is not None:
+            with lock:
+                got.append(job.id)
+
+    threads = [threading.Thread(target=worker) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert sorted(got) == sorted(ids) and len(set(got)) == len(ids)
+    assert all(store.get(i).state is JobState.running for i in ids)  # type: ignore[union-attr]
+
+
+def test_progress_and_success(store: JobStore) -> None:
+    job = store.submit(BODY)
+    assert store.claim().id == job.id  # type: ignore[union-attr]
+    assert store.progress(job.id, 40, 0.5) is True
+    mid = store.get(job.id)
+    assert mid is not None and (mid.evaluations, mid.best) == (40, 0.5)
+    done = store.succeed(job.id, {"objective": 0.25})
+    assert done.state is JobState.succeeded and done.result == {"objective": 0.25}
+    assert store.progress(job.id, 99, 0.1) is True and store.get(job.id).evaluations == 40  # type: ignore[union-attr]
+
+
+def test_failure_keeps_the_error(store: JobStore) -> None:
+    job = store.submit(BODY)
+    store.claim()
+    failed = store.fail(job.id, "ValueError: bad")
+    assert failed.state is JobState.failed and failed.error == "ValueError: bad"
+    assert failed.result is None
+
+
+def test_cancel_queued_and_running(store: JobStore) -> None:
+    queued = store.submit(BODY)
+    assert store.cancel(queued.id).state is JobState.cancelled  # type: ignore[union-attr]
+    running = store.submit({**BODY, "seed": 5})
+    assert store.claim().id == running.id  # type: ignore[union-attr]
+    assert store.cancel(running.id).cancel_requested  # type: ignore[union-attr]
+    assert store.progress(running.id, 10, 1.0) is False  # the worker is told to stop
+    end = store.succeed(running.id, {"objective": 1.0})
+    assert end.state is JobState.cancelled and end.result is None
+    assert store.claim() is None
+
+
+def test_recover_requeues_running_jobs(store: JobStore) -> None:
+    a, b = store.submit(BODY), store.submit({**BODY, "seed": 3})
+    store.claim()
+    store.claim()
+    store.cancel(b.id)
+    assert store.recover() == 1
+    assert store.get(a.id).state is JobState.queued  # type: ignore[union-attr]
+    assert store.get(b.id).state is JobState.cancelled  # type: ignore[union-attr]
+    again = store.claim()
+    assert again is not None and again.id == a.id and again.attempts == 2
+
+
+def test_cursor_pagination(store: JobStore) -> None:
+    ids = [store.submit({**BODY, "seed": i}).id for i in range(7)]
+    store.cancel(ids[3])
+    seen, cursor = [], None
+    while True:
+        page, cursor = store.list_jobs(limit=3, cursor=cursor)
+        seen += [j.id for j in page]
+        if cursor is None:
+            break
+    assert seen == ids
+    cancelled, nxt = store.list_jobs(state=JobState.cancelled)
+    assert [j.id for j in cancelled] == [ids[3]] and nxt is None
+    with pytest.raises(ValueError, match="`cursor`"):
+        store.list_jobs(cursor="garbage")
+    with pytest.raises(ValueError, match="`limit`"):
+        store.list_jobs(limit=0)
+
+
+def test_survives_reopening(store: JobStore) -> None:
+    job = store.submit(BODY, idempotency_key="persist")
+    reopened = JobStore(store.url)
+    try:
+        assert reopened.get(job.id) == job
+    finally:
+        reopened.close()
