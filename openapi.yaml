@@ -25,6 +25,13 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '409':
+          description: Idempotency key reused with another body.
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '413':
           description: Request body too large.
           content:
@@ -86,6 +93,13 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
           description: Missing or wrong bearer token.
+        '409':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Idempotency key reused with another body.
         '413':
           content:
             application/problem+json: {}
@@ -135,6 +149,13 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '409':
+          description: Idempotency key reused with another body.
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '413':
           description: Request body too large.
           content:
@@ -156,6 +177,260 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Problem'
+  /v1/jobs:
+    post:
+      tags:
+      - jobs
+      summary: Submit Job
+      description: Queue an optimisation; `Location` points to the job.
+      operationId: submit_job
+      parameters:
+      - name: idempotency-key
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+            maxLength: 200
+          - type: 'null'
+          description: 'Same key and body: the same job is returned.'
+          title: Idempotency-Key
+        description: 'Same key and body: the same job is returned.'
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/DesignProblem'
+      responses:
+        '202':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/JobView'
+        '401':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or wrong bearer token.
+        '409':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Idempotency key reused with another body.
+        '413':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Request body too large.
+        '422':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: 'Invalid request: `errors` names every bad field.'
+        '500':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unexpected server error (no internals disclosed).
+    get:
+      tags:
+      - jobs
+      summary: List Jobs
+      description: Jobs in submission order, optionally of one state, a page at a
+        time.
+      operationId: list_jobs
+      parameters:
+      - name: state
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - $ref: '#/components/schemas/JobState'
+          - type: 'null'
+          title: State
+      - name: limit
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 500
+          minimum: 1
+          default: 50
+          title: Limit
+      - name: cursor
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Cursor
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/JobPage'
+        '401':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or wrong bearer token.
+        '409':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Idempotency key reused with another body.
+        '413':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Request body too large.
+        '422':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: 'Invalid request: `errors` names every bad field.'
+        '500':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unexpected server error (no internals disclosed).
+  /v1/jobs/{job_id}:
+    get:
+      tags:
+      - jobs
+      summary: Get Job
+      description: 'A job: state, progress (evaluations, best objective), result or
+        error.'
+      operationId: get_job
+      parameters:
+      - name: job_id
+        in: path
+        required: true
+        schema:
+          type: string
+          title: Job Id
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/JobView'
+        '401':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or wrong bearer token.
+        '409':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Idempotency key reused with another body.
+        '413':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Request body too large.
+        '422':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: 'Invalid request: `errors` names every bad field.'
+        '500':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unexpected server error (no internals disclosed).
+    delete:
+      tags:
+      - jobs
+      summary: Cancel Job
+      description: Cancel a queued or running job; a finished job is left as it is.
+      operationId: cancel_job
+      parameters:
+      - name: job_id
+        in: path
+        required: true
+        schema:
+          type: string
+          title: Job Id
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/JobView'
+        '401':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or wrong bearer token.
+        '409':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Idempotency key reused with another body.
+        '413':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Request body too large.
+        '422':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: 'Invalid request: `errors` names every bad field.'
+        '500':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unexpected server error (no internals disclosed).
 components:
   schemas:
     Absorber:
@@ -510,6 +785,92 @@ components:
       - objective
       title: HistoryPoint
       description: Best objective found after a number of evaluations.
+    JobPage:
+      properties:
+        jobs:
+          items:
+            $ref: '#/components/schemas/JobView'
+          type: array
+          title: Jobs
+        next_cursor:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Next Cursor
+          description: Pass as `cursor` for the next page.
+      type: object
+      required:
+      - jobs
+      - next_cursor
+      title: JobPage
+      description: A page of jobs in submission order.
+    JobProgress:
+      properties:
+        evaluations:
+          type: integer
+          title: Evaluations
+          description: Design evaluations so far.
+        best:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Best
+          description: Best objective found so far, its unit.
+      type: object
+      required:
+      - evaluations
+      - best
+      title: JobProgress
+      description: How far a job has come.
+    JobState:
+      type: string
+      enum:
+      - queued
+      - running
+      - succeeded
+      - failed
+      - cancelled
+      title: JobState
+      description: Lifecycle of a job.
+    JobView:
+      properties:
+        id:
+          type: string
+          title: Id
+        state:
+          $ref: '#/components/schemas/JobState'
+        progress:
+          $ref: '#/components/schemas/JobProgress'
+        result:
+          anyOf:
+          - $ref: '#/components/schemas/DesignResult'
+          - type: 'null'
+          description: When succeeded.
+        error:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Error
+          description: When failed.
+        created_at:
+          type: string
+          format: date-time
+          title: Created At
+        updated_at:
+          type: string
+          format: date-time
+          title: Updated At
+      type: object
+      required:
+      - id
+      - state
+      - progress
+      - result
+      - error
+      - created_at
+      - updated_at
+      title: JobView
+      description: A job as the API shows it.
     LoadModel:
       type: string
       enum:

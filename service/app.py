@@ -11,9 +11,10 @@ import secrets
 from collections.abc import AsyncIterator, Awaitable, Callable
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import asynccontextmanager
+from datetime import datetime
 from typing import Annotated, Any, TypeVar
 
-from fastapi import APIRouter, Depends, FastAPI, Query, Request
+from fastapi import APIRouter, Depends, FastAPI, Header, Query, Request, Response
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
@@ -23,6 +24,8 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from optim import DesignProblem, DesignResult, optimize
 from service.errors import FieldError
 from service.settings import Settings
+from service.store import MAX_PAGE, IdempotencyConflict, Job, JobState, JobStore
+from service.worker import Workers
 from solver import Scenario, SimulationResult, simulate
 from solver.models import MAX_SAMPLES
 
@@ -49,6 +52,45 @@ class Health(BaseModel):
     status: str = "ok"
 
 
+class JobProgress(BaseModel):
+    """How far a job has come."""
+
+    evaluations: int = Field(description="Design evaluations so far.")
+    best: float | None = Field(description="Best objective found so far, its unit.")
+
+
+class JobView(BaseModel):
+    """A job as the API shows it."""
+
+    id: str
+    state: JobState
+    progress: JobProgress
+    result: DesignResult | None = Field(description="When succeeded.")
+    error: str | None = Field(description="When failed.")
+    created_at: datetime
+    updated_at: datetime
+
+    @staticmethod
+    def of(job: Job) -> JobView:
+        """The view of a store snapshot."""
+        return JobView(
+            id=job.id,
+            state=job.state,
+            progress=JobProgress(evaluations=job.evaluations, best=job.best),
+            result=None if job.result is None else DesignResult.model_validate(job.result),
+            error=job.error,
+            created_at=job.created_at,
+            updated_at=job.updated_at,
+        )
+
+
+class JobPage(BaseModel):
+    """A page of jobs in submission order."""
+
+    jobs: list[JobView]
+    next_cursor: str | None = Field(description="Pass as `cursor` for the next page.")
+
+
 def problem(
     request: Request, status: int, title: str, detail: str, errors: list[FieldError] | None = None
 ) -> JSONResponse:
@@ -63,6 +105,7 @@ ERRORS: dict[int | str, dict[str, Any]] = {
     code: {"model": Problem, "content": {PROBLEM: {}}, "description": text}
     for code, text in [
         (401, "Missing or wrong bearer token."),
+        (409, "Idempotency key reused with another body."),
         (413, "Request body too large."),
         (422, "Invalid request: `errors` names every bad field."),
         (500, "Unexpected server error (no internals disclosed)."),
@@ -113,15 +156,33 @@ class _TooLarge(Exception):  # noqa: N818 (a signal inside the middleware)
     pass
 
 
+def store_of(request: Request) -> JobStore:
+    """The job store of the app serving `request`."""
+    store: JobStore = request.app.state.store
+    return store
+
+
+Store = Annotated[JobStore, Depends(store_of)]
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the API with `settings` (default: from the environment)."""
     cfg = settings or Settings()
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        with ProcessPoolExecutor(max_workers=cfg.workers) as pool:
-            app.state.pool = pool
-            yield
+        store = JobStore(cfg.database_url)
+        store.recover()  # jobs left running by a dead server run again
+        workers = Workers(cfg.database_url, cfg.job_workers)
+        workers.start()
+        app.state.store = store
+        try:
+            with ProcessPoolExecutor(max_workers=cfg.workers) as pool:
+                app.state.pool = pool
+                yield
+        finally:
+            workers.shutdown()
+            store.close()
 
     app = FastAPI(
         title="dvatune",
@@ -178,6 +239,51 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             )
         return await run(request, optimize, body)
 
+    @v1.post("/jobs", operation_id="submit_job", tags=["jobs"], status_code=202)
+    def submit_job(
+        body: DesignProblem,
+        store: Store,
+        response: Response,
+        idempotency_key: Annotated[
+            str | None,
+            Header(max_length=200, description="Same key and body: the same job is returned."),
+        ] = None,
+    ) -> JobView:
+        """Queue an optimisation; `Location` points to the job."""
+        try:
+            job = store.submit(body.model_dump(mode="json"), idempotency_key)
+        except IdempotencyConflict as exc:
+            raise StarletteHTTPException(409, str(exc)) from exc
+        response.headers["Location"] = f"/v1/jobs/{job.id}"
+        return JobView.of(job)
+
+    @v1.get("/jobs/{job_id}", operation_id="get_job", tags=["jobs"])
+    def get_job(job_id: str, store: Store) -> JobView:
+        """A job: state, progress (evaluations, best objective), result or error."""
+        job = store.get(job_id)
+        if job is None:
+            raise StarletteHTTPException(404, f"no job {job_id!r}")
+        return JobView.of(job)
+
+    @v1.delete("/jobs/{job_id}", operation_id="cancel_job", tags=["jobs"])
+    def cancel_job(job_id: str, store: Store) -> JobView:
+        """Cancel a queued or running job; a finished job is left as it is."""
+        job = store.cancel(job_id)
+        if job is None:
+            raise StarletteHTTPException(404, f"no job {job_id!r}")
+        return JobView.of(job)
+
+    @v1.get("/jobs", operation_id="list_jobs", tags=["jobs"])
+    def list_jobs(
+        store: Store,
+        state: JobState | None = None,
+        limit: Annotated[int, Query(ge=1, le=MAX_PAGE)] = 50,
+        cursor: str | None = None,
+    ) -> JobPage:
+        """Jobs in submission order, optionally of one state, a page at a time."""
+        jobs, nxt = store.list_jobs(state, limit, cursor)
+        return JobPage(jobs=[JobView.of(j) for j in jobs], next_cursor=nxt)
+
     app.include_router(v1)
 
     @app.exception_handler(RequestValidationError)
@@ -194,9 +300,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @app.exception_handler(StarletteHTTPException)
     async def http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
-        title = {401: "Unauthorized", 404: "Not Found", 405: "Method Not Allowed"}.get(
-            exc.status_code, "Error"
-        )
+        title = {
+            401: "Unauthorized",
+            404: "Not Found",
+            405: "Method Not Allowed",
+            409: "Conflict",
+        }.get(exc.status_code, "Error")
         response = problem(request, exc.status_code, title, str(exc.detail))
         if exc.status_code == 401:
             response.headers["WWW-Authenticate"] = "Bearer"

@@ -10,8 +10,8 @@ Exceptions::
         └── ServerError          5xx
 
 Every `APIError` carries the `request`, the `response` and the parsed `problem`.
-Idempotent calls (simulate; optimize, which has no side effect) are retried on connection
-errors and 503 with exponential backoff.
+Idempotent calls (simulate, optimize, the job reads, cancel, and submit with an idempotency
+key) are retried on connection errors and 503 with exponential backoff.
 """
 
 from __future__ import annotations
@@ -23,6 +23,8 @@ import httpx
 from pydantic import BaseModel
 
 from optim import DesignProblem, DesignResult
+from service.app import JobPage, JobView
+from service.store import FINAL
 from solver import Scenario, SimulationResult
 
 M = TypeVar("M", bound=BaseModel)
@@ -130,12 +132,64 @@ class Client:
         r = self._call("POST", "/v1/optimize", problem.model_dump(mode="json"), {})
         return DesignResult.model_validate(r.json())
 
-    def _call(self, method: str, path: str, body: Any, params: dict[str, Any]) -> httpx.Response:
+    def submit(self, problem: DesignProblem, *, idempotency_key: str | None = None) -> JobView:
+        """Queue an optimisation job (retried safely when an idempotency key is given)."""
+        headers = {"idempotency-key": idempotency_key} if idempotency_key else {}
+        r = self._call(
+            "POST",
+            "/v1/jobs",
+            problem.model_dump(mode="json"),
+            {},
+            headers=headers,
+            retry=idempotency_key is not None,
+        )
+        return JobView.model_validate(r.json())
+
+    def job(self, job_id: str) -> JobView:
+        """The job's current state, progress, result or error."""
+        return JobView.model_validate(self._call("GET", f"/v1/jobs/{job_id}", None, {}).json())
+
+    def jobs(
+        self, *, state: str | None = None, limit: int = 50, cursor: str | None = None
+    ) -> JobPage:
+        """One page of jobs in submission order."""
+        params: dict[str, Any] = {"limit": limit}
+        params |= {"state": state} if state else {}
+        params |= {"cursor": cursor} if cursor else {}
+        return JobPage.model_validate(self._call("GET", "/v1/jobs", None, params).json())
+
+    def cancel(self, job_id: str) -> JobView:
+        """Cancel a queued or running job."""
+        return JobView.model_validate(self._call("DELETE", f"/v1/jobs/{job_id}", None, {}).json())
+
+    def wait(self, job_id: str, *, timeout: float = 600.0, poll: float = 0.2) -> JobView:
+        """Poll the job with growing intervals (at most 5 s) until it ends or `timeout` (s)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            job = self.job(job_id)
+            if job.state in FINAL:
+                return job
+            if time.monotonic() >= deadline:
+                raise TimeoutError(f"job {job_id} still {job.state.value} after {timeout} s")
+            time.sleep(min(poll, max(0.0, deadline - time.monotonic())))
+            poll = min(2 * poll, 5.0)
+
+    def _call(
+        self,
+        method: str,
+        path: str,
+        body: Any,
+        params: dict[str, Any],
+        *,
+        headers: dict[str, str] | None = None,
+        retry: bool = True,
+    ) -> httpx.Response:
         delay = 0.2
-        for attempt in range(self._retries + 1):
-            last = attempt == self._retries
+        attempts = self._retries + 1 if retry else 1
+        for attempt in range(attempts):
+            last = attempt == attempts - 1
             try:
-                r = self._http.request(method, path, json=body, params=params)
+                r = self._http.request(method, path, json=body, params=params, headers=headers)
             except httpx.TransportError as exc:
                 if last:
                     raise TransportError(f"{method} {path}: {exc}") from exc

@@ -11,7 +11,9 @@ class Settings(BaseSettings):
 
     model_config = SettingsConfigDict(env_prefix="DVATUNE_", frozen=True)
 
-    workers: int = Field(2, ge=1, le=64, description="Solver processes.")
+    database_url: str = Field("sqlite:///dvatune.db", description="Job store (SQLAlchemy URL).")
+    workers: int = Field(2, ge=1, le=64, description="Solver processes for synchronous calls.")
+    job_workers: int = Field(1, ge=0, le=64, description="Job worker processes.")
     max_body_bytes: int = Field(1_000_000, ge=1_000, description="Largest request body, bytes.")
     max_sync_time_limit: float = Field(
         10.0, gt=0.0, description="Largest `time_limit` of POST /v1/optimize, s."

@@ -20,9 +20,9 @@ SCENARIO = json.loads((ROOT / "examples" / "parametric_10m.json").read_text())
 PROBLEM_BODY = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def client() -> Iterator[TestClient]:
-    with TestClient(create_app(Settings(workers=1, max_body_bytes=200_000))) as c:
+    with TestClient(create_app(Settings(workers=1, job_workers=0, max_body_bytes=200_000))) as c:
         yield c
 
 
@@ -108,7 +108,7 @@ def test_optimize_small_budget(client: TestClient) -> None:
 
 
 def test_token_guards_everything_but_health() -> None:
-    with TestClient(create_app(Settings(workers=1, api_token="s3cret"))) as c:
+    with TestClient(create_app(Settings(workers=1, job_workers=0, api_token="s3cret"))) as c:
         assert c.get("/health").status_code == 200
         r = c.post("/v1/simulate", json=SCENARIO)
         _problem(r, 401)
@@ -122,4 +122,12 @@ def test_openapi_file_matches_the_app() -> None:
     assert PATH.read_text() == document(), "run: python -m service.openapi"
     spec = create_app(Settings()).openapi()
     ops = {op["operationId"] for path in spec["paths"].values() for op in path.values()}
-    assert ops == {"health", "simulate", "optimize"}
+    assert ops == {
+        "health",
+        "simulate",
+        "optimize",
+        "submit_job",
+        "get_job",
+        "cancel_job",
+        "list_jobs",
+    }

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import json
+import os
 import socket
 import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import httpx
 import pytest
@@ -23,9 +25,9 @@ from tests.conftest import ROOT
 SCENARIO = Scenario.model_validate_json((ROOT / "examples" / "parametric_5m.json").read_text())
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def in_process() -> Iterator[Client]:
-    with TestClient(create_app(Settings(workers=1, api_token="t"))) as http:
+    with TestClient(create_app(Settings(workers=1, job_workers=0, api_token="t"))) as http:
         yield Client("http://testserver", token="t", http_client=http)
 
 
@@ -43,7 +45,7 @@ def test_invalid_request_carries_the_problem(in_process: Client) -> None:
 
 
 def test_wrong_token() -> None:
-    with TestClient(create_app(Settings(workers=1, api_token="t"))) as http:
+    with TestClient(create_app(Settings(workers=1, job_workers=0, api_token="t"))) as http:
         with pytest.raises(UnauthorizedError):
             Client("http://testserver", token="wrong", http_client=http).simulate(SCENARIO)
 
@@ -57,14 +59,15 @@ def test_unreachable_service_raises_after_retries() -> None:
         client.simulate(SCENARIO)
 
 
-@pytest.fixture(scope="module")
-def server() -> Iterator[str]:
+@pytest.fixture
+def server(tmp_path: Path) -> Iterator[str]:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     proc = subprocess.Popen(
         [sys.executable, "-m", "service.cli", "serve", "--port", str(port), "--workers", "1"],
         cwd=ROOT,
+        env={**os.environ, "DVATUNE_DATABASE_URL": f"sqlite:///{tmp_path / 's.db'}"},
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
@@ -90,3 +93,20 @@ def test_against_real_uvicorn(server: str) -> None:
         assert client.health()
         res = client.simulate(SCENARIO)
         assert res.subsystems == simulate(SCENARIO).subsystems
+
+
+def test_jobs_through_the_client(tmp_path: Path) -> None:
+    cfg = Settings(workers=1, job_workers=1, database_url=f"sqlite:///{tmp_path / 'c.db'}")
+    body = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
+    problem = DesignProblem.model_validate(
+        dict(body, method="optuna", max_evaluations=64, time_limit=20.0)
+    )
+    with TestClient(create_app(cfg)) as http:
+        client = Client("http://testserver", http_client=http)
+        job = client.submit(problem, idempotency_key="once")
+        assert client.submit(problem, idempotency_key="once").id == job.id
+        done = client.wait(job.id, timeout=120)
+        assert done.state.value == "succeeded" and done.result is not None
+        assert done.result.objective < done.result.baselines.no_absorber
+        assert [j.id for j in client.jobs().jobs] == [job.id]
+        assert client.cancel(job.id).state.value == "succeeded"  # finished jobs stay as they are

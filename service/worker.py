@@ -1,0 +1,79 @@
+"""Job workers: processes that pull queued jobs from the store and run them."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import time
+import traceback
+from multiprocessing.synchronize import Event
+
+from optim import DesignProblem, optimize
+from service.store import JobStore
+
+#: Seconds between polls of an empty queue.
+POLL = 0.2
+#: Seconds between progress writes of a running job.
+REPORT = 0.5
+
+
+def run_one(store: JobStore) -> bool:
+    """Claim and run one job; False when the queue was empty."""
+    job = store.claim()
+    if job is None:
+        return False
+    last = 0.0
+    stop = False
+
+    def progress(evaluations: int, best: float) -> bool:
+        nonlocal last, stop
+        now = time.monotonic()
+        if now - last >= REPORT:
+            last = now
+            stop = not store.progress(job.id, evaluations, best)
+        return stop
+
+    try:
+        problem = DesignProblem.model_validate(job.request)
+        result = optimize(problem, progress=progress)
+        store.succeed(job.id, result.model_dump(mode="json"))
+    except Exception as exc:  # a job's failure must not take the worker down
+        store.fail(job.id, f"{type(exc).__name__}: {exc}")
+        traceback.print_exc()
+    return True
+
+
+def work(url: str, stop: Event) -> None:
+    """Worker process body: run jobs from the store at `url` until `stop` is set."""
+    store = JobStore(url)
+    try:
+        while not stop.is_set():
+            if not run_one(store):
+                stop.wait(POLL)
+    finally:
+        store.close()
+
+
+class Workers:
+    """`count` worker processes on the store at `url`."""
+
+    def __init__(self, url: str, count: int) -> None:
+        ctx = mp.get_context("spawn")
+        self.stop = ctx.Event()
+        self.procs = [
+            ctx.Process(target=work, args=(url, self.stop), daemon=True, name=f"dvatune-{i}")
+            for i in range(count)
+        ]
+
+    def start(self) -> None:
+        """Start every worker."""
+        for p in self.procs:
+            p.start()
+
+    def shutdown(self, timeout: float = 10.0) -> None:
+        """Ask the workers to stop after their job; terminate those that do not."""
+        self.stop.set()
+        for p in self.procs:
+            p.join(timeout)
+            if p.is_alive():
+                p.terminate()
+                p.join()

@@ -1,0 +1,97 @@
+"""Jobs over HTTP: worker processes, the SQLite store, idempotency, cancel, listing."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+
+from optim import DesignResult
+from service.app import create_app
+from service.settings import Settings
+from tests.conftest import ROOT
+
+BODY = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
+QUICK = dict(BODY, method="optuna", max_evaluations=64, time_limit=20.0)
+
+
+@pytest.fixture(scope="module")
+def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
+    db = tmp_path_factory.mktemp("jobs") / "jobs.db"
+    cfg = Settings(workers=1, job_workers=1, database_url=f"sqlite:///{db}")
+    with TestClient(create_app(cfg)) as c:
+        yield c
+
+
+def _wait(client: TestClient, job_id: str, timeout: float = 120.0) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        job = client.get(f"/v1/jobs/{job_id}").json()
+        if job["state"] in ("succeeded", "failed", "cancelled"):
+            return job  # type: ignore[no-any-return]
+        time.sleep(0.2)
+    pytest.fail(f"job {job_id} did not finish")
+
+
+def test_submit_runs_to_a_result(client: TestClient) -> None:
+    r = client.post("/v1/jobs", json=QUICK)
+    assert r.status_code == 202, r.text
+    job = r.json()
+    assert r.headers["location"] == f"/v1/jobs/{job['id']}"
+    assert job["state"] in ("queued", "running")
+    done = _wait(client, job["id"])
+    assert done["state"] == "succeeded", done
+    res = DesignResult.model_validate(done["result"])
+    assert res.objective < res.baselines.no_absorber
+    assert done["progress"]["evaluations"] >= 1
+
+
+def test_idempotency_key(client: TestClient) -> None:
+    a = client.post("/v1/jobs", json=QUICK, headers={"idempotency-key": "k-1"})
+    b = client.post("/v1/jobs", json=QUICK, headers={"idempotency-key": "k-1"})
+    assert a.json()["id"] == b.json()["id"]
+    other = dict(QUICK, seed=9)
+    c = client.post("/v1/jobs", json=other, headers={"idempotency-key": "k-1"})
+    assert c.status_code == 409 and c.headers["content-type"].startswith("application/problem")
+    _wait(client, a.json()["id"])
+
+
+def test_cancel_never_reports_a_result(client: TestClient) -> None:
+    long = dict(BODY, method="auto", time_limit=600.0)
+    jobs = [client.post("/v1/jobs", json=dict(long, seed=s)).json()["id"] for s in range(2)]
+    time.sleep(1.0)  # the first is running, the second queued
+    for j in jobs:
+        assert client.delete(f"/v1/jobs/{j}").status_code == 200
+    for j in jobs:
+        end = _wait(client, j)
+        assert end["state"] == "cancelled" and end["result"] is None
+
+
+def test_unknown_job_and_invalid_body(client: TestClient) -> None:
+    r = client.get("/v1/jobs/not-a-job")
+    assert r.status_code == 404 and r.json()["status"] == 404
+    assert client.delete("/v1/jobs/not-a-job").status_code == 404
+    bad = dict(QUICK, bounds={"mass": [3, 1], "stiffness": [1, 2], "damping": [0, 1]})
+    r = client.post("/v1/jobs", json=bad)
+    assert r.status_code == 422
+    assert ["body", "bounds", "mass"] in [e["loc"] for e in r.json()["errors"]]
+
+
+def test_listing_is_paginated(client: TestClient) -> None:
+    seen, cursor = [], None
+    while True:
+        params: dict[str, Any] = {"limit": 2} | ({"cursor": cursor} if cursor else {})
+        page = client.get("/v1/jobs", params=params).json()
+        seen += [j["id"] for j in page["jobs"]]
+        cursor = page["next_cursor"]
+        if cursor is None:
+            break
+    assert len(seen) == len(set(seen)) >= 4
+    cancelled = client.get("/v1/jobs", params={"state": "cancelled"}).json()["jobs"]
+    assert cancelled and all(j["state"] == "cancelled" for j in cancelled)
+    assert client.get("/v1/jobs", params={"cursor": "zz"}).status_code == 422
+    assert client.get("/v1/jobs", params={"state": "done"}).status_code == 422
