@@ -165,6 +165,13 @@ def store_of(request: Request) -> JobStore:
 Store = Annotated[JobStore, Depends(store_of)]
 
 
+def _found(job: Job | None, job_id: str) -> JobView:
+    """The view of `job`, or a 404 problem when there is none."""
+    if job is None:
+        raise StarletteHTTPException(404, f"no job {job_id!r}")
+    return JobView.of(job)
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the API with `settings` (default: from the environment)."""
     cfg = settings or Settings()
@@ -260,18 +267,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @v1.get("/jobs/{job_id}", operation_id="get_job", tags=["jobs"])
     def get_job(job_id: str, store: Store) -> JobView:
         """A job: state, progress (evaluations, best objective), result or error."""
-        job = store.get(job_id)
-        if job is None:
-            raise StarletteHTTPException(404, f"no job {job_id!r}")
-        return JobView.of(job)
+        return _found(store.get(job_id), job_id)
 
     @v1.delete("/jobs/{job_id}", operation_id="cancel_job", tags=["jobs"])
     def cancel_job(job_id: str, store: Store) -> JobView:
         """Cancel a queued or running job; a finished job is left as it is."""
-        job = store.cancel(job_id)
-        if job is None:
-            raise StarletteHTTPException(404, f"no job {job_id!r}")
-        return JobView.of(job)
+        return _found(store.cancel(job_id), job_id)
 
     @v1.get("/jobs", operation_id="list_jobs", tags=["jobs"])
     def list_jobs(
