@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import time
 import traceback
+from collections.abc import Callable
 from multiprocessing.synchronize import Event
 
 from optim import DesignProblem, optimize
@@ -16,8 +18,12 @@ POLL = 0.2
 REPORT = 0.5
 
 
-def run_one(store: JobStore) -> bool:
-    """Claim and run one job; False when the queue was empty."""
+def run_one(store: JobStore, orphaned: Callable[[], bool] = lambda: False) -> bool:
+    """Claim and run one job; False when the queue was empty.
+
+    When `orphaned()` turns true the worker exits at once, leaving the job running in the
+    store for the restarted server to requeue.
+    """
     job = store.claim()
     if job is None:
         return False
@@ -27,6 +33,8 @@ def run_one(store: JobStore) -> bool:
     def progress(evaluations: int, best: float) -> bool:
         nonlocal last, stop
         now = time.monotonic()
+        if orphaned():
+            os._exit(3)  # the server is gone: leave the job to its recovery
         if now - last >= REPORT:
             last = now
             stop = not store.progress(job.id, evaluations, best)
@@ -42,12 +50,20 @@ def run_one(store: JobStore) -> bool:
     return True
 
 
-def work(url: str, stop: Event) -> None:
-    """Worker process body: run jobs from the store at `url` until `stop` is set."""
+def work(url: str, stop: Event, parent: int) -> None:
+    """Worker process body: run jobs from the store at `url` until `stop` is set.
+
+    A worker whose server died (even by SIGKILL) exits too, so that the job it ran is run
+    once more only by the restarted server: its death is noticed at the next progress report.
+    """
     store = JobStore(url)
+
+    def orphaned() -> bool:
+        return os.getppid() != parent
+
     try:
-        while not stop.is_set():
-            if not run_one(store):
+        while not stop.is_set() and not orphaned():
+            if not run_one(store, orphaned):
                 stop.wait(POLL)
     finally:
         store.close()
@@ -60,7 +76,9 @@ class Workers:
         ctx = mp.get_context("spawn")
         self.stop = ctx.Event()
         self.procs = [
-            ctx.Process(target=work, args=(url, self.stop), daemon=True, name=f"dvatune-{i}")
+            ctx.Process(
+                target=work, args=(url, self.stop, os.getpid()), daemon=True, name=f"dvatune-{i}"
+            )
             for i in range(count)
         ]
 

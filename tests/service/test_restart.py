@@ -1,0 +1,101 @@
+"""Reliability: the server killed with SIGKILL while jobs run; after a restart all finish."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+from tests.conftest import ROOT
+
+BODY = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
+
+
+def _start(port: int, db: Path) -> subprocess.Popen[bytes]:
+    env = {**os.environ, "DVATUNE_DATABASE_URL": f"sqlite:///{db}", "DVATUNE_JOB_WORKERS": "1"}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "service.cli", "serve", "--port", str(port), "--workers", "1"],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        try:
+            if httpx.get(f"http://127.0.0.1:{port}/health", timeout=1).status_code == 200:
+                return proc
+        except httpx.TransportError:
+            time.sleep(0.2)
+    proc.kill()
+    pytest.fail("server did not start")
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                out.append(int(entry.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_sigkill_then_restart_finishes_every_job(tmp_path: Path) -> None:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    url = f"http://127.0.0.1:{port}"
+    db = tmp_path / "jobs.db"
+    server = _start(port, db)
+    body = dict(BODY, method="optuna", max_evaluations=1024, time_limit=120.0)
+    ids = [
+        httpx.post(f"{url}/v1/jobs", json=dict(body, seed=s), timeout=10).json()["id"]
+        for s in range(3)
+    ]
+    deadline = time.monotonic() + 60
+    while httpx.get(f"{url}/v1/jobs/{ids[0]}", timeout=5).json()["state"] != "running":
+        assert time.monotonic() < deadline, "no job started"
+        time.sleep(0.1)
+    workers = _children(server.pid)
+    os.kill(server.pid, signal.SIGKILL)  # the server only: its workers must notice by themselves
+    server.wait()
+    deadline = time.monotonic() + 30
+    while any(_alive(w) for w in workers):
+        assert time.monotonic() < deadline, "orphaned workers kept running"
+        time.sleep(0.2)
+
+    server = _start(port, db)
+    try:
+        deadline = time.monotonic() + 240
+        states: dict[str, str] = {}
+        while time.monotonic() < deadline:
+            jobs = {j: httpx.get(f"{url}/v1/jobs/{j}", timeout=5).json() for j in ids}
+            states = {j: v["state"] for j, v in jobs.items()}
+            if all(s in ("succeeded", "failed", "cancelled") for s in states.values()):
+                break
+            time.sleep(0.3)
+        assert all(s == "succeeded" for s in states.values()), states
+        assert all(jobs[j]["result"]["objective"] > 0 for j in ids)
+    finally:
+        server.send_signal(signal.SIGTERM)
+        server.wait(timeout=60)
