@@ -12,10 +12,7 @@ Traffic goes to 127.0.0.1 only; every loop is bounded in count and time.
 from __future__ import annotations
 
 import asyncio
-import os
-import socket
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -26,37 +23,12 @@ import httpx
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bench.scenarios import crane_bench
+from service.local import free_port, start_server
 
 ROOT = Path(__file__).resolve().parent.parent
 CLIENTS = 16
 REQUESTS = 800
 HEALTH_PROBES = 200
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _start(port: int, db: Path) -> subprocess.Popen[bytes]:
-    env = {**os.environ, "DVATUNE_DATABASE_URL": f"sqlite:///{db}", "DVATUNE_JOB_WORKERS": "2"}
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "service.cli", "serve", "--port", str(port), "--workers", "2"],
-        cwd=ROOT,
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        try:
-            if httpx.get(f"http://127.0.0.1:{port}/health", timeout=1).status_code == 200:
-                return proc
-        except httpx.TransportError:
-            time.sleep(0.2)
-    proc.kill()
-    raise RuntimeError("server did not start")
 
 
 def _pct(xs: list[float], q: float) -> float:
@@ -108,10 +80,10 @@ def _health_under_jobs(url: str) -> list[float]:
 
 
 def main() -> None:
-    port = _free_port()
+    port = free_port()
     url = f"http://127.0.0.1:{port}"
     with tempfile.TemporaryDirectory() as tmp:
-        server = _start(port, Path(tmp) / "bench.db")
+        server = start_server(port, Path(tmp) / "bench.db", workers=2, job_workers=2)
         try:
             rate, lat = asyncio.run(_simulate_load(url))
             print(f"POST /v1/simulate, {CLIENTS} clients, {REQUESTS} requests (bench scenario)")

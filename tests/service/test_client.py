@@ -3,21 +3,16 @@
 from __future__ import annotations
 
 import json
-import os
-import socket
-import subprocess
-import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
-import httpx
 import pytest
 from fastapi.testclient import TestClient
 
 from optim import DesignProblem
 from service.app import create_app
 from service.client import Client, InvalidRequestError, TransportError, UnauthorizedError
+from service.local import free_port, start_server
 from service.settings import Settings
 from solver import Scenario, simulate
 from tests.conftest import ROOT
@@ -51,38 +46,17 @@ def test_wrong_token() -> None:
 
 
 def test_unreachable_service_raises_after_retries() -> None:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]  # nothing listens here once closed
-    client = Client(f"http://127.0.0.1:{port}", timeout=1.0, retries=1)
+    client = Client(f"http://127.0.0.1:{free_port()}", timeout=1.0, retries=1)
     with pytest.raises(TransportError):
         client.simulate(SCENARIO)
 
 
 @pytest.fixture
 def server(tmp_path: Path) -> Iterator[str]:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "service.cli", "serve", "--port", str(port), "--workers", "1"],
-        cwd=ROOT,
-        env={**os.environ, "DVATUNE_DATABASE_URL": f"sqlite:///{tmp_path / 's.db'}"},
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    url = f"http://127.0.0.1:{port}"
+    port = free_port()
+    proc = start_server(port, tmp_path / "s.db")
     try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            try:
-                if httpx.get(f"{url}/health", timeout=1.0).status_code == 200:
-                    break
-            except httpx.TransportError:
-                time.sleep(0.2)
-        else:
-            pytest.fail("uvicorn did not start")
-        yield url
+        yield f"http://127.0.0.1:{port}"
     finally:
         proc.terminate()
         proc.wait(timeout=30)

@@ -5,38 +5,15 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import httpx
-import pytest
 
+from service.local import free_port, start_server
 from tests.conftest import ROOT
 
 BODY = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
-
-
-def _start(port: int, db: Path) -> subprocess.Popen[bytes]:
-    env = {**os.environ, "DVATUNE_DATABASE_URL": f"sqlite:///{db}", "DVATUNE_JOB_WORKERS": "1"}
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "service.cli", "serve", "--port", str(port), "--workers", "1"],
-        cwd=ROOT,
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        try:
-            if httpx.get(f"http://127.0.0.1:{port}/health", timeout=1).status_code == 200:
-                return proc
-        except httpx.TransportError:
-            time.sleep(0.2)
-    proc.kill()
-    pytest.fail("server did not start")
 
 
 def _children(pid: int) -> list[int]:
@@ -61,12 +38,10 @@ def _alive(pid: int) -> bool:
 
 
 def test_sigkill_then_restart_finishes_every_job(tmp_path: Path) -> None:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = free_port()
     url = f"http://127.0.0.1:{port}"
     db = tmp_path / "jobs.db"
-    server = _start(port, db)
+    server = start_server(port, db)
     body = dict(BODY, method="optuna", max_evaluations=1024, time_limit=120.0)
     ids = [
         httpx.post(f"{url}/v1/jobs", json=dict(body, seed=s), timeout=10).json()["id"]
@@ -84,7 +59,7 @@ def test_sigkill_then_restart_finishes_every_job(tmp_path: Path) -> None:
         assert time.monotonic() < deadline, "orphaned workers kept running"
         time.sleep(0.2)
 
-    server = _start(port, db)
+    server = start_server(port, db)
     try:
         deadline = time.monotonic() + 240
         states: dict[str, str] = {}
