@@ -19,6 +19,30 @@ from solver.peaks import peaks_and_contenders
 
 Real = NDArray[np.float64]
 
+
+@dataclass(frozen=True)
+class SharedStudy:
+    """One share of a global search spread over processes or machines on one optuna study.
+
+    Parameters
+    ----------
+    storage : SQLAlchemy URL of the optuna storage every share reaches (PostgreSQL for
+        several machines).
+    name : study name, the same for every share of one search.
+    shard : this share's index in ``0 .. shards - 1``.
+    shards : number of shares; each runs its part of the trial budget.
+    """
+
+    storage: str
+    name: str
+    shard: int = 0
+    shards: int = 1
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.shard < self.shards:
+            raise ValueError(f"`shard` must be in [0, {self.shards}), got {self.shard}")
+
+
 #: Progress callback: ``(evaluations, best objective so far)``; returning True asks to stop.
 Progress = Callable[[int, float], bool | None]
 
@@ -66,6 +90,7 @@ class Evaluator:
 
     problem: DesignProblem
     progress: Progress | None = None
+    study: SharedStudy | None = None
     evaluations: int = 0
     best: float = float("inf")
     history: list[HistoryPoint] = field(default_factory=list)

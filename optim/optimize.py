@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from optim.baselines import den_hartog
-from optim.evaluate import Evaluator, Progress, Stop, Verified, evaluate
+from optim.evaluate import Evaluator, Progress, SharedStudy, Stop, Verified, evaluate
 from optim.methods import METHODS
 from optim.methods._base import Design, better, random_starts
 from optim.problem import Baselines, DesignProblem, DesignResult, Status
@@ -18,7 +18,9 @@ SCREEN = 128
 SCREENED_STARTS = 2
 
 
-def optimize(problem: DesignProblem, *, progress: Progress | None = None) -> DesignResult:
+def optimize(
+    problem: DesignProblem, *, progress: Progress | None = None, study: SharedStudy | None = None
+) -> DesignResult:
     """Tune the absorber of `problem`: the best verified design and how good it is.
 
     Parameters
@@ -26,12 +28,14 @@ def optimize(problem: DesignProblem, *, progress: Progress | None = None) -> Des
     problem : the design problem (validated).
     progress : called as ``progress(evaluations, best)``; returning True stops the run, which
         then reports the best design found so far.
+    study : run the global search (methods ``optuna`` and ``auto``) as one share of a study
+        in shared storage; see `SharedStudy`.
 
     Returns
     -------
     DesignResult. Numerical trouble is reported in `status` and `message`, not raised.
     """
-    ev = Evaluator(problem, progress=progress)
+    ev = Evaluator(problem, progress=progress, study=study)
     method = problem.method
     if method in ("ipopt", "slp", "auto", "pareto") and not all(
         supported(s) for s in problem.scenarios

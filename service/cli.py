@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -11,23 +12,28 @@ from pathlib import Path
 from pydantic import ValidationError
 
 from optim import DesignProblem, DesignResult, optimize
-from optim.evaluate import with_absorber
 from optim.problem import Method
+from service import plots
 from service.errors import describe
+from service.plots import unit
 from solver import QUANTITIES, Scenario, SimulationResult, simulate
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
-#: Series samples drawn in plots.
-PLOT_SAMPLES = 4000
-
-
-def unit(quantity: str) -> str:
-    """SI unit of a reported quantity."""
-    return {"velocity": "m/s", "acceleration": "m/s^2"}.get(quantity, "m")
 
 
 class UsageError(Exception):
     """Bad input: reported on stderr with exit status 2."""
+
+
+def _positive(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
 
 
 def _read(path: str) -> str:
@@ -76,34 +82,9 @@ def peak_table(results: dict[str, SimulationResult]) -> str:
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows)
 
 
-def plot_histories(results: dict[str, SimulationResult], path: str, title: str) -> None:
-    """PNG of subsystem 0's displacement and the midspan deflection, one line per result."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    for label, r in results.items():
-        assert r.series is not None
-        axes[0].plot(r.series.time, r.series.subsystems[0].displacement, label=label)
-        axes[1].plot(r.series.time, r.series.midspan_deflection, label=label)
-    axes[0].set_ylabel("subsystem displacement X (m)")
-    axes[1].set_ylabel("midspan deflection (m)")
-    axes[1].set_xlabel("time (s)")
-    for ax in axes:
-        ax.invert_yaxis()  # deflections are positive downward
-        ax.grid(True, alpha=0.3)
-        ax.legend()
-    axes[0].set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
 def _simulate(args: argparse.Namespace) -> int:
     scn = _load_scenario(args.scenario)
-    samples = args.samples if args.samples is not None else (PLOT_SAMPLES if args.plot else 0)
+    samples = args.samples if args.samples is not None else (plots.SAMPLES if args.plot else 0)
     try:
         res = simulate(scn, samples=samples)
     except ValueError as exc:
@@ -113,7 +94,8 @@ def _simulate(args: argparse.Namespace) -> int:
     else:
         print(peak_table({Path(args.scenario).stem: res}))
     if args.plot:
-        plot_histories({Path(args.scenario).stem: res}, args.plot, Path(args.scenario).stem)
+        name = Path(args.scenario).stem
+        plots.save(plots.histories({name: res}, name), args.plot)
         print(f"plot written to {args.plot}", file=sys.stderr)
     return 0
 
@@ -142,39 +124,6 @@ def design_table(res: DesignResult) -> str:
     return "\n".join(f"{k.ljust(width)}  {v}" for k, v in rows)
 
 
-def plot_design(problem: DesignProblem, res: DesignResult, path: str, title: str) -> None:
-    """PNG of the objective history of scenario 0 without absorber, Den Hartog and optimum."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from optim.baselines import den_hartog
-
-    j = problem.subsystem
-    scn = problem.scenarios[0]
-    dh = den_hartog(scn.subsystems[j], res.absorber.mass)
-    ab = res.absorber
-    cases = {
-        "no absorber": None,
-        f"Den Hartog ({res.baselines.den_hartog:.4g})": (dh.mass, dh.stiffness, dh.damping),
-        f"optimum ({res.objective:.4g})": (ab.mass, ab.stiffness, ab.damping),
-    }
-    fig, ax = plt.subplots(figsize=(9, 4.5))
-    for label, design in cases.items():
-        r = simulate(with_absorber(scn, j, design), samples=PLOT_SAMPLES)
-        assert r.series is not None
-        ax.plot(r.series.time, getattr(r.series.subsystems[j], problem.objective), label=label)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel(f"{problem.objective.replace('_', ' ')} ({unit(problem.objective)})")
-    ax.set_title(title)
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
 def _optimize(args: argparse.Namespace) -> int:
     problem = _load_problem(args.problem, args.method)
     res = optimize(problem)
@@ -183,7 +132,7 @@ def _optimize(args: argparse.Namespace) -> int:
     else:
         print(design_table(res))
     if args.plot:
-        plot_design(problem, res, args.plot, Path(args.problem).stem)
+        plots.save(plots.design(problem, res, Path(args.problem).stem), args.plot)
         print(f"plot written to {args.plot}", file=sys.stderr)
     return 0
 
@@ -196,25 +145,59 @@ def _main_job(args: argparse.Namespace) -> int:
         update={"subsystems": [s.model_copy(update={"absorber": None}) for s in scn.subsystems]}
     )
     results = {
-        "no absorber": simulate(bare, samples=PLOT_SAMPLES),
-        "paper absorber": simulate(scn, samples=PLOT_SAMPLES),
+        "no absorber": simulate(bare, samples=plots.SAMPLES),
+        "paper absorber": simulate(scn, samples=plots.SAMPLES),
     }
     print("Paper parametric case (Hamza et al. 2020, Table 4): subsystem at 10 m")
     print(peak_table(results))
-    plot_histories(results, str(out / "paper_case.png"), "Paper parametric case, 10 m")
+    plots.save(plots.histories(results, "Paper parametric case, 10 m"), str(out / "paper_case.png"))
     for name in ("parametric_problem", "crane_cab"):
         problem = _load_problem(str(EXAMPLES / f"{name}.json"), None)
         res = optimize(problem)
         print(f"\nOptimised absorber: examples/{name}.json ({problem.objective}, {res.method})")
         print(design_table(res))
-        plot_design(problem, res, str(out / f"{name}.png"), name)
+        plots.save(plots.design(problem, res, name), str(out / f"{name}.png"))
     print(f"\nplots written to {out}/")
     return 0
 
 
-def _serve(args: argparse.Namespace) -> int:
-    import os
+def _batch(args: argparse.Namespace) -> int:
+    from service import batch, report
+    from service.settings import Settings
+    from service.store import JobStore
 
+    try:
+        entries = batch.load_catalogue(Path(args.input))
+    except batch.CatalogueError as exc:
+        raise UsageError(str(exc)) from exc
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    previous = batch.read_records(out / "results.jsonl")
+    store = JobStore(args.storage or Settings().database_url)
+    executor = (
+        batch.dask_executor(args.scheduler)
+        if args.scheduler
+        else batch.local_executor(args.workers or os.cpu_count() or 1)
+    )
+    try:
+        with executor as ex:
+            with batch.progress(len(entries)) as echo:
+                records = batch.run(entries, ex, store, shards=args.shards, echo=echo)
+            images = batch.draw(entries, records, ex)
+    finally:
+        store.close()
+    report.write(out, records, previous, images)
+    print(report.summary_table(records, previous))
+    failed = sum(r.state == "failed" for r in records)
+    print(
+        f"{len(records) - failed} of {len(records)} problems succeeded; "
+        f"results.jsonl, summary.csv and report.html written to {out}/",
+        file=sys.stderr,
+    )
+    return 1 if failed else 0
+
+
+def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     if args.workers is not None:
@@ -244,6 +227,23 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--port", type=int, default=8000)
     v.add_argument("--workers", type=int, default=None, help="solver processes")
     v.set_defaults(func=_serve)
+    b = sub.add_parser(
+        "batch",
+        help="re-tune a catalogue of design problems (resumable; results in the job store)",
+    )
+    b.add_argument("input", help="directory of DesignProblem JSON files, or a JSONL file")
+    b.add_argument("--out", required=True, help="directory for results, summary and report")
+    where = b.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_positive, default=None, help="local worker processes")
+    where.add_argument("--scheduler", default=None, help="address of a Dask scheduler")
+    b.add_argument("--storage", default=None, help="job store URL (default: DVATUNE_DATABASE_URL)")
+    b.add_argument(
+        "--shards",
+        type=_positive,
+        default=1,
+        help="tasks sharing one optuna study per optuna/auto problem",
+    )
+    b.set_defaults(func=_batch)
     d = sub.add_parser("demo", help="the paper's case simulated, then two problems optimised")
     d.add_argument("--out", default="dvatune-demo", help="directory for the PNG plots")
     d.set_defaults(func=_main_job)

@@ -10,6 +10,9 @@ Contract (the same for every backend, tested by one suite):
   cancelled. A cancelled job never carries a result.
 - `recover` puts jobs left running by a dead server back in the queue: nothing submitted is
   lost.
+- `finished` finds a succeeded job by the canonical hash of its request, and `take` moves any
+  unfinished job straight to running: together they let a batch run (``dvatune batch``) share
+  the service's history and resume where a killed run stopped.
 - What leaves the store is a frozen `Job` snapshot; listing is cursor-paginated in
   submission order.
 """
@@ -74,7 +77,7 @@ _jobs = sa.Table(
     sa.Column("id", sa.String(32), nullable=False, unique=True),
     sa.Column("state", sa.String(16), nullable=False, index=True),
     sa.Column("request", sa.Text, nullable=False),
-    sa.Column("body_hash", sa.String(64), nullable=False),
+    sa.Column("body_hash", sa.String(64), nullable=False, index=True),
     sa.Column("idempotency_key", sa.String(200), unique=True),
     sa.Column("evaluations", sa.Integer, nullable=False, default=0),
     sa.Column("best", sa.Float),
@@ -244,6 +247,31 @@ class JobStore:
             )
         return self.get(job_id)
 
+    def take(self, job_id: str) -> Job:
+        """Move an unfinished job (queued, running, failed or cancelled) to running, afresh.
+
+        A batch run uses it to run a job itself rather than through the queue, and to run
+        again the ones a failed or killed run left behind. A succeeded job is left alone.
+        """
+        with self.engine.begin() as c:
+            c.execute(
+                _jobs.update()
+                .where(_jobs.c.id == job_id, _jobs.c.state != JobState.succeeded.value)
+                .values(
+                    state=JobState.running.value,
+                    attempts=_jobs.c.attempts + 1,
+                    evaluations=0,
+                    best=None,
+                    error=None,
+                    cancel_requested=False,
+                    updated_at=_now(),
+                )
+            )
+        job = self.get(job_id)
+        if job is None:
+            raise KeyError(job_id)
+        return job
+
     def recover(self) -> int:
         """Requeue jobs left running by a dead server (cancel requests end them); how many."""
         with self.engine.begin() as c:
@@ -264,6 +292,21 @@ class JobStore:
     def get(self, job_id: str) -> Job | None:
         """Snapshot of one job, or None."""
         return self._by("id", job_id)
+
+    def finished(self, digest: str) -> Job | None:
+        """The latest succeeded job whose request has the canonical hash `digest`, or None."""
+        with self.engine.connect() as c:
+            row = (
+                c.execute(
+                    sa.select(_jobs)
+                    .where(_jobs.c.body_hash == digest, _jobs.c.state == JobState.succeeded.value)
+                    .order_by(_jobs.c.seq.desc())
+                    .limit(1)
+                )
+                .mappings()
+                .first()
+            )
+        return None if row is None else _snapshot(row)
 
     def _by(self, column: str, value: Any) -> Job | None:
         with self.engine.connect() as c:

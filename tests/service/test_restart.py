@@ -12,29 +12,9 @@ import httpx
 
 from service.local import free_port, start_server
 from tests.conftest import ROOT
+from tests.service.procs import alive, children
 
 BODY = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
-
-
-def _children(pid: int) -> list[int]:
-    out = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[1]) == pid:
-                out.append(int(entry.name))
-    return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != "Z"
 
 
 def test_sigkill_then_restart_finishes_every_job(tmp_path: Path) -> None:
@@ -51,11 +31,11 @@ def test_sigkill_then_restart_finishes_every_job(tmp_path: Path) -> None:
     while httpx.get(f"{url}/v1/jobs/{ids[0]}", timeout=5).json()["state"] != "running":
         assert time.monotonic() < deadline, "no job started"
         time.sleep(0.1)
-    workers = _children(server.pid)
+    workers = children(server.pid)
     os.kill(server.pid, signal.SIGKILL)  # the server only: its workers must notice by themselves
     server.wait()
     deadline = time.monotonic() + 30
-    while any(_alive(w) for w in workers):
+    while any(alive(w) for w in workers):
         assert time.monotonic() < deadline, "orphaned workers kept running"
         time.sleep(0.2)
 

@@ -1,0 +1,117 @@
+"""Figures of dvatune results: histories, convergence, fronts.
+
+matplotlib's object API (no pyplot, no global state): safe without a screen and in threads.
+
+Every function returns a matplotlib `Figure`; `save` writes it as a PNG file and `png` gives
+its bytes, for reports that inline their images.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Mapping
+
+from matplotlib.figure import Figure
+
+from optim import DesignProblem, DesignResult
+from optim.baselines import den_hartog
+from optim.evaluate import with_absorber
+from solver import SimulationResult, simulate
+
+#: Series samples drawn in history plots.
+SAMPLES = 4000
+
+
+def unit(quantity: str) -> str:
+    """SI unit of a reported quantity."""
+    return {"velocity": "m/s", "acceleration": "m/s^2"}.get(quantity, "m")
+
+
+def save(fig: Figure, path: str) -> None:
+    """Write `fig` as a PNG file at `path`."""
+    fig.savefig(path, dpi=120)
+
+
+def png(fig: Figure) -> bytes:
+    """`fig` as PNG bytes."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    return buf.getvalue()
+
+
+def histories(results: Mapping[str, SimulationResult], title: str) -> Figure:
+    """Subsystem 0's displacement and the midspan deflection, one line per labelled result."""
+    fig = Figure(figsize=(9, 6))
+    axes = fig.subplots(2, 1, sharex=True)
+    for label, r in results.items():
+        assert r.series is not None
+        axes[0].plot(r.series.time, r.series.subsystems[0].displacement, label=label)
+        axes[1].plot(r.series.time, r.series.midspan_deflection, label=label)
+    axes[0].set_ylabel("subsystem displacement X (m)")
+    axes[1].set_ylabel("midspan deflection (m)")
+    axes[1].set_xlabel("time (s)")
+    for ax in axes:
+        ax.invert_yaxis()  # deflections are positive downward
+        ax.grid(True, alpha=0.3)
+        ax.legend()
+    axes[0].set_title(title)
+    fig.tight_layout()
+    return fig
+
+
+def design(problem: DesignProblem, res: DesignResult, title: str) -> Figure:
+    """The objective's history in scenario 0: no absorber, Den Hartog (same mass), optimum."""
+    j = problem.subsystem
+    scn = problem.scenarios[0]
+    dh = den_hartog(scn.subsystems[j], res.absorber.mass)
+    ab = res.absorber
+    cases = {
+        f"no absorber ({res.baselines.no_absorber:.4g})": None,
+        f"Den Hartog ({res.baselines.den_hartog:.4g})": (dh.mass, dh.stiffness, dh.damping),
+        f"optimum ({res.objective:.4g})": (ab.mass, ab.stiffness, ab.damping),
+    }
+    fig = Figure(figsize=(9, 4.5))
+    ax = fig.subplots()
+    for label, d in cases.items():
+        r = simulate(with_absorber(scn, j, d), samples=SAMPLES)
+        assert r.series is not None
+        ax.plot(r.series.time, getattr(r.series.subsystems[j], problem.objective), label=label)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(f"{problem.objective.replace('_', ' ')} ({unit(problem.objective)})")
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    return fig
+
+
+def convergence(res: DesignResult, title: str) -> Figure:
+    """Best objective so far against evaluations, with both baselines for scale."""
+    fig = Figure(figsize=(6, 3.5))
+    ax = fig.subplots()
+    ev = [h.evaluations for h in res.history]
+    ax.step(ev, [h.objective for h in res.history], where="post", label="best so far")
+    ax.axhline(res.baselines.no_absorber, color="C3", ls="--", label="no absorber")
+    ax.axhline(res.baselines.den_hartog, color="C2", ls=":", label="Den Hartog")
+    ax.set_yscale("log")
+    ax.set_xlabel("evaluations")
+    ax.set_ylabel("objective")
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    return fig
+
+
+def front(res: DesignResult, title: str) -> Figure:
+    """The Pareto front: objective against absorber mass."""
+    assert res.front is not None
+    fig = Figure(figsize=(6, 3.5))
+    ax = fig.subplots()
+    ax.plot([p.absorber.mass for p in res.front], [p.objective for p in res.front], "o-")
+    ax.set_xlabel("absorber mass (kg)")
+    ax.set_ylabel("objective")
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    return fig
