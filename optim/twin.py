@@ -49,7 +49,7 @@ CHANNELS = (
 
 def supported(scn: Scenario) -> bool:
     """Whether the twin covers `scn`: one-way coupling on the closed-form path."""
-    return closed_form.applies(scn) and scn.coupling is Coupling.one_way
+    return closed_form.applies(scn) and scn.coupling == Coupling.one_way
 
 
 @dataclass(frozen=True)

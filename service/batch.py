@@ -193,8 +193,15 @@ def change(now: Record, before: Record | None) -> float | None:
 
 
 # --- executors -------------------------------------------------------------------------
-def _watch(parent: int) -> None:
-    """Worker initializer: exit when the batch process that started us is gone."""
+def _init_worker(parent: int) -> None:
+    """Worker initializer: one BLAS thread, and exit when the batch process is gone.
+
+    The parallelism is the processes: BLAS threads on top of them only contend for the cores
+    (2.03x instead of 1.57x from 1 to 2 workers in bench/batch.py).
+    """
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
 
     def loop() -> None:
         while os.getppid() == parent:
@@ -210,7 +217,7 @@ def local_executor(workers: int) -> Iterator[Executor]:
     ex = ProcessPoolExecutor(
         max_workers=workers,
         mp_context=get_context("spawn"),
-        initializer=_watch,
+        initializer=_init_worker,
         initargs=(os.getpid(),),
     )
     try:

@@ -197,6 +197,16 @@ def _batch(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def _paper(args: argparse.Namespace) -> int:
+    from service import paper
+
+    out = Path(args.out)
+    values = paper.reproduce(out)
+    print(paper.table(values))
+    print(f"\nfigures, values.csv and paper.html written to {out}/", file=sys.stderr)
+    return 0
+
+
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
@@ -244,6 +254,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="tasks sharing one optuna study per optuna/auto problem",
     )
     b.set_defaults(func=_batch)
+    pp = sub.add_parser("paper", help="reproduce the source paper's table and figures")
+    pp.add_argument("--out", default="dvatune-paper", help="directory for figures and tables")
+    pp.set_defaults(func=_paper)
     d = sub.add_parser("demo", help="the paper's case simulated, then two problems optimised")
     d.add_argument("--out", default="dvatune-demo", help="directory for the PNG plots")
     d.set_defaults(func=_main_job)

@@ -76,7 +76,7 @@ def batch_peaks(
     unknown = set(names) - set(QUANTITIES)
     if unknown:
         raise ValueError(f"`quantities`: unknown {sorted(unknown)}; choose from {QUANTITIES}")
-    if scenario.coupling is Coupling.two_way or not closed_form.applies(scenario):
+    if scenario.coupling == Coupling.two_way or not closed_form.applies(scenario):
         return _one_by_one(scenario, d, subsystem, names)
     bases = closed_form.base_motions(scenario, subsystem)
     out = {k: np.zeros(d.shape[0]) for k in names}

@@ -38,10 +38,10 @@ def channel(j: int, quantity: str) -> int:
 
 def applies(scn: Scenario) -> bool:
     """Whether the closed form covers `scn` (else the time-integration path is used)."""
-    if scn.load_model is LoadModel.moving_mass:
+    if scn.load_model == LoadModel.moving_mass:
         return False
     riding = any(s.on_load is not None for s in scn.subsystems)
-    return not (scn.coupling is Coupling.two_way and riding)
+    return not (scn.coupling == Coupling.two_way and riding)
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,7 @@ def segments(scn: Scenario, absorbers: Sequence[Absorber | None] | None = None) 
         for j, s in enumerate(scn.subsystems)
     ]
     n = scn.modes
-    two_way = scn.coupling is Coupling.two_way
+    two_way = scn.coupling == Coupling.two_way
     sizes = [m.size for m in mats]
     z_beam = np.zeros(2 * n)
     z_subs = [np.zeros(k) for k in sizes]
@@ -194,7 +194,7 @@ def _base(scn: Scenario, j: int, q: ExpSum, active: list[int], t0: float) -> Exp
 
 def base_motions(scn: Scenario, j: int) -> list[tuple[float, float, ExpSum]]:
     """``(start, length, Y)`` per segment for subsystem j under one-way coupling."""
-    if not applies(scn) or scn.coupling is Coupling.two_way:
+    if not applies(scn) or scn.coupling == Coupling.two_way:
         raise ValueError("`scn`: base motions exist apart from the absorber only one-way")
     z_beam = np.zeros(2 * scn.modes)
     out = []

@@ -78,7 +78,7 @@ class _Model:
             ld = scn.loads[i]
             x = ld.speed * (t - ld.entry_time)
             phi = np.sin(self.kappa * x)
-            if scn.load_model is LoadModel.moving_mass:
+            if scn.load_model == LoadModel.moving_mass:
                 dphi = self.kappa * np.cos(self.kappa * x)
                 ddphi = -(self.kappa**2) * phi
                 conv = 2.0 * ld.speed * (dphi @ qd) + ld.speed**2 * (ddphi @ q)
@@ -87,7 +87,7 @@ class _Model:
                 matrix = extra if matrix is None else matrix + extra
             else:
                 force += gain * ld.mass * scn.gravity * phi
-        if scn.load_model is LoadModel.linear_inertia:
+        if scn.load_model == LoadModel.linear_inertia:
             mass *= 1.0 + inertia_ratio(scn, active)
         dy = np.empty_like(y)
         tt = np.array([t])
@@ -95,7 +95,7 @@ class _Model:
             xs = y[o : o + mt.size]
             yb, yv = self.base(j, tt, y[:, None], active)
             dy[o : o + mt.size] = mt.A @ xs + mt.b_y * yb[0] + mt.b_v * yv[0]
-            if scn.coupling is Coupling.two_way:
+            if scn.coupling == Coupling.two_way:
                 pos, _, on = self.mount(j, tt, active)
                 if on[0]:
                     f = mt.force_x @ xs - mt.stiffness * yb[0] - mt.damping * yv[0]

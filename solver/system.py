@@ -53,7 +53,7 @@ def on_beam(scn: Scenario, t: float) -> list[int]:
 
 def inertia_ratio(scn: Scenario, active: list[int]) -> float:
     """``R`` of the linear-inertia model: mass of the loads on the beam over the beam's, -."""
-    if scn.load_model is not LoadModel.linear_inertia:
+    if scn.load_model != LoadModel.linear_inertia:
         return 0.0
     return sum(scn.loads[i].mass for i in active) / scn.beam.total_mass
 

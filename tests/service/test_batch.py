@@ -10,7 +10,6 @@ import signal
 import subprocess
 import sys
 import time
-from html.parser import HTMLParser
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +28,7 @@ from service.cli import main
 from service.settings import Settings
 from service.store import JobState, JobStore, canonical_hash
 from tests.conftest import ROOT
+from tests.service.pages import parse
 from tests.service.procs import session
 from tests.service.test_store import POSTGRES
 
@@ -51,33 +51,6 @@ def catalogue_dir(path: Path, problems: dict[str, dict]) -> Path:
     for name, body in problems.items():
         (path / f"{name}.json").write_text(json.dumps(body))
     return path
-
-
-class _Text(HTMLParser):
-    """Collects the text, the section ids and the image sources of an HTML page."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.text: list[str] = []
-        self.images: list[str] = []
-        self.sections: list[str] = []
-
-    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
-        a = dict(attrs)
-        if tag == "img":
-            self.images.append(a.get("src") or "")
-        if tag == "section":
-            self.sections.append(a.get("id") or "")
-
-    def handle_data(self, data: str) -> None:
-        self.text.append(data)
-
-
-def parse(html: str) -> _Text:
-    p = _Text()
-    p.feed(html)
-    p.close()
-    return p
 
 
 def test_small_batch_end_to_end(tmp_path: Path) -> None:
