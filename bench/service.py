@@ -2,9 +2,14 @@
 
 Run: ``python bench/service.py``. Starts ``dvatune serve`` on a free port, then:
 
-1. ``POST /v1/simulate`` with the solver bench scenario from 16 concurrent clients for a fixed
-   number of requests: requests/s, p50 and p99 latency (targets: >= 200 req/s, p99 <= 50 ms);
-2. ``GET /health`` latency while every job worker runs a job (target p99 <= 100 ms).
+1. ``POST /v1/simulate`` with the solver bench scenario from 16 concurrent clients, each
+   sending its next request as soon as it has an answer: the saturation throughput in
+   requests/s (target >= 200), with p50 and p99 latency (mostly queueing: by Little's law
+   16 clients at R req/s wait 16/R s on average);
+2. the same 16 clients paced to offer 200 requests/s together: p50 and p99 latency measured
+   from each request's scheduled send time, so a slow answer also counts the delay it causes
+   the next request (target p99 <= 50 ms);
+3. ``GET /health`` latency while every job worker runs a job (target p99 <= 100 ms).
 
 Traffic goes to 127.0.0.1 only; every loop is bounded in count and time.
 """
@@ -12,6 +17,7 @@ Traffic goes to 127.0.0.1 only; every loop is bounded in count and time.
 from __future__ import annotations
 
 import asyncio
+import gc
 import statistics
 import sys
 import tempfile
@@ -27,7 +33,12 @@ from service.local import free_port, start_server
 
 ROOT = Path(__file__).resolve().parent.parent
 CLIENTS = 16
-REQUESTS = 800
+REQUESTS = 1600
+#: Seconds left to the job workers (spawned processes) to finish importing the solver
+#: stack after /health first answers, so that their start-up does not load the measurement.
+STARTUP = 8.0
+#: Offered load of the paced phase, requests/s.
+RATE = 200.0
 HEALTH_PROBES = 200
 
 
@@ -58,6 +69,28 @@ async def _simulate_load(url: str) -> tuple[float, list[float]]:
     return REQUESTS / wall, latencies
 
 
+async def _paced_load(url: str) -> tuple[float, list[float]]:
+    body = crane_bench().model_dump(mode="json")
+    latencies: list[float] = []
+    per_client = REQUESTS // CLIENTS
+    period = CLIENTS / RATE  # each client's interval between sends, s
+
+    async def client(http: httpx.AsyncClient, i: int, start: float) -> None:
+        for k in range(per_client):
+            due = start + (k + i / CLIENTS) * period
+            await asyncio.sleep(max(0.0, due - time.perf_counter()))
+            r = await http.post(f"{url}/v1/simulate", json=body)
+            r.raise_for_status()
+            latencies.append(time.perf_counter() - due)
+
+    async with httpx.AsyncClient(timeout=60, limits=httpx.Limits(max_connections=CLIENTS)) as h:
+        await h.post(f"{url}/v1/simulate", json=body)
+        t0 = time.perf_counter() + 0.1
+        await asyncio.gather(*(client(h, i, t0) for i in range(CLIENTS)))
+        wall = time.perf_counter() - t0
+    return len(latencies) / wall, latencies
+
+
 def _health_under_jobs(url: str) -> list[float]:
     problem = (ROOT / "examples" / "crane_cab.json").read_text()
     for seed in range(4):  # more jobs than workers: every worker is busy
@@ -85,11 +118,18 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         server = start_server(port, Path(tmp) / "bench.db", workers=2, job_workers=2)
         try:
+            time.sleep(STARTUP)
+            gc.collect()
+            gc.freeze()  # the load generator's own collections must not count as latency
             rate, lat = asyncio.run(_simulate_load(url))
             print(f"POST /v1/simulate, {CLIENTS} clients, {REQUESTS} requests (bench scenario)")
-            print(f"  requests/s  {rate:8.1f}   (target >= 200)")
-            print(f"  p50         {1e3 * statistics.median(lat):8.1f} ms")
-            print(f"  p99         {1e3 * _pct(lat, 0.99):8.1f} ms (target <= 50 ms)")
+            print(f"  saturation: requests/s  {rate:8.1f}   (target >= 200)")
+            print(f"              p50         {1e3 * statistics.median(lat):8.1f} ms")
+            print(f"              p99         {1e3 * _pct(lat, 0.99):8.1f} ms")
+            rate, lat = asyncio.run(_paced_load(url))
+            print(f"  paced at {RATE:.0f} req/s offered: achieved {rate:6.1f} req/s")
+            print(f"              p50         {1e3 * statistics.median(lat):8.1f} ms")
+            print(f"              p99         {1e3 * _pct(lat, 0.99):8.1f} ms (target <= 50 ms)")
             health = _health_under_jobs(url)
             print(f"GET /health while every job worker runs ({HEALTH_PROBES} probes)")
             print(f"  p50         {1e3 * statistics.median(health):8.2f} ms")

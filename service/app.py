@@ -7,6 +7,7 @@ RFC 9457 problem document (``application/problem+json``); a 422 lists every bad 
 from __future__ import annotations
 
 import asyncio
+import gc
 import secrets
 from collections.abc import AsyncIterator, Awaitable, Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -25,7 +26,7 @@ from optim import DesignProblem, DesignResult, optimize
 from service.errors import FieldError
 from service.settings import Settings
 from service.store import MAX_PAGE, IdempotencyConflict, Job, JobState, JobStore
-from service.worker import Workers
+from service.worker import Workers, settle
 from solver import Scenario, SimulationResult, simulate
 from solver.models import MAX_SAMPLES
 
@@ -172,6 +173,15 @@ def _found(job: Job | None, job_id: str) -> JobView:
     return JobView.of(job)
 
 
+def simulate_json(scenario: Scenario, samples: int) -> bytes:
+    """`solver.simulate` with its result as JSON, made in the pool's process.
+
+    The result crosses back as bytes, not as a model to pickle and to serialise again in the
+    event loop's process.
+    """
+    return simulate(scenario, samples=samples).model_dump_json().encode()
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the API with `settings` (default: from the environment)."""
     cfg = settings or Settings()
@@ -180,11 +190,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         store = JobStore(cfg.database_url)
         store.recover()  # jobs left running by a dead server run again
+        gc.collect()
+        gc.freeze()  # see `settle`: no full collection walks the start-up objects again
         workers = Workers(cfg.database_url, cfg.job_workers)
         workers.start()
         app.state.store = store
         try:
-            with ProcessPoolExecutor(max_workers=cfg.workers) as pool:
+            with ProcessPoolExecutor(max_workers=cfg.workers, initializer=settle) as pool:
                 app.state.pool = pool
                 yield
         finally:
@@ -219,16 +231,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         """Liveness: answers at once, whatever the workers are doing."""
         return Health()
 
-    @v1.post("/simulate", operation_id="simulate", tags=["solver"])
+    @v1.post("/simulate", operation_id="simulate", tags=["solver"], response_model=SimulationResult)
     async def simulate_endpoint(
         request: Request,
         scenario: Scenario,
         samples: Annotated[
             int, Query(ge=0, le=MAX_SAMPLES, description="Evenly spaced series samples.")
         ] = 0,
-    ) -> SimulationResult:
+    ) -> Response:
         """Simulate a scenario: peaks (value, time) of every quantity, histories if asked."""
-        return await run(request, simulate, scenario, samples)
+        body = await run(request, simulate_json, scenario, samples)
+        return Response(body, media_type="application/json")
 
     @v1.post("/optimize", operation_id="optimize", tags=["optimiser"])
     async def optimize_endpoint(request: Request, body: DesignProblem) -> DesignResult:

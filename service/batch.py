@@ -39,6 +39,7 @@ from pydantic import BaseModel, ValidationError
 from optim import DesignProblem, DesignResult, SharedStudy, optimize
 from service.errors import describe
 from service.store import Job, JobStore, canonical_hash
+from service.worker import settle
 
 #: Relative worsening of an objective against the previous run that the report flags.
 WORSE = 1e-3
@@ -194,14 +195,8 @@ def change(now: Record, before: Record | None) -> float | None:
 
 # --- executors -------------------------------------------------------------------------
 def _init_worker(parent: int) -> None:
-    """Worker initializer: one BLAS thread, and exit when the batch process is gone.
-
-    The parallelism is the processes: BLAS threads on top of them only contend for the cores
-    (2.03x instead of 1.57x from 1 to 2 workers in bench/batch.py).
-    """
-    from threadpoolctl import threadpool_limits
-
-    threadpool_limits(1)
+    """Worker initializer: one BLAS thread, and exit when the batch process is gone."""
+    settle()
 
     def loop() -> None:
         while os.getppid() == parent:

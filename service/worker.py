@@ -18,6 +18,26 @@ POLL = 0.2
 REPORT = 0.5
 
 
+def settle() -> None:
+    """Ready a solver process: BLAS on one thread, start-up objects out of the collector's way.
+
+    Each solver process does one computation at a time and the parallelism is the processes:
+    BLAS threads on top of them only contend for the cores (bench/batch.py: 2.03x from 1 to 2
+    workers with one thread each, 1.57x with BLAS's default of one thread per core). The
+    modules imported at start-up (casadi, optuna, cvxpy, ...) make a full garbage collection
+    cost about 55 ms; `gc.freeze` leaves them out of every later one. The server calls it too.
+    """
+    import gc
+
+    import scipy.integrate
+    import scipy.linalg  # noqa: F401 (load every BLAS the solver uses, then limit them all)
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+    gc.collect()
+    gc.freeze()
+
+
 def run_one(store: JobStore, orphaned: Callable[[], bool] = lambda: False) -> bool:
     """Claim and run one job; False when the queue was empty.
 
@@ -56,6 +76,7 @@ def work(url: str, stop: Event, parent: int) -> None:
     A worker whose server died (even by SIGKILL) exits too, so that the job it ran is run
     once more only by the restarted server: its death is noticed at the next progress report.
     """
+    settle()
     store = JobStore(url)
 
     def orphaned() -> bool:
