@@ -376,6 +376,13 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
           description: Unexpected server error (no internals disclosed).
+        '404':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: No job with this id.
     delete:
       tags:
       - jobs
@@ -431,22 +438,32 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
           description: Unexpected server error (no internals disclosed).
+        '404':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: No job with this id.
 components:
   schemas:
     Absorber:
       properties:
         mass:
           type: number
+          maximum: 1.0e+30
           exclusiveMinimum: 0.0
           title: Mass
           description: Absorber mass MA, kg.
         stiffness:
           type: number
+          maximum: 1.0e+30
           exclusiveMinimum: 0.0
           title: Stiffness
           description: Absorber stiffness KA, N/m.
         damping:
           type: number
+          maximum: 1.0e+30
           minimum: 0.0
           title: Damping
           description: Absorber damping CA, N s/m.
@@ -478,26 +495,31 @@ components:
       properties:
         length:
           type: number
+          maximum: 1.0e+30
           exclusiveMinimum: 0.0
           title: Length
           description: Span l, m.
         youngs_modulus:
           type: number
+          maximum: 1.0e+30
           exclusiveMinimum: 0.0
           title: Youngs Modulus
           description: Young's modulus E, Pa.
         second_moment_of_area:
           type: number
+          maximum: 1.0e+30
           exclusiveMinimum: 0.0
           title: Second Moment Of Area
           description: Second moment of area I, m^4.
         cross_section_area:
           type: number
+          maximum: 1.0e+30
           exclusiveMinimum: 0.0
           title: Cross Section Area
           description: Cross-section area A, m^2.
         density:
           type: number
+          maximum: 1.0e+30
           exclusiveMinimum: 0.0
           title: Density
           description: Density rho, kg/m^3.
@@ -540,8 +562,10 @@ components:
         mass:
           prefixItems:
           - type: number
+            maximum: 1.0e+30
             minimum: 0.0
           - type: number
+            maximum: 1.0e+30
             minimum: 0.0
           type: array
           maxItems: 2
@@ -551,8 +575,10 @@ components:
         stiffness:
           prefixItems:
           - type: number
+            maximum: 1.0e+30
             minimum: 0.0
           - type: number
+            maximum: 1.0e+30
             minimum: 0.0
           type: array
           maxItems: 2
@@ -562,8 +588,10 @@ components:
         damping:
           prefixItems:
           - type: number
+            maximum: 1.0e+30
             minimum: 0.0
           - type: number
+            maximum: 1.0e+30
             minimum: 0.0
           type: array
           maxItems: 2
@@ -883,16 +911,19 @@ components:
       properties:
         mass:
           type: number
+          maximum: 1.0e+30
           exclusiveMinimum: 0.0
           title: Mass
           description: Mass M, kg.
         speed:
           type: number
+          maximum: 1.0e+30
           exclusiveMinimum: 0.0
           title: Speed
           description: Speed v, m/s.
         entry_time:
           type: number
+          maximum: 1.0e+30
           minimum: 0.0
           title: Entry Time
           description: Time the load enters at x = 0, s.
@@ -1000,6 +1031,7 @@ components:
           default: 20
         gravity:
           type: number
+          maximum: 1.0e+30
           exclusiveMinimum: 0.0
           title: Gravity
           description: Gravitational acceleration g, m/s^2.
@@ -1121,16 +1153,19 @@ components:
       properties:
         mass:
           type: number
+          maximum: 1.0e+30
           exclusiveMinimum: 0.0
           title: Mass
           description: Subsystem mass M1, kg.
         stiffness:
           type: number
+          maximum: 1.0e+30
           exclusiveMinimum: 0.0
           title: Stiffness
           description: Mount stiffness K1, N/m.
         damping:
           type: number
+          maximum: 1.0e+30
           minimum: 0.0
           title: Damping
           description: Mount damping C1, N s/m.

@@ -7,6 +7,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import NoReturn
 
 import numpy as np
 from numpy.typing import NDArray
@@ -49,6 +50,10 @@ Progress = Callable[[int, float], bool | None]
 
 class Stop(Exception):  # noqa: N818 (a signal, not an error)
     """Raised inside a method when the budget is spent or a stop was asked."""
+
+
+class ShareSpent(Stop):
+    """Raised when the current `Evaluator.share` of the budget is spent (not the budget)."""
 
 
 @dataclass(frozen=True)
@@ -101,6 +106,7 @@ class Evaluator:
         self.lo, self.hi, self.free = np.array(lo), np.array(hi), np.array(free)
         self.fixed = np.exp(self.lo)  # value of fixed variables (lo == hi)
         self._cache: dict[tuple[float, float, float], Verified] = {}
+        self._share: tuple[int | None, float] | None = None  # (evaluations end, deadline)
 
     # --- coordinates -------------------------------------------------------------------
     @property
@@ -149,12 +155,46 @@ class Evaluator:
         """Wall time since the evaluator was made, s."""
         return time.perf_counter() - self.started
 
-    def remaining(self) -> float:
-        """Remaining fraction of the tighter budget, in [0, 1]."""
-        t = 1.0 - self.elapsed / self.problem.time_limit
+    def seconds_left(self) -> float:
+        """Wall time left, s: of the problem's `time_limit` or of the current `share`."""
+        left = self.problem.time_limit - self.elapsed
+        if self._share is not None:
+            left = min(left, self._share[1] - time.perf_counter())
+        return max(0.0, left)
+
+    def left(self) -> int | None:
+        """Evaluations left (None: no evaluation budget): the problem's or the `share`'s."""
         cap = self.problem.max_evaluations
-        e = 1.0 if cap is None else 1.0 - self.evaluations / cap
-        return max(0.0, min(t, e))
+        out = None if cap is None else max(0, cap - self.evaluations)
+        if self._share is not None and self._share[0] is not None:
+            local = max(0, self._share[0] - self.evaluations)
+            out = local if out is None else min(out, local)
+        return out
+
+    @contextmanager
+    def share(self, fraction: float) -> Iterator[None]:
+        """Within the block, spend at most `fraction` of what is left of both budgets.
+
+        Its end raises `ShareSpent` (a `Stop`) where the budget's end would raise `Stop`, so
+        that a method splitting its work (pareto: one share per mass) ends one part only.
+        """
+        left = self.left()
+        end = None if left is None else self.evaluations + max(1, int(fraction * left))
+        saved = self._share
+        self._share = (end, time.perf_counter() + fraction * self.seconds_left())
+        try:
+            yield
+        finally:
+            self._share = saved
+
+    def out_of_budget(self) -> NoReturn:
+        """Raise the end of the binding budget: `ShareSpent` within a tighter share, else `Stop`."""
+        cap = self.problem.max_evaluations
+        own = None if cap is None else max(0, cap - self.evaluations)
+        left = self.left()
+        if self._share is not None and (own is None or (left is not None and left < own)):
+            raise ShareSpent("share of the budget spent")
+        raise Stop("budget exhausted")
 
     def _count(self, n: int, best: float) -> None:
         self.evaluations += n
@@ -163,8 +203,11 @@ class Evaluator:
             self.history.append(HistoryPoint(evaluations=self.evaluations, objective=best))
         if self.progress is not None and self.progress(self.evaluations, self.best):
             raise Stop("stopped on request")
-        if self.remaining() <= 0.0:
+        cap = self.problem.max_evaluations
+        if self.elapsed >= self.problem.time_limit or (cap is not None and self.evaluations >= cap):
             raise Stop("budget exhausted")
+        if self._share is not None and (self.left() == 0 or self.seconds_left() <= 0.0):
+            raise ShareSpent("share of the budget spent")
 
     def count(self, n: int, best: float = float("inf")) -> None:
         """Count `n` evaluations made elsewhere (the casadi twin); may raise `Stop`."""
@@ -172,9 +215,15 @@ class Evaluator:
 
     # --- evaluation --------------------------------------------------------------------
     def screen(self, designs: NDArray[np.floating]) -> tuple[Real, Real]:
-        """Batched objective and worst stroke (m) of designs (n, 3), about 1e-5 accurate."""
+        """Batched objective and worst stroke (m) of designs (n, 3), about 1e-5 accurate.
+
+        Designs beyond the evaluation budget are not evaluated (objective and stroke inf),
+        and the budget's end raises `Stop` as usual.
+        """
         p = self.problem
-        d = np.asarray(designs, float)
+        full = np.asarray(designs, float)
+        left = self.left()
+        d = full if left is None or left >= full.shape[0] else full[:left]
         per_obj, per_stroke = [], []
         for scn in p.scenarios:
             peaks = batch_peaks(scn, d, p.subsystem, quantities=[p.objective, "absorber_stroke"])
@@ -183,6 +232,9 @@ class Evaluator:
         obj = np.max(per_obj, axis=0) if p.aggregate == "max" else np.mean(per_obj, axis=0)
         stroke = np.max(per_stroke, axis=0)
         ok = self.feasible_mask(stroke)
+        if d.shape[0] < full.shape[0]:
+            pad = np.full(full.shape[0] - d.shape[0], np.inf)
+            obj, stroke, ok = np.r_[obj, pad], np.r_[stroke, pad], np.r_[ok, pad < 0]
         self._count(d.shape[0], float(np.min(obj[ok], initial=np.inf)))
         return obj, stroke
 

@@ -12,7 +12,8 @@ from optim.problem import Baselines, DesignProblem, DesignResult, Status
 from optim.twin import supported
 from solver import Absorber
 
-#: Designs of the seeded Latin-hypercube screen that picks the local methods' starts...
+#: Designs of the seeded Latin-hypercube screen that picks the local methods' starts (at
+#: most a quarter of an evaluation budget)...
 SCREEN = 128
 #: ...and how many of its best join Den Hartog's tuning as starts.
 SCREENED_STARTS = 2
@@ -50,7 +51,9 @@ def optimize(
         starts += screened_starts(ev, problem.seed)
         outcome = METHODS[method](ev, starts)
         candidates, front, message = outcome.candidates, outcome.front, outcome.message
-        if not outcome.converged:
+        if outcome.exhausted:
+            status = Status.budget_exhausted
+        elif not outcome.converged:
             status = Status.not_converged
         if method != problem.method:
             message = f"{problem.method} needs the casadi twin; used optuna. {message}"
@@ -108,7 +111,9 @@ def screened_starts(ev: Evaluator, seed: int) -> list[Design]:
     """The best designs of a seeded Latin-hypercube screen, feasible ones first."""
     if ev.dim == 0:
         return []
-    pool = random_starts(ev, SCREEN, seed)
+    left = ev.left()
+    size = SCREEN if left is None else max(SCREENED_STARTS, min(SCREEN, left // 4))
+    pool = random_starts(ev, size, seed)
     obj, stroke = ev.screen(np.array(pool))
     order = np.lexsort((obj, ~ev.feasible_mask(stroke)))
     return [pool[i] for i in order[:SCREENED_STARTS]]

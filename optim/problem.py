@@ -8,7 +8,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
-from solver.models import Absorber, Scenario
+from solver.models import TINY, Absorber, Integer, NonNegative, Scenario
 
 #: Largest number of scenarios in one problem.
 MAX_SCENARIOS = 64
@@ -26,10 +26,7 @@ class _Model(BaseModel):
 
 
 Interval = Annotated[
-    tuple[
-        Annotated[float, Field(ge=0.0, allow_inf_nan=False)],
-        Annotated[float, Field(ge=0.0, allow_inf_nan=False)],
-    ],
+    tuple[NonNegative, NonNegative],
     Field(description="[lo, hi]; equal bounds fix the variable."),
 ]
 
@@ -47,10 +44,10 @@ class Bounds(_Model):
         lo, hi = v
         if lo > hi:
             raise ValueError(f"lower bound {lo} exceeds upper bound {hi}")
-        if info.field_name in ("mass", "stiffness") and lo <= 0.0:
-            raise ValueError(f"lower bound must be > 0, got {lo}")
-        if hi <= 0.0:
-            raise ValueError(f"upper bound must be > 0, got {hi}")
+        if info.field_name in ("mass", "stiffness") and lo < TINY:
+            raise ValueError(f"lower bound must be at least {TINY:g}, got {lo}")
+        if hi < TINY:
+            raise ValueError(f"upper bound must be at least {TINY:g}, got {hi}")
         return v
 
     def as_rows(self) -> list[tuple[float, float]]:
@@ -62,7 +59,7 @@ class DesignProblem(_Model):
     """Tune the absorber of one subsystem over one or more scenarios."""
 
     scenarios: list[Scenario] = Field(min_length=1, max_length=MAX_SCENARIOS)
-    subsystem: int = Field(0, ge=0, description="Index of the subsystem carrying the absorber.")
+    subsystem: Integer = Field(0, ge=0, description="Index of the subsystem carrying the absorber.")
     objective: Objective = Field(
         "relative_displacement", description="Peak quantity of the subsystem to minimise."
     )
@@ -74,8 +71,8 @@ class DesignProblem(_Model):
         None, gt=0.0, allow_inf_nan=False, description="Upper limit of the peak stroke, m."
     )
     method: Method = "auto"
-    seed: int = Field(0, ge=0, le=2**32 - 1, description="Seed of every random choice.")
-    max_evaluations: int | None = Field(
+    seed: Integer = Field(0, ge=0, le=2**32 - 1, description="Seed of every random choice.")
+    max_evaluations: Integer | None = Field(
         None, ge=1, le=MAX_EVALUATIONS, description="Budget of design evaluations."
     )
     time_limit: float = Field(

@@ -102,8 +102,15 @@ def problem(
     return JSONResponse(body.model_dump(exclude_none=True), status_code=status, media_type=PROBLEM)
 
 
+def _problem_response(text: str) -> dict[str, Any]:
+    return {"model": Problem, "content": {PROBLEM: {}}, "description": text}
+
+
+#: Error responses of a job id that does not exist.
+NO_JOB: dict[int | str, dict[str, Any]] = {404: _problem_response("No job with this id.")}
+
 ERRORS: dict[int | str, dict[str, Any]] = {
-    code: {"model": Problem, "content": {PROBLEM: {}}, "description": text}
+    code: _problem_response(text)
     for code, text in [
         (401, "Missing or wrong bearer token."),
         (409, "Idempotency key reused with another body."),
@@ -277,12 +284,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         response.headers["Location"] = f"/v1/jobs/{job.id}"
         return JobView.of(job)
 
-    @v1.get("/jobs/{job_id}", operation_id="get_job", tags=["jobs"])
+    @v1.get("/jobs/{job_id}", operation_id="get_job", tags=["jobs"], responses=NO_JOB)
     def get_job(job_id: str, store: Store) -> JobView:
         """A job: state, progress (evaluations, best objective), result or error."""
         return _found(store.get(job_id), job_id)
 
-    @v1.delete("/jobs/{job_id}", operation_id="cancel_job", tags=["jobs"])
+    @v1.delete("/jobs/{job_id}", operation_id="cancel_job", tags=["jobs"], responses=NO_JOB)
     def cancel_job(job_id: str, store: Store) -> JobView:
         """Cancel a queued or running job; a finished job is left as it is."""
         return _found(store.cancel(job_id), job_id)
@@ -314,6 +321,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @app.exception_handler(StarletteHTTPException)
     async def http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        if exc.status_code == 400:  # FastAPI: a body it cannot even decode (not UTF-8)
+            msg = "the request body is not JSON text in UTF-8"
+            return problem(
+                request,
+                422,
+                "Unprocessable Content",
+                f"body: {msg}",
+                [{"loc": ["body"], "msg": msg}],
+            )
         title = {
             401: "Unauthorized",
             404: "Not Found",

@@ -20,16 +20,24 @@ def free_port() -> int:
 
 
 def start_server(
-    port: int, database: Path, *, workers: int = 1, job_workers: int = 1, timeout: float = 60.0
+    port: int,
+    database: Path,
+    *,
+    workers: int = 1,
+    job_workers: int = 1,
+    env: dict[str, str] | None = None,
+    timeout: float = 60.0,
 ) -> subprocess.Popen[bytes]:
     """``dvatune serve`` on 127.0.0.1:`port` with its job store in `database`, once healthy.
 
-    Raises RuntimeError when `/health` does not answer within `timeout` seconds.
+    `env` adds settings (``DVATUNE_*`` variables). Raises RuntimeError when `/health` does
+    not answer within `timeout` seconds.
     """
     env = {
         **os.environ,
         "DVATUNE_DATABASE_URL": f"sqlite:///{database}",
         "DVATUNE_JOB_WORKERS": str(job_workers),
+        **(env or {}),
     }
     cmd = [sys.executable, "-m", "service.cli", "serve", "--port", str(port)]
     proc = subprocess.Popen(

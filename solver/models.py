@@ -8,7 +8,15 @@ from __future__ import annotations
 from enum import StrEnum
 from typing import Annotated, Literal, get_args
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 #: Largest number of beam modes a scenario may ask for.
 MAX_MODES = 500
@@ -23,8 +31,29 @@ MAX_WORK = 2.0e5
 #: Largest number of series samples a simulation may return.
 MAX_SAMPLES = 100_000
 
-Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
-NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+#: Magnitude bounds of every physical input (SI): far outside any structure's values, and
+#: narrow enough that products and powers of a few of them stay normal floating-point numbers.
+TINY, HUGE = 1e-30, 1e30
+
+
+def _magnitude(x: float) -> float:
+    if x != 0.0 and not TINY <= x <= HUGE:
+        raise ValueError(
+            f"must be between {TINY:g} and {HUGE:g} (SI units; beyond, the computation "
+            f"underflows or overflows), got {x!r}"
+        )
+    return x
+
+
+_SCALE = {"maximum": HUGE}
+Positive = Annotated[
+    float, Field(gt=0.0, allow_inf_nan=False, json_schema_extra=_SCALE), AfterValidator(_magnitude)
+]
+NonNegative = Annotated[
+    float, Field(ge=0.0, allow_inf_nan=False, json_schema_extra=_SCALE), AfterValidator(_magnitude)
+]
+#: An integer given as a JSON integer (not a boolean, not a float).
+Integer = Annotated[int, Field(strict=True)]
 
 
 class _Model(BaseModel):
@@ -94,7 +123,7 @@ class Subsystem(_Model):
     position: float | None = Field(
         None, allow_inf_nan=False, description="Mount position along the span, m."
     )
-    on_load: int | None = Field(None, description="Index of the load the subsystem rides on.")
+    on_load: Integer | None = Field(None, description="Index of the load the subsystem rides on.")
     absorber: Absorber | None = None
 
     @model_validator(mode="after")
@@ -119,7 +148,7 @@ class Scenario(_Model):
         allow_inf_nan=False,
         description="Simulated window from t = 0, s; default: until the last load has left.",
     )
-    modes: int = Field(20, ge=1, le=MAX_MODES, description="Number of beam modes.")
+    modes: Integer = Field(20, ge=1, le=MAX_MODES, description="Number of beam modes.")
     gravity: Positive = Field(9.81, description="Gravitational acceleration g, m/s^2.")
 
     @field_validator("subsystems")

@@ -14,12 +14,17 @@ Design = tuple[float, float, float]
 
 @dataclass(frozen=True)
 class Outcome:
-    """Designs a method proposes, how it ended, and (pareto) the front."""
+    """Designs a method proposes, how it ended, and (pareto) the front.
+
+    `exhausted` marks a method that caught the budget's end (`Stop`) itself to return what it
+    has (pareto: the front of the masses it reached).
+    """
 
     candidates: list[Design]
     converged: bool
     message: str
     front: list[FrontPoint] | None = field(default=None)
+    exhausted: bool = False
 
 
 #: Methods aim this far inside the stroke limit, so that verified designs meet it.

@@ -54,10 +54,13 @@ def solve_from(ev: Evaluator, twin: Twin, start: Design) -> tuple[Verified, bool
         channels = [p.objective] + (["absorber_stroke"] if limit is not None else [])
         fun = twin.function(channels, samples)
         owner = np.concatenate([np.full(s.global_times().size, i) for i, s in enumerate(samples)])
-        z_new, epigraph, status = _Epigraph(ev, fun, owner, current).solve(z, current)
+        epi = _Epigraph(ev, fun, owner, current)
+        z_new, epigraph, status = epi.solve(z, current)
         v = ev.verify(design(ev.to_design(z_new)[0]))
         if better(v, best, limit):
             best = v
+        if epi.capped and status.startswith("Maximum_Iterations"):
+            ev.out_of_budget()  # the budget, not IPOPT, ended the solve
         close = abs(v.objective - epigraph) <= AGREEMENT * max(v.objective, 1e-300)
         z, current = z_new, v
         if close:
@@ -100,6 +103,9 @@ class _Epigraph:
             st = outs[1] / (self.limit * (1 - STROKE_MARGIN))
             g += [st - 1.0, -st - 1.0]
         f = tees[0] if self.n_t == 1 else ca.sum1(tees) / n_scen
+        left = ev.left()  # iterations take one constraint evaluation, and line searches more
+        max_iter = MAX_ITER if left is None else min(MAX_ITER, max(1, (left - 1) // 2))
+        self.capped = max_iter < MAX_ITER
         self.solver = ca.nlpsol(
             "epigraph",
             "ipopt",
@@ -110,8 +116,8 @@ class _Epigraph:
                 "ipopt.sb": "yes",
                 "ipopt.tol": 1e-10,
                 "ipopt.constr_viol_tol": 1e-10,
-                "ipopt.max_iter": MAX_ITER,
-                "ipopt.max_wall_time": max(1e-3, p.time_limit * ev.remaining()),
+                "ipopt.max_iter": max_iter,
+                "ipopt.max_wall_time": max(1e-3, ev.seconds_left()),
                 "ipopt.mu_strategy": "adaptive",
             },
         )

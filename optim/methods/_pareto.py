@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from optim.baselines import den_hartog
-from optim.evaluate import Evaluator
+from optim.evaluate import Evaluator, ShareSpent, Stop, Verified
 from optim.methods._base import Design, Outcome, better
 from optim.methods._ipopt import solve_from
 from optim.problem import FrontPoint
@@ -26,14 +26,32 @@ def run_pareto(ev: Evaluator, starts: list[Design]) -> Outcome:
     lo, hi = p.bounds.mass
     masses = np.geomspace(lo, hi, MASSES) if hi > lo else np.array([lo])
     sub = p.scenarios[0].subsystems[p.subsystem]
-    points = []
+    points: list[Verified] = []
     twin = Twin(p)
-    for m in masses:
+    stopped: Stop | None = None
+    cut = False  # some mass ended with its share spent, not converged
+    for k, m in enumerate(masses):
         dh = den_hartog(sub, float(m))
-        with ev.fixing(0, float(m)):
-            start = ev.to_design(ev.to_z(np.array([dh.mass, dh.stiffness, dh.damping])))[0]
-            best, _, _ = solve_from(ev, twin, (float(m), float(start[1]), float(start[2])))
-        points.append(best)
+        try:
+            # each mass its share of what is left, so that a budget reaches every mass
+            with ev.share(1.0 / (len(masses) - k)), ev.fixing(0, float(m)):
+                start = ev.to_design(ev.to_z(np.array([dh.mass, dh.stiffness, dh.damping])))[0]
+                solve_from(ev, twin, (float(m), float(start[1]), float(start[2])))
+        except ShareSpent:  # this mass's share is spent: its best verified design stands
+            cut = True
+        except Stop as stop:  # the budget itself ran out: the front of the masses reached
+            stopped = stop
+        at_m = [v for v in ev.verified if v.design[0] == float(m)]
+        if at_m:
+            best = at_m[0]
+            for v in at_m[1:]:
+                if better(v, best, p.max_absorber_stroke):
+                    best = v
+            points.append(best)
+        if stopped is not None:
+            break
+    if not points:
+        raise stopped or Stop("budget exhausted")
     limit = p.max_absorber_stroke
     feasible = [v for v in points if v.feasible(limit)] or points
     front: list[FrontPoint] = []
@@ -51,6 +69,8 @@ def run_pareto(ev: Evaluator, starts: list[Design]) -> Outcome:
     for v in points[1:]:
         if better(v, top, limit):
             top = v
-    return Outcome(
-        [top.design], True, f"front of {len(front)} designs over {len(masses)} masses", front
-    )
+    message = f"front of {len(front)} designs over {len(points)} of {len(masses)} masses"
+    if stopped is not None:
+        message += f" ({stopped})"
+    converged = stopped is None and not cut
+    return Outcome([top.design], converged, message, front, exhausted=stopped is not None)

@@ -147,9 +147,24 @@ def test_impossible_stroke_is_infeasible_not_an_error() -> None:
 
 
 def test_budget_exhausted_reports_best_so_far() -> None:
-    res = optimize(crane_cab(method="optuna", max_evaluations=70))
+    res = optimize(crane_cab(method="auto", max_evaluations=70))
     assert res.status is Status.budget_exhausted
-    assert res.evaluations >= 70 and res.objective < res.baselines.no_absorber
+    assert res.evaluations <= 70 + IPOPT_SLACK
+    assert res.objective < res.baselines.no_absorber
+
+
+#: Constraint evaluations IPOPT may make beyond the budget in its last iteration (its line
+#: search), the only evaluations a method cannot stop in the middle of.
+IPOPT_SLACK = 8
+
+
+@pytest.mark.parametrize("method", [*METHODS, "pareto"])
+@pytest.mark.parametrize("budget", [10, 60])
+def test_evaluation_budget_is_kept(method: str, budget: int) -> None:
+    res = optimize(crane_cab(method=method, max_evaluations=budget))
+    slack = IPOPT_SLACK if method in ("ipopt", "auto", "pareto") else 0
+    assert res.evaluations <= budget + slack
+    assert res.history and res.history[-1].evaluations <= res.evaluations
 
 
 def test_pareto_front_is_monotone() -> None:
@@ -177,7 +192,7 @@ INVALID = [
     (
         {"bounds": {"mass": [0.0, 3.0], "stiffness": [1.0, 2.0], "damping": [0, 1]}},
         ("bounds", "mass"),
-        "> 0",
+        "at least 1e-30",
     ),
     (
         {"bounds": {"mass": [1.0, 3.0], "stiffness": [1.0, float("inf")], "damping": [0, 1]}},
@@ -217,3 +232,12 @@ def test_all_fixed_is_evaluated() -> None:
     res = optimize(p)
     assert res.status is Status.converged and "fixed" in res.message
     assert res.objective == pytest.approx(evaluate(p, (10.0, 3000.0, 20.0)).objective, rel=1e-12)
+
+
+def test_pareto_under_a_budget_reaches_every_mass() -> None:
+    res = optimize(crane_cab(method="pareto", max_evaluations=120))
+    assert res.front is not None and len(res.front) >= 3
+    masses = [p.absorber.mass for p in res.front]
+    objectives = [p.objective for p in res.front]
+    assert masses == sorted(masses) and objectives == sorted(objectives, reverse=True)
+    assert res.evaluations <= 120 + IPOPT_SLACK

@@ -283,3 +283,12 @@ def test_shards_spread_one_problem_over_workers_on_postgresql(tmp_path: Path) ->
     assert {t.user_attrs["shard"] for t in trials} == {0, 1}
     assert rec.result.objective <= evaluate(DesignProblem.model_validate(body), None).objective
     optuna.delete_study(study_name=study_name, storage=POSTGRES)
+
+
+def test_report_figures_include_the_pareto_front() -> None:
+    body = cab(10_000.0, 3.0, "pareto", 60)
+    result = batch.solve(body)
+    assert result["front"]
+    images = batch.figures(body, result, "front")
+    assert set(images) == {"histories", "convergence", "front"}
+    assert all(png.startswith(b"\x89PNG") for png in images.values())

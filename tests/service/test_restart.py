@@ -1,7 +1,9 @@
-"""Reliability: the server killed with SIGKILL while jobs run; after a restart all finish."""
+"""Reliability against real uvicorn processes: the server killed with SIGKILL while jobs run
+finishes every job after a restart; 100 jobs submitted at once all finish."""
 
 from __future__ import annotations
 
+import asyncio
 import json
 import os
 import signal
@@ -51,6 +53,42 @@ def test_sigkill_then_restart_finishes_every_job(tmp_path: Path) -> None:
             time.sleep(0.3)
         assert all(s == "succeeded" for s in states.values()), states
         assert all(jobs[j]["result"]["objective"] > 0 for j in ids)
+    finally:
+        server.send_signal(signal.SIGTERM)
+        server.wait(timeout=60)
+
+
+def test_hundred_jobs_submitted_at_once_all_finish(tmp_path: Path) -> None:
+    port = free_port()
+    url = f"http://127.0.0.1:{port}"
+    server = start_server(port, tmp_path / "jobs.db", job_workers=2)
+    scn = BODY["scenarios"][0]
+    small = dict(BODY, method="optuna", max_evaluations=40)
+    small["scenarios"] = [dict(scn, modes=4)]
+
+    async def submit_all() -> list[str]:
+        async with httpx.AsyncClient(base_url=url, timeout=60) as http:
+            answers = await asyncio.gather(
+                *(http.post("/v1/jobs", json=dict(small, seed=s)) for s in range(100))
+            )
+        assert all(a.status_code == 202 for a in answers), {a.status_code for a in answers}
+        return [a.json()["id"] for a in answers]
+
+    try:
+        ids = asyncio.run(submit_all())
+        assert len(set(ids)) == 100
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline:
+            page = httpx.get(f"{url}/v1/jobs", params={"limit": 500}, timeout=10).json()
+            states = {j["id"]: j["state"] for j in page["jobs"]}
+            if all(s in ("succeeded", "failed", "cancelled") for s in states.values()):
+                break
+            time.sleep(0.5)
+        assert set(states) == set(ids)
+        assert all(s == "succeeded" for s in states.values()), states
+        results = {j["id"]: j["result"] for j in page["jobs"]}
+        assert [results[i]["seed"] for i in ids] == list(range(100))  # each job its own result
+        assert all(r["objective"] > 0 for r in results.values()), results[ids[0]]
     finally:
         server.send_signal(signal.SIGTERM)
         server.wait(timeout=60)

@@ -82,6 +82,8 @@ _DELETE = object()
 
 INVALID = [
     (("beam", "length"), 0.0, ("beam", "length"), "greater than 0"),
+    (("beam", "length"), 5e-324, ("beam", "length"), "between 1e-30 and 1e[+]30"),
+    (("beam", "density"), 1e40, ("beam", "density"), "between 1e-30 and 1e[+]30"),
     (("beam", "youngs_modulus"), -1.0, ("beam", "youngs_modulus"), "greater than 0"),
     (("beam", "density"), float("nan"), ("beam", "density"), "finite"),
     (("beam", "second_moment_of_area"), float("inf"), ("beam", "second_moment_of_area"), "finite"),
@@ -107,6 +109,8 @@ INVALID = [
     (("duration",), 0.0, ("duration",), "greater than 0"),
     (("duration",), 1e5, ("duration",), "less than or equal"),
     (("gravity",), 0.0, ("gravity",), "greater than 0"),
+    (("subsystems", 0, "on_load"), False, ("subsystems", 0, "on_load"), "valid integer"),
+    (("modes",), True, ("modes",), "valid integer"),
     (("loads", 0, "speed"), 1e-4, ("duration",), "last load leaves"),
     (("modes",), 500, ("modes",), "mode-seconds"),
 ]
@@ -147,3 +151,15 @@ def test_time_integration_work_is_bounded() -> None:
     scn = Scenario.model_validate(body)
     with pytest.raises(ValueError, match="`modes`: time integration would need"):
         simulate(scn)
+
+
+def test_unvalidated_copy_updates_take_effect() -> None:
+    """`model_copy(update=...)` does not validate: a plain string must still select the model."""
+    scn = Scenario.model_validate(CONTRACT)
+    for model in ("moving_force", "linear_inertia"):
+        copied = simulate(scn.model_copy(update={"load_model": model}))
+        validated = simulate(Scenario.model_validate({**CONTRACT, "load_model": model}))
+        assert copied.beam.midspan_deflection == validated.beam.midspan_deflection
+    forced = simulate(Scenario.model_validate({**CONTRACT, "load_model": "moving_force"}))
+    inertia = simulate(Scenario.model_validate({**CONTRACT, "load_model": "linear_inertia"}))
+    assert forced.beam.midspan_deflection.value != inertia.beam.midspan_deflection.value
