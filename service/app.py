@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import asyncio
 import gc
+import logging
 import secrets
 from collections.abc import AsyncIterator, Awaitable, Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -31,6 +32,7 @@ from solver import Scenario, SimulationResult, simulate
 from solver.models import MAX_SAMPLES
 
 PROBLEM = "application/problem+json"
+log = logging.getLogger("dvatune.service")
 T = TypeVar("T")
 
 
@@ -196,17 +198,28 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         store = JobStore(cfg.database_url)
-        store.recover()  # jobs left running by a dead server run again
+        store.recover(cfg.job_lease)  # jobs of dead workers run again, now and every sweep
         gc.collect()
         gc.freeze()  # see `settle`: no full collection walks the start-up objects again
-        workers = Workers(cfg.database_url, cfg.job_workers)
+        workers = Workers(cfg.database_url, cfg.job_workers, cfg.job_lease)
         workers.start()
+
+        async def sweep() -> None:
+            while True:
+                await asyncio.sleep(cfg.job_lease / 2)
+                try:
+                    await asyncio.to_thread(store.recover, cfg.job_lease)
+                except Exception:  # the store may be briefly away: sweep again next time
+                    log.exception("recovering expired jobs failed")
+
+        sweeper = asyncio.create_task(sweep())
         app.state.store = store
         try:
             with ProcessPoolExecutor(max_workers=cfg.workers, initializer=settle) as pool:
                 app.state.pool = pool
                 yield
         finally:
+            sweeper.cancel()
             workers.shutdown()
             store.close()
 

@@ -263,6 +263,7 @@ def run(
     *,
     shards: int = 1,
     echo: Echo | None = None,
+    lease: float = 30.0,
 ) -> list[Record]:
     """Run every entry not already solved; one record per entry, in catalogue order.
 
@@ -273,6 +274,8 @@ def run(
     store : the job store the results go to (and reused results come from).
     shards : tasks per shardable problem, on one optuna study in the store's database.
     echo : called as ``echo(done, total, record)`` after each problem.
+    lease : job lease, s (the service's ``job_lease``): the run renews the lease of every job
+        it has under way, so that a server sharing the store does not run them too.
     """
     records: dict[str, Record] = {}
     total = len(entries)
@@ -284,6 +287,39 @@ def run(
 
     running: dict[str, _Running] = {}  # by digest
     futures: dict[Future[dict[str, Any]], str] = {}
+    with _leases(store, running, lease):
+        _run(entries, executor, store, shards, running, futures, finish)
+    return [records[e.name] for e in entries]
+
+
+@contextmanager
+def _leases(store: JobStore, running: dict[str, _Running], lease: float) -> Iterator[None]:
+    """Renew the lease of every job this run has under way, so no server takes them over."""
+    done = threading.Event()
+
+    def beat() -> None:
+        while not done.wait(lease / 3):
+            for r in list(running.values()):
+                store.heartbeat(r.job.id)
+
+    thread = threading.Thread(target=beat, daemon=True, name="batch-leases")
+    thread.start()
+    try:
+        yield
+    finally:
+        done.set()
+        thread.join()
+
+
+def _run(
+    entries: list[Entry],
+    executor: Executor,
+    store: JobStore,
+    shards: int,
+    running: dict[str, _Running],
+    futures: dict[Future[dict[str, Any]], str],
+    finish: Callable[[Record], None],
+) -> None:
     twins: dict[str, list[Entry]] = {}  # same problem under other names
     for e in entries:
         if e.body is None:
@@ -330,7 +366,6 @@ def run(
         store.succeed(r.job.id, result)
         for e in [r.entry, *twins.get(r.entry.digest, [])]:
             finish(_succeeded(e, r.job.id, result, False, time.perf_counter() - r.started))
-    return [records[e.name] for e in entries]
 
 
 def _succeeded(

@@ -173,7 +173,8 @@ def _batch(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     previous = batch.read_records(out / "results.jsonl")
-    store = JobStore(args.storage or Settings().database_url)
+    settings = Settings()
+    store = JobStore(args.storage or settings.database_url)
     executor = (
         batch.dask_executor(args.scheduler)
         if args.scheduler
@@ -182,7 +183,9 @@ def _batch(args: argparse.Namespace) -> int:
     try:
         with executor as ex:
             with batch.progress(len(entries)) as echo:
-                records = batch.run(entries, ex, store, shards=args.shards, echo=echo)
+                records = batch.run(
+                    entries, ex, store, shards=args.shards, echo=echo, lease=settings.job_lease
+                )
             images = batch.draw(entries, records, ex)
     finally:
         store.close()

@@ -14,6 +14,12 @@ class Settings(BaseSettings):
     database_url: str = Field("sqlite:///dvatune.db", description="Job store (SQLAlchemy URL).")
     workers: int = Field(2, ge=1, le=64, description="Solver processes for synchronous calls.")
     job_workers: int = Field(1, ge=0, le=64, description="Job worker processes.")
+    job_lease: float = Field(
+        30.0,
+        ge=1.0,
+        le=3600.0,
+        description="Seconds without a heartbeat after which a running job is run again, s.",
+    )
     max_body_bytes: int = Field(1_000_000, ge=1_000, description="Largest request body, bytes.")
     max_sync_time_limit: float = Field(
         10.0, gt=0.0, description="Largest `time_limit` of POST /v1/optimize, s."

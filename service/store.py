@@ -8,8 +8,8 @@ Contract (the same for every backend, tested by one suite):
 - `progress`, `succeed`, `fail` act only on running jobs; `cancel` ends a queued job at once
   and asks a running one to stop (`cancel_requested`), which its worker then ends as
   cancelled. A cancelled job never carries a result.
-- `recover` puts jobs left running by a dead server back in the queue: nothing submitted is
-  lost.
+- `recover` puts jobs whose lease expired (their worker died) back in the queue: nothing
+  submitted is lost, and several servers can share one store.
 - `finished` finds a succeeded job by the canonical hash of its request, and `take` moves any
   unfinished job straight to running: together they let a batch run (``dvatune batch``) share
   the service's history and resume where a killed run stopped.
@@ -24,7 +24,7 @@ import json
 import math
 import secrets
 from dataclasses import dataclass
-from datetime import UTC, datetime
+from datetime import UTC, datetime, timedelta
 from enum import StrEnum
 from typing import Any
 
@@ -272,18 +272,40 @@ class JobStore:
             raise KeyError(job_id)
         return job
 
-    def recover(self) -> int:
-        """Requeue jobs left running by a dead server (cancel requests end them); how many."""
+    def heartbeat(self, job_id: str) -> bool:
+        """Renew the lease of a running job; False when it should stop (cancel asked)."""
         with self.engine.begin() as c:
             c.execute(
                 _jobs.update()
-                .where(_jobs.c.state == JobState.running.value, _jobs.c.cancel_requested.is_(True))
+                .where(_jobs.c.id == job_id, _jobs.c.state == JobState.running.value)
+                .values(updated_at=_now())
+            )
+            asked = c.execute(
+                sa.select(_jobs.c.cancel_requested).where(_jobs.c.id == job_id)
+            ).scalar()
+        return not asked
+
+    def recover(self, lease: float = 0.0) -> int:
+        """Requeue running jobs whose lease has expired; how many.
+
+        A running job's worker renews its lease (`heartbeat`, `progress`) well within `lease`
+        seconds, so a job silent for longer lost its worker: a server that died, on this
+        machine or another one sharing the store. Jobs of live workers are left alone, which
+        lets several servers share one store. A dead job whose cancel was asked ends
+        cancelled. ``lease=0`` takes every running job (a store nobody else uses).
+        """
+        stale = _jobs.c.updated_at <= _now() - timedelta(seconds=lease)
+        running = _jobs.c.state == JobState.running.value
+        with self.engine.begin() as c:
+            c.execute(
+                _jobs.update()
+                .where(running, stale, _jobs.c.cancel_requested.is_(True))
                 .values(state=JobState.cancelled.value, updated_at=_now())
             )
             return int(
                 c.execute(
                     _jobs.update()
-                    .where(_jobs.c.state == JobState.running.value)
+                    .where(running, stale)
                     .values(state=JobState.queued.value, updated_at=_now())
                 ).rowcount
             )

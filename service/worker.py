@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import threading
 import time
 import traceback
 from collections.abc import Callable
@@ -38,28 +39,42 @@ def settle() -> None:
     gc.freeze()
 
 
-def run_one(store: JobStore, orphaned: Callable[[], bool] = lambda: False) -> bool:
+def run_one(
+    store: JobStore, orphaned: Callable[[], bool] = lambda: False, lease: float = 30.0
+) -> bool:
     """Claim and run one job; False when the queue was empty.
 
-    When `orphaned()` turns true the worker exits at once, leaving the job running in the
-    store for the restarted server to requeue.
+    While the job runs, a thread renews its lease every third of `lease` seconds and notices
+    a cancel request. When `orphaned()` turns true the worker exits at once, leaving the job
+    running in the store: its lease expires and a server requeues it.
     """
     job = store.claim()
     if job is None:
         return False
     last = 0.0
-    stop = False
+    stop = threading.Event()
+    done = threading.Event()
+
+    def beat() -> None:
+        while not done.wait(lease / 3):
+            if orphaned():
+                os._exit(3)  # the server is gone: leave the job to the lease's expiry
+            if not store.heartbeat(job.id):
+                stop.set()
 
     def progress(evaluations: int, best: float) -> bool:
-        nonlocal last, stop
+        nonlocal last
         now = time.monotonic()
         if orphaned():
-            os._exit(3)  # the server is gone: leave the job to its recovery
+            os._exit(3)
         if now - last >= REPORT:
             last = now
-            stop = not store.progress(job.id, evaluations, best)
-        return stop
+            if not store.progress(job.id, evaluations, best):
+                stop.set()
+        return stop.is_set()
 
+    beating = threading.Thread(target=beat, daemon=True, name=f"lease-{job.id}")
+    beating.start()
     try:
         problem = DesignProblem.model_validate(job.request)
         result = optimize(problem, progress=progress)
@@ -67,14 +82,17 @@ def run_one(store: JobStore, orphaned: Callable[[], bool] = lambda: False) -> bo
     except Exception as exc:  # a job's failure must not take the worker down
         store.fail(job.id, f"{type(exc).__name__}: {exc}")
         traceback.print_exc()
+    finally:
+        done.set()
+        beating.join()
     return True
 
 
-def work(url: str, stop: Event, parent: int) -> None:
+def work(url: str, stop: Event, parent: int, lease: float) -> None:
     """Worker process body: run jobs from the store at `url` until `stop` is set.
 
-    A worker whose server died (even by SIGKILL) exits too, so that the job it ran is run
-    once more only by the restarted server: its death is noticed at the next progress report.
+    A worker whose server died (even by SIGKILL) exits too, within a third of `lease`: its
+    job's lease then expires and the job runs again, once, on a live server.
     """
     settle()
     store = JobStore(url)
@@ -84,21 +102,24 @@ def work(url: str, stop: Event, parent: int) -> None:
 
     try:
         while not stop.is_set() and not orphaned():
-            if not run_one(store, orphaned):
+            if not run_one(store, orphaned, lease):
                 stop.wait(POLL)
     finally:
         store.close()
 
 
 class Workers:
-    """`count` worker processes on the store at `url`."""
+    """`count` worker processes on the store at `url`, renewing job leases of `lease` s."""
 
-    def __init__(self, url: str, count: int) -> None:
+    def __init__(self, url: str, count: int, lease: float = 30.0) -> None:
         ctx = mp.get_context("spawn")
         self.stop = ctx.Event()
         self.procs = [
             ctx.Process(
-                target=work, args=(url, self.stop, os.getpid()), daemon=True, name=f"dvatune-{i}"
+                target=work,
+                args=(url, self.stop, os.getpid(), lease),
+                daemon=True,
+                name=f"dvatune-{i}",
             )
             for i in range(count)
         ]

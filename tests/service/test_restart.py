@@ -13,17 +13,20 @@ from pathlib import Path
 import httpx
 
 from service.local import free_port, start_server
+from service.store import JobState, JobStore
 from tests.conftest import ROOT
 from tests.service.procs import alive, children
 
 BODY = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
+#: A short job lease, so that a dead server's jobs are taken over within seconds.
+LEASE = {"DVATUNE_JOB_LEASE": "2"}
 
 
 def test_sigkill_then_restart_finishes_every_job(tmp_path: Path) -> None:
     port = free_port()
     url = f"http://127.0.0.1:{port}"
     db = tmp_path / "jobs.db"
-    server = start_server(port, db)
+    server = start_server(port, db, env=LEASE)
     body = dict(BODY, method="optuna", max_evaluations=1024, time_limit=120.0)
     ids = [
         httpx.post(f"{url}/v1/jobs", json=dict(body, seed=s), timeout=10).json()["id"]
@@ -41,7 +44,7 @@ def test_sigkill_then_restart_finishes_every_job(tmp_path: Path) -> None:
         assert time.monotonic() < deadline, "orphaned workers kept running"
         time.sleep(0.2)
 
-    server = start_server(port, db)
+    server = start_server(port, db, env=LEASE)  # requeues the jobs once their leases expire
     try:
         deadline = time.monotonic() + 240
         states: dict[str, str] = {}
@@ -92,3 +95,34 @@ def test_hundred_jobs_submitted_at_once_all_finish(tmp_path: Path) -> None:
     finally:
         server.send_signal(signal.SIGTERM)
         server.wait(timeout=60)
+
+
+def test_two_servers_share_one_store_and_run_each_job_once(tmp_path: Path) -> None:
+    db = tmp_path / "jobs.db"
+    ports = [free_port(), free_port()]
+    first = start_server(ports[0], db, env=LEASE)
+    body = dict(BODY, method="optuna", max_evaluations=600)
+    url = f"http://127.0.0.1:{ports[0]}"
+    ids = [
+        httpx.post(f"{url}/v1/jobs", json=dict(body, seed=s), timeout=10).json()["id"]
+        for s in range(4)
+    ]
+    deadline = time.monotonic() + 60
+    while httpx.get(f"{url}/v1/jobs/{ids[0]}", timeout=5).json()["state"] != "running":
+        assert time.monotonic() < deadline, "no job started"
+        time.sleep(0.1)
+    second = start_server(ports[1], db, env=LEASE)  # its start-up must not take the running job
+    store = JobStore(f"sqlite:///{db}")
+    try:
+        deadline = time.monotonic() + 240
+        while not all(j.state is JobState.succeeded for j in store.list_jobs(limit=10)[0]):
+            assert time.monotonic() < deadline, [j.state for j in store.list_jobs(limit=10)[0]]
+            time.sleep(0.3)
+        jobs = store.list_jobs(limit=10)[0]
+        assert [j.id for j in jobs] == ids
+        assert all(j.attempts == 1 for j in jobs), [j.attempts for j in jobs]  # never twice
+    finally:
+        store.close()
+        for server in (first, second):
+            server.send_signal(signal.SIGTERM)
+            server.wait(timeout=60)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -105,6 +106,20 @@ def test_recover_requeues_running_jobs(store: JobStore) -> None:
     assert store.get(b.id).state is JobState.cancelled  # type: ignore[union-attr]
     again = store.claim()
     assert again is not None and again.id == a.id and again.attempts == 2
+
+
+def test_recover_leaves_jobs_with_live_leases(store: JobStore) -> None:
+    live, dead = store.submit(BODY), store.submit({**BODY, "seed": 4})
+    store.claim()
+    store.claim()
+    time.sleep(0.6)
+    assert store.heartbeat(live.id)  # its worker is alive: lease renewed
+    assert store.recover(lease=0.5) == 1
+    assert store.get(live.id).state is JobState.running  # type: ignore[union-attr]
+    assert store.get(dead.id).state is JobState.queued  # type: ignore[union-attr]
+    assert store.recover(lease=60.0) == 0
+    store.cancel(live.id)
+    assert not store.heartbeat(live.id)  # the heartbeat carries the cancel request
 
 
 def test_cursor_pagination(store: JobStore) -> None:
