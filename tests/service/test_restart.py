@@ -22,20 +22,25 @@ BODY = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
 LEASE = {"DVATUNE_JOB_LEASE": "2"}
 
 
-def test_sigkill_then_restart_finishes_every_job(tmp_path: Path) -> None:
-    port = free_port()
-    url = f"http://127.0.0.1:{port}"
-    db = tmp_path / "jobs.db"
-    server = start_server(port, db, env=LEASE)
-    body = dict(BODY, method="optuna", max_evaluations=1024, time_limit=120.0)
+def submit_and_start(url: str, body: dict, count: int) -> list[str]:
+    """Submit `count` jobs of `body` (seeds 0, 1, ...); their ids once the first one runs."""
     ids = [
         httpx.post(f"{url}/v1/jobs", json=dict(body, seed=s), timeout=10).json()["id"]
-        for s in range(3)
+        for s in range(count)
     ]
     deadline = time.monotonic() + 60
     while httpx.get(f"{url}/v1/jobs/{ids[0]}", timeout=5).json()["state"] != "running":
         assert time.monotonic() < deadline, "no job started"
         time.sleep(0.1)
+    return ids
+
+
+def test_sigkill_then_restart_finishes_every_job(tmp_path: Path) -> None:
+    port = free_port()
+    url = f"http://127.0.0.1:{port}"
+    db = tmp_path / "jobs.db"
+    server = start_server(port, db, env=LEASE)
+    ids = submit_and_start(url, dict(BODY, method="optuna", max_evaluations=1024), 3)
     workers = children(server.pid)
     os.kill(server.pid, signal.SIGKILL)  # the server only: its workers must notice by themselves
     server.wait()
@@ -101,16 +106,8 @@ def test_two_servers_share_one_store_and_run_each_job_once(tmp_path: Path) -> No
     db = tmp_path / "jobs.db"
     ports = [free_port(), free_port()]
     first = start_server(ports[0], db, env=LEASE)
-    body = dict(BODY, method="optuna", max_evaluations=600)
     url = f"http://127.0.0.1:{ports[0]}"
-    ids = [
-        httpx.post(f"{url}/v1/jobs", json=dict(body, seed=s), timeout=10).json()["id"]
-        for s in range(4)
-    ]
-    deadline = time.monotonic() + 60
-    while httpx.get(f"{url}/v1/jobs/{ids[0]}", timeout=5).json()["state"] != "running":
-        assert time.monotonic() < deadline, "no job started"
-        time.sleep(0.1)
+    ids = submit_and_start(url, dict(BODY, method="optuna", max_evaluations=600), 4)
     second = start_server(ports[1], db, env=LEASE)  # its start-up must not take the running job
     store = JobStore(f"sqlite:///{db}")
     try:
