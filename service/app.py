@@ -182,13 +182,13 @@ def _found(job: Job | None, job_id: str) -> JobView:
     return JobView.of(job)
 
 
-def simulate_json(scenario: Scenario, samples: int) -> bytes:
+def simulate_json(scenario: Scenario, samples: int, time_limit: float) -> bytes:
     """`solver.simulate` with its result as JSON, made in the pool's process.
 
     The result crosses back as bytes, not as a model to pickle and to serialise again in the
     event loop's process.
     """
-    return simulate(scenario, samples=samples).model_dump_json().encode()
+    return simulate(scenario, samples=samples, time_limit=time_limit).model_dump_json().encode()
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -260,7 +260,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         ] = 0,
     ) -> Response:
         """Simulate a scenario: peaks (value, time) of every quantity, histories if asked."""
-        body = await run(request, simulate_json, scenario, samples)
+        body = await run(request, simulate_json, scenario, samples, cfg.max_simulate_time)
         return Response(body, media_type="application/json")
 
     @v1.post("/optimize", operation_id="optimize", tags=["optimiser"])

@@ -20,6 +20,9 @@ class Settings(BaseSettings):
         le=3600.0,
         description="Seconds without a heartbeat after which a running job is run again, s.",
     )
+    max_simulate_time: float = Field(
+        20.0, gt=0.0, description="Longest time integration of POST /v1/simulate, s."
+    )
     max_body_bytes: int = Field(1_000_000, ge=1_000, description="Largest request body, bytes.")
     max_sync_time_limit: float = Field(
         10.0, gt=0.0, description="Largest `time_limit` of POST /v1/optimize, s."

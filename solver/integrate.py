@@ -8,6 +8,7 @@ discontinuity of the forcing.
 from __future__ import annotations
 
 import itertools
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -148,6 +149,7 @@ def integrate(
     rtol: float = 1e-10,
     atol_scale: float = 1e-12,
     refine: bool = True,
+    time_limit: float | None = None,
 ) -> Integrated:
     """Integrate `scn` over its window; peaks per output channel (see `_Model.outputs`).
 
@@ -158,6 +160,7 @@ def integrate(
     atol_scale : absolute tolerance relative to the static midspan deflection (m) of the
         heaviest load; velocities scale by the first natural frequency.
     refine : refine peaks on the dense output with a bounded scalar search.
+    time_limit : wall-time bound, s; beyond it the integration stops with `TimeLimitError`.
     """
     md = _model(scn)
     w_top = max(
@@ -181,6 +184,7 @@ def integrate(
     atol[scn.modes : 2 * scn.modes] *= md.omega[0]
     y = np.zeros(md.size)
     t_ev = events(scn)
+    rhs = md.rhs if time_limit is None else _bounded(md.rhs, time_limit, scn)
     ch = 1 + 6 * len(scn.subsystems)
     values, times = np.zeros(ch), np.zeros(ch)
     t_series = np.linspace(0.0, scn.window, samples) if samples else np.zeros(0)
@@ -192,7 +196,7 @@ def integrate(
             continue
         active = on_beam(scn, 0.5 * (t0 + t1))
         sol = solve_ivp(
-            md.rhs,
+            rhs,
             (t0, t1),
             y,
             method=method,
@@ -219,6 +223,28 @@ def integrate(
                 series[:, m] = out(t_series[m])
         y = sol.y[:, -1]
     return Integrated(values, times, series, nfev)
+
+
+class TimeLimitError(ValueError):
+    """A time integration would take longer than its time limit."""
+
+
+def _bounded(
+    rhs: Callable[[float, Real, list[int]], Real], limit: float, scn: Scenario
+) -> Callable[[float, Real, list[int]], Real]:
+    """`rhs` that raises `TimeLimitError` once `limit` seconds have passed."""
+    deadline = time.perf_counter() + limit
+
+    def bounded(t: float, y: Real, active: list[int]) -> Real:
+        if time.perf_counter() > deadline:
+            raise TimeLimitError(
+                f"`modes`: the time integration of this scenario ({scn.load_model}, "
+                f"{scn.modes} modes over {scn.window:.3g} s) takes longer than the {limit:g} s "
+                "allowed; use fewer modes, a shorter duration or a load model with a closed form"
+            )
+        return rhs(t, y, active)
+
+    return bounded
 
 
 def _update(

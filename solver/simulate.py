@@ -29,7 +29,13 @@ from solver.system import beam_omegas, rigid_base_modes, subsystem_matrices
 Method = Literal["auto", "closed_form", "time_integration"]
 
 
-def simulate(scenario: Scenario, samples: int = 0, *, method: Method = "auto") -> SimulationResult:
+def simulate(
+    scenario: Scenario,
+    samples: int = 0,
+    *,
+    method: Method = "auto",
+    time_limit: float | None = None,
+) -> SimulationResult:
     """Response of `scenario`: peaks of every reported quantity, and histories if asked.
 
     Parameters
@@ -37,6 +43,8 @@ def simulate(scenario: Scenario, samples: int = 0, *, method: Method = "auto") -
     scenario : the beam, loads and subsystems.
     samples : number of evenly spaced series samples over the window; 0 for none.
     method : "auto" takes the closed form whenever it applies, else time integration.
+    time_limit : wall-time bound of a time integration, s (None: only the step bound);
+        beyond it `solver.integrate.TimeLimitError` (a ValueError naming `modes`) is raised.
 
     Returns
     -------
@@ -55,11 +63,11 @@ def simulate(scenario: Scenario, samples: int = 0, *, method: Method = "auto") -
         except DefectiveError:
             if not auto:
                 raise
-            return simulate(scenario, samples, method="time_integration")
+            return simulate(scenario, samples, method="time_integration", time_limit=time_limit)
         values, times = peaks(segs)
         series = sample(segs, t_series) if samples else None
     elif method == "time_integration":
-        res = integrate(scenario, samples)
+        res = integrate(scenario, samples, time_limit=time_limit)
         values, times, series = res.values, res.times, res.series
     else:
         raise ValueError(f"`method` must be auto, closed_form or time_integration, got {method!r}")

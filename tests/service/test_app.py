@@ -82,6 +82,18 @@ def test_solver_refusal_is_a_422(client: TestClient) -> None:
     assert "time integration" in _problem(client.post("/v1/simulate", json=body), 422)["detail"]
 
 
+def test_long_time_integration_is_cut_short_with_a_422() -> None:
+    body = json.loads(json.dumps(SCENARIO))
+    body.update(load_model="moving_mass", modes=20)  # about 100 s of time integration
+    settings = Settings(workers=1, job_workers=0, max_simulate_time=0.5)
+    with TestClient(create_app(settings)) as http:
+        detail = _problem(http.post("/v1/simulate", json=body), 422)["detail"]
+        assert detail.startswith("`modes`") and "longer than the 0.5 s allowed" in detail
+        assert http.get("/health").status_code == 200  # the pool's worker is free again
+        ok = http.post("/v1/simulate", json=SCENARIO)
+        assert ok.status_code == 200
+
+
 def test_not_found_and_wrong_method(client: TestClient) -> None:
     _problem(client.get("/v1/nothing"), 404)
     _problem(client.get("/v1/simulate"), 405)

@@ -163,3 +163,12 @@ def test_unvalidated_copy_updates_take_effect() -> None:
     forced = simulate(Scenario.model_validate({**CONTRACT, "load_model": "moving_force"}))
     inertia = simulate(Scenario.model_validate({**CONTRACT, "load_model": "linear_inertia"}))
     assert forced.beam.midspan_deflection.value != inertia.beam.midspan_deflection.value
+
+
+def test_time_integration_time_limit() -> None:
+    from solver.integrate import TimeLimitError
+
+    scn = Scenario.model_validate({**CONTRACT, "load_model": "moving_mass"})
+    with pytest.raises(TimeLimitError, match="`modes`: the time integration") as info:
+        simulate(scn, time_limit=0.2)
+    assert isinstance(info.value, ValueError)  # refused like every other bound
