@@ -16,6 +16,7 @@ from optim.problem import DesignProblem, HistoryPoint, ScenarioValue, log_box
 from solver import Absorber, Scenario, closed_form, simulate
 from solver.batch import batch_peaks
 from solver.expsum import DefectiveError
+from solver.integrate import TimeLimitError, deadline
 from solver.peaks import peaks_and_contenders
 
 Real = NDArray[np.float64]
@@ -225,10 +226,13 @@ class Evaluator:
         left = self.left()
         d = full if left is None or left >= full.shape[0] else full[:left]
         per_obj, per_stroke = [], []
-        for scn in p.scenarios:
-            peaks = batch_peaks(scn, d, p.subsystem, quantities=[p.objective, "absorber_stroke"])
-            per_obj.append(peaks[p.objective])
-            per_stroke.append(peaks["absorber_stroke"])
+        with self._bounded():
+            for scn in p.scenarios:
+                peaks = batch_peaks(
+                    scn, d, p.subsystem, quantities=[p.objective, "absorber_stroke"]
+                )
+                per_obj.append(peaks[p.objective])
+                per_stroke.append(peaks["absorber_stroke"])
         obj = np.max(per_obj, axis=0) if p.aggregate == "max" else np.mean(per_obj, axis=0)
         stroke = np.max(per_stroke, axis=0)
         ok = self.feasible_mask(stroke)
@@ -243,13 +247,23 @@ class Evaluator:
         limit = self.problem.max_absorber_stroke
         return np.ones(stroke.shape, bool) if limit is None else stroke <= limit
 
+    @contextmanager
+    def _bounded(self) -> Iterator[None]:
+        """Time integrations end with the time budget; their end is the budget's `Stop`."""
+        try:
+            with deadline(self.seconds_left()):
+                yield
+        except TimeLimitError as exc:
+            raise Stop(f"budget exhausted in a time integration ({exc})") from exc
+
     def verify(self, design: NDArray[np.floating] | tuple[float, float, float]) -> Verified:
         """Full-accuracy objective of one design (`solver.simulate` on every scenario)."""
         key = tuple(float(x) for x in np.asarray(design, float).ravel())
         assert len(key) == 3
         if key in self._cache:
             return self._cache[key]
-        res = evaluate(self.problem, (key[0], key[1], key[2]))
+        with self._bounded():
+            res = evaluate(self.problem, (key[0], key[1], key[2]))
         self._cache[key] = res
         best = res.objective if res.feasible(self.problem.max_absorber_stroke) else np.inf
         self._count(1, float(best))

@@ -11,7 +11,11 @@ from optim.methods._base import Design, better, random_starts
 from optim.problem import Baselines, DesignProblem, DesignResult, Status
 from optim.twin import supported
 from solver import Absorber
+from solver.integrate import deadline
 
+#: The whole call (search, then baselines and final verification) ends its time integrations
+#: within ``GRACE * time_limit + GRACE_SECONDS``; the search itself keeps ``time_limit``.
+GRACE, GRACE_SECONDS = 2.0, 10.0
 #: Designs of the seeded Latin-hypercube screen that picks the local methods' starts (at
 #: most a quarter of an evaluation budget)...
 SCREEN = 128
@@ -35,7 +39,20 @@ def optimize(
     Returns
     -------
     DesignResult. Numerical trouble is reported in `status` and `message`, not raised.
+
+    Raises
+    ------
+    solver.integrate.TimeLimitError
+        (a ValueError) when scenarios that need time integration are so slow that not even
+        the baselines fit in ``GRACE`` times the time limit.
     """
+    with deadline(GRACE * problem.time_limit + GRACE_SECONDS):
+        return _optimize(problem, progress, study)
+
+
+def _optimize(
+    problem: DesignProblem, progress: Progress | None, study: SharedStudy | None
+) -> DesignResult:
     ev = Evaluator(problem, progress=progress, study=study)
     method = problem.method
     if method in ("ipopt", "slp", "auto", "pareto") and not all(

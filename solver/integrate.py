@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import itertools
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass
 
 import numpy as np
@@ -160,7 +162,8 @@ def integrate(
     atol_scale : absolute tolerance relative to the static midspan deflection (m) of the
         heaviest load; velocities scale by the first natural frequency.
     refine : refine peaks on the dense output with a bounded scalar search.
-    time_limit : wall-time bound, s; beyond it the integration stops with `TimeLimitError`.
+    time_limit : wall-time bound, s; beyond it, or beyond the enclosing `deadline`, the
+        integration stops with `TimeLimitError`.
     """
     md = _model(scn)
     w_top = max(
@@ -184,7 +187,10 @@ def integrate(
     atol[scn.modes : 2 * scn.modes] *= md.omega[0]
     y = np.zeros(md.size)
     t_ev = events(scn)
-    rhs = md.rhs if time_limit is None else _bounded(md.rhs, time_limit, scn)
+    ends = [t for t in (_DEADLINE.get(),) if t is not None]
+    if time_limit is not None:
+        ends.append(time.perf_counter() + time_limit)
+    rhs = _bounded(md.rhs, min(ends), scn) if ends else md.rhs
     ch = 1 + 6 * len(scn.subsystems)
     values, times = np.zeros(ch), np.zeros(ch)
     t_series = np.linspace(0.0, scn.window, samples) if samples else np.zeros(0)
@@ -229,18 +235,38 @@ class TimeLimitError(ValueError):
     """A time integration would take longer than its time limit."""
 
 
+#: Wall-clock end (``time.perf_counter``) that every time integration in this context keeps.
+_DEADLINE: ContextVar[float | None] = ContextVar("deadline", default=None)
+
+
+@contextmanager
+def deadline(seconds: float) -> Iterator[None]:
+    """Within the block, time integrations end by `seconds` from now (or an earlier deadline).
+
+    The optimisers bound a whole search this way, however many simulations it makes.
+    """
+    end = time.perf_counter() + seconds
+    outer = _DEADLINE.get()
+    token = _DEADLINE.set(end if outer is None else min(outer, end))
+    try:
+        yield
+    finally:
+        _DEADLINE.reset(token)
+
+
 def _bounded(
-    rhs: Callable[[float, Real, list[int]], Real], limit: float, scn: Scenario
+    rhs: Callable[[float, Real, list[int]], Real], end: float, scn: Scenario
 ) -> Callable[[float, Real, list[int]], Real]:
-    """`rhs` that raises `TimeLimitError` once `limit` seconds have passed."""
-    deadline = time.perf_counter() + limit
+    """`rhs` that raises `TimeLimitError` once ``time.perf_counter()`` passes `end`."""
+    allowed = max(0.0, end - time.perf_counter())
 
     def bounded(t: float, y: Real, active: list[int]) -> Real:
-        if time.perf_counter() > deadline:
+        if time.perf_counter() > end:
             raise TimeLimitError(
                 f"`modes`: the time integration of this scenario ({scn.load_model}, "
-                f"{scn.modes} modes over {scn.window:.3g} s) takes longer than the {limit:g} s "
-                "allowed; use fewer modes, a shorter duration or a load model with a closed form"
+                f"{scn.modes} modes over {scn.window:.3g} s) takes longer than the "
+                f"{allowed:.3g} s allowed; use fewer modes, a shorter duration or a load model "
+                "with a closed form"
             )
         return rhs(t, y, active)
 

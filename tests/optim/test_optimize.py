@@ -241,3 +241,14 @@ def test_pareto_under_a_budget_reaches_every_mass() -> None:
     objectives = [p.objective for p in res.front]
     assert masses == sorted(masses) and objectives == sorted(objectives, reverse=True)
     assert res.evaluations <= 120 + IPOPT_SLACK
+
+
+def test_slow_time_integration_cannot_hold_the_optimiser() -> None:
+    """A moving_mass problem (about 100 s per simulation) ends at its time bound, not hours on."""
+    from solver.integrate import TimeLimitError
+
+    body = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
+    body["scenarios"][0]["load_model"] = "moving_mass"
+    body.update(method="optuna", time_limit=0.1)
+    with pytest.raises(TimeLimitError, match="`modes`: the time integration"):
+        optimize(DesignProblem.model_validate(body))
