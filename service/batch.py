@@ -320,6 +320,7 @@ def _run(
     futures: dict[Future[dict[str, Any]], str],
     finish: Callable[[Record], None],
 ) -> None:
+    """Submit every unsolved entry to `executor`, then store and `finish` each as it ends."""
     twins: dict[str, list[Entry]] = {}  # same problem under other names
     for e in entries:
         if e.body is None:
