@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import sqlalchemy as sa
 
-from service.store import IdempotencyConflict, JobState, JobStore
+from service.store import IdempotencyConflict, JobState, JobStore, canonical_hash
 
 POSTGRES = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
 BODY = {"scenarios": [], "method": "optuna", "seed": 1}
@@ -120,6 +120,23 @@ def test_recover_leaves_jobs_with_live_leases(store: JobStore) -> None:
     assert store.recover(lease=60.0) == 0
     store.cancel(live.id)
     assert not store.heartbeat(live.id)  # the heartbeat carries the cancel request
+
+
+def test_take_and_finished_let_a_batch_resume(store: JobStore) -> None:
+    digest = canonical_hash(BODY)
+    job = store.submit(BODY, idempotency_key=f"batch:{digest}")
+    assert store.finished(digest) is None
+    taken = store.take(job.id)
+    assert taken.state is JobState.running and taken.attempts == 1
+    store.fail(job.id, "boom")
+    again = store.take(job.id)  # a failed job is run afresh
+    assert again.state is JobState.running and again.attempts == 2 and again.error is None
+    store.succeed(job.id, {"objective": 1.0})
+    found = store.finished(digest)
+    assert found is not None and found.id == job.id and found.result == {"objective": 1.0}
+    assert store.take(job.id).state is JobState.succeeded  # a succeeded job is left alone
+    with pytest.raises(KeyError):
+        store.take("nope")
 
 
 def test_cursor_pagination(store: JobStore) -> None:
