@@ -13,7 +13,7 @@ from pydantic import ValidationError
 
 from optim import DesignProblem, DesignResult, optimize
 from optim.problem import Method
-from service import plots
+from service import plots, text
 from service.errors import describe
 from service.plots import unit
 from solver import QUANTITIES, Scenario, SimulationResult, simulate
@@ -25,14 +25,14 @@ class UsageError(Exception):
     """Bad input: reported on stderr with exit status 2."""
 
 
-def _positive(text: str) -> int:
+def _positive(arg: str) -> int:
     """An argparse type: an integer >= 1."""
     try:
-        value = int(text)
+        value = int(arg)
     except ValueError:
         value = 0
     if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {arg!r}")
     return value
 
 
@@ -78,8 +78,7 @@ def peak_table(results: dict[str, SimulationResult]) -> str:
         ["solver", ""]
         + [f"{r.solver.method}, {r.solver.wall_time * 1e3:.1f} ms" for r in results.values()]
     )
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows)
+    return text.table(rows)
 
 
 def _simulate(args: argparse.Namespace) -> int:

@@ -20,6 +20,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from service import text
 from solver import Scenario, SimulationResult, simulate
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -355,5 +356,4 @@ def table(values: list[Value]) -> str:
                 "" if v.difference is None else f"{100 * v.difference:+.2f} %",
             ]
         )
-    widths = [max(len(r[i]) for r in rows) for i in range(4)]
-    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows)
+    return text.table(rows)

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import jinja2
 
+from service import text
 from service.batch import WORSE, Record, change
 
 COLUMNS = [
@@ -44,9 +45,9 @@ COLUMNS = [
 ]
 
 
-def _atomic(path: Path, text: str) -> None:
+def _atomic(path: Path, content: str) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
+    tmp.write_text(content)
     os.replace(tmp, path)
 
 
@@ -222,5 +223,4 @@ def summary_table(records: list[Record], previous: dict[str, Record]) -> str:
                 res.status.value if res is not None else (r.error or "").splitlines()[0],
             ]
         )
-    widths = [max(len(x[i]) for x in rows) for i in range(len(rows[0]))]
-    return "\n".join("  ".join(c.ljust(w) for c, w in zip(x, widths, strict=True)) for x in rows)
+    return text.table(rows)
