@@ -30,22 +30,31 @@ def run_ipopt(ev: Evaluator, starts: list[Design]) -> Outcome:
     candidates: list[Design] = []
     messages = []
     converged = False
+    extra: list[list[float]] = [[] for _ in ev.problem.scenarios]  # shared by the starts
     for start in starts:
-        best, ok, msg = solve_from(ev, twin, start)
+        best, ok, msg = solve_from(ev, twin, start, extra)
         candidates.append(best.design)
         converged |= ok
         messages.append(msg)
     return Outcome(candidates, converged, "; ".join(dict.fromkeys(messages)))
 
 
-def solve_from(ev: Evaluator, twin: Twin, start: Design) -> tuple[Verified, bool, str]:
-    """Rounds of IPOPT from `start`; the best verified design, convergence, IPOPT's word."""
+def solve_from(
+    ev: Evaluator, twin: Twin, start: Design, extra: list[list[float]] | None = None
+) -> tuple[Verified, bool, str]:
+    """Rounds of IPOPT from `start`; the best verified design, convergence, IPOPT's word.
+
+    `extra` holds per scenario the peak times sampled besides the grid; each round adds the
+    verified iterate's. Passing the same lists to several starts lets a later start sample
+    from its first round the peaks the earlier ones found.
+    """
     p = ev.problem
     limit = p.max_absorber_stroke
     z = ev.to_z(np.array(start))[0]
     best = ev.verify(start)
     current = best
-    extra: list[list[float]] = [[] for _ in p.scenarios]
+    if extra is None:
+        extra = [[] for _ in p.scenarios]
     status = "no solve"
     for _ in range(ROUNDS):
         for i, times in enumerate(current.times):
