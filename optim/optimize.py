@@ -7,7 +7,7 @@ import numpy as np
 from optim.baselines import den_hartog
 from optim.evaluate import Evaluator, Progress, SharedStudy, Stop, Verified, evaluate
 from optim.methods import METHODS
-from optim.methods._base import Design, better, random_starts
+from optim.methods._base import Design, best_of, random_starts
 from optim.problem import Baselines, DesignProblem, DesignResult, Status
 from optim.twin import supported
 from solver import Absorber
@@ -147,8 +147,4 @@ def _best(ev: Evaluator, candidates: list[Design], fallback: Design) -> Verified
             pool.append(evaluate(ev.problem, d))
     if not pool:
         pool.append(evaluate(ev.problem, fallback))
-    best = pool[0]
-    for v in pool[1:]:
-        if better(v, best, limit):
-            best = v
-    return best
+    return best_of(pool, limit)

@@ -43,6 +43,15 @@ def better(a: Verified, b: Verified | None, limit: float | None) -> bool:
     return a.violation(limit) < b.violation(limit)
 
 
+def best_of(pool: list[Verified], limit: float | None) -> Verified:
+    """The design of a non-empty `pool` that beats every other one (`better`)."""
+    best = pool[0]
+    for v in pool[1:]:
+        if better(v, best, limit):
+            best = v
+    return best
+
+
 def design(x: np.ndarray) -> Design:
     """A physical design as a tuple of floats."""
     m, k, c = (float(v) for v in np.asarray(x, float).ravel())

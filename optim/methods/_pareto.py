@@ -10,7 +10,7 @@ import numpy as np
 
 from optim.baselines import den_hartog
 from optim.evaluate import Evaluator, ShareSpent, Stop, Verified
-from optim.methods._base import Design, Outcome, better
+from optim.methods._base import Design, Outcome, best_of
 from optim.methods._ipopt import solve_from
 from optim.problem import FrontPoint
 from optim.twin import Twin
@@ -43,11 +43,7 @@ def run_pareto(ev: Evaluator, starts: list[Design]) -> Outcome:
             stopped = stop
         at_m = [v for v in ev.verified if v.design[0] == float(m)]
         if at_m:
-            best = at_m[0]
-            for v in at_m[1:]:
-                if better(v, best, p.max_absorber_stroke):
-                    best = v
-            points.append(best)
+            points.append(best_of(at_m, p.max_absorber_stroke))
         if stopped is not None:
             break
     if not points:
@@ -65,10 +61,7 @@ def run_pareto(ev: Evaluator, starts: list[Design]) -> Outcome:
                     objective=v.objective,
                 )
             )
-    top = points[0]
-    for v in points[1:]:
-        if better(v, top, limit):
-            top = v
+    top = best_of(points, limit)
     message = f"front of {len(front)} designs over {len(points)} of {len(masses)} masses"
     if stopped is not None:
         message += f" ({stopped})"
