@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver import closed_form
-from solver.expsum import MAX_CONDITION, RESONANCE, ExpSum, Real, concat, uniform_basis
+from solver.expsum import MAX_CONDITION, RESONANCE, ExpSum, Real, concat, exp_grid, re_matmul
 from solver.models import QUANTITIES, Absorber, Coupling, Quantity, Scenario
 from solver.peaks import segment_peaks
 
@@ -254,9 +254,9 @@ def _channel_peaks(hist: _Histories, length: float) -> Real:
     tail = (amp_p * ~low_p).sum(axis=1) + (amp_h * ~low_h).sum(axis=1)
     count = _samples(length, cut, COARSE_SAMPLES_PER_PERIOD)
     h_c = length / (count - 1)
-    Ep = uniform_basis(s, qd, h_c, count)
+    Ep = _basis(s, qd, h_c, count)
     Eh = _pole_grid(lam, h_c, count)
-    both = _real_gemm(np.concatenate([pc * low_p, pc * ~low_p]), Ep).reshape(2, n, count)
+    both = re_matmul(Ep, np.concatenate([pc * low_p, pc * ~low_p])).T.reshape(2, n, count)
     hh = np.stack([hc * low_h, hc * ~low_h], axis=1)  # (n, 2, poles)
     both += np.matmul(hh, Eh).real.transpose(1, 0, 2)
     x_low = both[0]
@@ -284,8 +284,8 @@ def _channel_peaks(hist: _Histories, length: float) -> Real:
         x_f = np.einsum("nk,nwfk->nwf", pc, _basis_at(s, qd, tt)).real
     else:
         shifted = pc[:, None, :] * np.exp(t0[:, :, None] * s[None, None, :])
-        x_f = _real_gemm(shifted.reshape(n * k, -1), uniform_basis(s, qd, h_f, per))
-        x_f = x_f.reshape(n, k, per)
+        x_f = re_matmul(_basis(s, qd, h_f, per), shifted.reshape(n * k, -1))
+        x_f = x_f.T.reshape(n, k, per)
     hs = hc[:, None, :] * np.exp(t0[:, :, None] * lam[:, None, :])  # (n, k, 4)
     x_f += np.matmul(hs, _pole_grid(lam, h_f, per)).real
     flat = np.abs(x_f).reshape(n, -1)
@@ -309,9 +309,14 @@ def _basis_at(s: NDArray[np.complex128], qd: NDArray[np.int64], t: Real) -> NDAr
     return e
 
 
-def _real_gemm(c: NDArray[np.complex128], e: NDArray[np.complex128]) -> Real:
-    """``Re(c @ e)`` as one real matrix product."""
-    return np.hstack([c.real, -c.imag]) @ np.vstack([e.real, e.imag])
+def _basis(
+    s: NDArray[np.complex128], qd: NDArray[np.int64], step: float, n: int
+) -> NDArray[np.complex128]:
+    """``t**qd exp(s t)`` on ``t_j = j * step``, shape (n, K)."""
+    e = exp_grid(s, step, n)
+    if qd.any():
+        e *= np.power.outer(step * np.arange(n), qd)
+    return e
 
 
 def _cut(amp_p: Real, rate_p: Real, amp_h: Real, rate_h: Real, total: Real) -> float:
@@ -333,13 +338,8 @@ def _samples(length: float, omega: float, per_period: int) -> int:
 
 
 def _pole_grid(lam: NDArray[np.complex128], step: float, count: int) -> NDArray[np.complex128]:
-    """``exp(lam t_j)`` on the uniform grid, (n, 4, count), two exponentials a block."""
-    width = 64
-    blocks = -(-count // width)
-    big = np.exp(lam[:, :, None] * (step * width * np.arange(blocks)))
-    small = np.exp(lam[:, :, None] * (step * np.arange(width)))
-    e = big[:, :, :, None] * small[:, :, None, :]
-    return e.reshape(*lam.shape, blocks * width)[:, :, :count]
+    """``exp(lam t_j)`` on the uniform grid, (n, 4, count)."""
+    return exp_grid(lam, step, count, time_last=True)
 
 
 def _derivative_matrix(

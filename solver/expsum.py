@@ -68,12 +68,12 @@ class ExpSum:
         """Values on the uniform local grid ``t_j = start + j * step``, j < n, shape (C, n)."""
         if self.q.any():
             return self(start + step * np.arange(n))
-        out = np.empty((self.channels, n))
+        out = np.empty((n, self.channels))
         for i in range(0, n, _BLOCK):
             m = min(_BLOCK, n - i)
             a = self.a * np.exp(self.s * (start + i * step))
-            out[:, i : i + m] = (a @ uniform_basis(self.s, self.q, step, m)).real
-        return out
+            out[i : i + m] = re_matmul(exp_grid(self.s, step, m), a)
+        return out.T
 
     def __call__(self, t: NDArray[np.floating]) -> Real:
         """Values on local times `t` (s), shape (C, T)."""
@@ -108,34 +108,57 @@ class ExpSum:
 
     def merged(self) -> ExpSum:
         """The same signal with equal ``(s, q)`` terms summed."""
-        if self.s.size == 0:
+        if self.s.size < 2:
             return self
-        order = np.lexsort((self.q, self.s.imag, self.s.real))
+        # complex values sort by real then imaginary part
+        order = np.lexsort((self.q, self.s.imag, self.s.real)) if self.q.any() else self.s.argsort()
         s, q = self.s[order], self.q[order]
-        new = np.ones(s.size, bool)
-        new[1:] = (s[1:] != s[:-1]) | (q[1:] != q[:-1])
+        new = np.empty(s.size, bool)
+        new[0] = True
+        np.not_equal(s[1:], s[:-1], out=new[1:])
+        new[1:] |= q[1:] != q[:-1]
         if new.all():
             return self
-        group = np.cumsum(new) - 1
-        a = np.zeros((self.channels, int(group[-1]) + 1), complex)
-        np.add.at(a.T, group, self.a[:, order].T)
-        return ExpSum(s[new], q[new], a)
+        return ExpSum(
+            s[new], q[new], np.add.reduceat(self.a[:, order], np.flatnonzero(new), axis=1)
+        )
 
 
-def uniform_basis(s: Complex, q: Int, step: float, n: int) -> Complex:
-    """``t**q exp(s t)`` on ``t_j = j * step``, shape (K, n), with two exponentials a sample.
+def exp_grid(s: Complex, step: float, n: int, *, time_last: bool = False) -> Complex:
+    """``exp(s t_j)`` on ``t_j = j * step``, j < n, for exponents `s` of any shape.
 
-    ``exp(s (B b + i) h) = exp(s B b h) exp(s i h)``: blocks of B samples share one factor,
-    which costs one complex product per sample instead of one exponential, at full accuracy.
+    Shape (n, *s.shape), or (*s.shape, n) with `time_last`. Built by doubling,
+    ``exp(s t_(j + m)) = exp(s t_j) exp(s m step)`` for m = 1, 2, 4, ...: about log2(n)
+    complex exponentials per exponent instead of n (a complex exponential costs twenty
+    products), and each value carries at most log2(n) + 1 roundings.
     """
-    width = 64
-    blocks = -(-n // width)
-    big = np.exp(np.multiply.outer(s, step * width * np.arange(blocks)))
-    small = np.exp(np.multiply.outer(s, step * np.arange(width)))
-    e = (big[:, :, None] * small[:, None, :]).reshape(s.size, blocks * width)[:, :n]
-    if q.any():
-        e *= np.power.outer(step * np.arange(n), q).T
-    return e
+    s = np.asarray(s, complex)
+    out = np.empty((*s.shape, n) if time_last else (n, *s.shape), complex)
+    if n == 0:
+        return out
+    grid = np.moveaxis(out, -1, 0) if time_last else out  # a view, time first
+    grid[0] = 1.0
+    doublings = max(0, (n - 1).bit_length())
+    factors = _exp(np.multiply.outer(step * 2.0 ** np.arange(doublings), s))
+    for i in range(doublings):
+        m = 1 << i
+        w = min(m, n - m)
+        np.multiply(grid[:w], factors[i], out=grid[m : m + w])
+    return out
+
+
+def _exp(z: Complex) -> Complex:
+    """``exp(z)``, flushed to 0 below ``exp(-350)``: a product of two such factors stays a
+    normal number (subnormal operands slow floating-point arithmetic a hundredfold)."""
+    return np.where(z.real < -350.0, 0.0, np.exp(np.maximum(z.real, -350.0) + 1j * z.imag))
+
+
+def re_matmul(g: Complex, a: Complex) -> Real:
+    """``Re(g @ a.T)`` for g (T, K) and a (C, K), as one real product: (T, C)."""
+    g = np.ascontiguousarray(g)
+    b = np.empty((2 * a.shape[1], a.shape[0]))
+    b[0::2], b[1::2] = a.real.T, -a.imag.T
+    return g.view(np.float64) @ b
 
 
 def concat(*parts: ExpSum) -> ExpSum:
@@ -178,13 +201,19 @@ class Eigen:
         Raises `DefectiveError` when F is (nearly) defective, e.g. a critically damped oscillator.
         """
         lam, V = np.linalg.eig(F)
-        cond = float(np.linalg.cond(V))
+        V = V.astype(complex)
+        try:
+            Vinv = np.linalg.inv(V)
+        except np.linalg.LinAlgError:
+            Vinv = np.full_like(V, np.inf)
+        # 1-norm condition number: within a factor n of the 2-norm one, without an SVD
+        cond = float(np.abs(V).sum(axis=0).max() * np.abs(Vinv).sum(axis=0).max())
         if not np.isfinite(cond) or cond > MAX_CONDITION:
             raise DefectiveError(
                 f"a state matrix has (nearly) repeated modes (eigenvector condition {cond:.3g}),"
                 " e.g. a critically damped subsystem; the closed form needs distinct modes"
             )
-        return Eigen(lam.astype(complex), V.astype(complex), np.linalg.inv(V).astype(complex))
+        return Eigen(lam.astype(complex), V, Vinv)
 
 
 class DefectiveError(ValueError):

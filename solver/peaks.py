@@ -3,8 +3,9 @@
 On each segment the terms of a channel split at a cut frequency into a low part, sampled on a
 coarse grid that brackets its extrema, and a high tail whose size is bounded term by term.
 Only the intervals where the coarse samples plus the bounds could reach the best value found
-are sampled again, densely enough for every significant term; the best local maxima there are
-refined with safeguarded Newton steps on the closed-form derivative. The result is the same as
+are sampled again, densely enough for every significant term; the local maxima there that the
+grid's error bound lets reach the best sample are refined with safeguarded Newton steps on the
+closed-form derivative. Grids are built by `solver.expsum.exp_grid`. The result is the same as
 a dense scan at a fraction of its cost.
 """
 
@@ -15,7 +16,7 @@ from typing import Protocol
 
 import numpy as np
 
-from solver.expsum import ExpSum, Real
+from solver.expsum import ExpSum, Real, exp_grid, re_matmul
 
 #: Samples per period of the highest significant frequency on the dense grid.
 SAMPLES_PER_PERIOD = 12
@@ -29,7 +30,8 @@ TAIL = 3e-2
 MAX_GRID = 400_000
 #: Newton iterations at most; they stop earlier at convergence.
 NEWTON_STEPS = 30
-#: Local maxima of dense samples within this fraction of the best are refined.
+#: Local maxima of dense samples within this fraction of the best are a peak's rivals
+#: (refined and returned by `peaks_and_contenders`).
 CANDIDATE_RATIO = 0.9
 #: Candidates refined per channel and segment at most.
 MAX_CANDIDATES = 12
@@ -57,22 +59,27 @@ def _at(e: ExpSum, rows: np.ndarray, t: Real) -> Real:
     return np.einsum("ik,ki->i", e.a[rows], e.basis(t)).real
 
 
-def _local_maxima(x: Real) -> np.ndarray:
-    """Mask of samples not below either neighbour, ends included, for each row."""
-    out = np.ones(x.shape, bool)
-    out[:, 1:] &= x[:, 1:] >= x[:, :-1]
-    out[:, :-1] &= x[:, :-1] >= x[:, 1:]
-    return out
-
-
 def _refine(
     e: ExpSum, rows: np.ndarray, tc: Real, lo: Real, hi: Real, length: float
 ) -> tuple[Real, Real]:
     """Safeguarded Newton steps on ``x' = 0`` from ``tc`` within ``[lo, hi]``; |x| and times."""
-    d1 = e.derivative()
-    d2 = d1.derivative()
+    if e.q.any():
+        d1 = e.derivative()
+        d2 = d1.derivative()
+
+        def slopes(t: Real) -> tuple[Real, Real]:
+            return _at(d1, rows, t), _at(d2, rows, t)
+
+    else:  # one basis serves both derivatives
+        a1 = e.a[rows] * e.s
+        a2 = a1 * e.s
+
+        def slopes(t: Real) -> tuple[Real, Real]:
+            b = np.exp(np.multiply.outer(t, e.s))
+            return np.einsum("ik,ik->i", a1, b).real, np.einsum("ik,ik->i", a2, b).real
+
     for _ in range(NEWTON_STEPS):
-        g, h = _at(d1, rows, tc), _at(d2, rows, tc)
+        g, h = slopes(tc)
         step = np.where(h != 0, g / np.where(h != 0, h, 1.0), 0.0)
         new = np.clip(tc - step, lo, hi)
         done = np.abs(new - tc) <= 1e-14 * max(length, 1.0)
@@ -88,8 +95,15 @@ def segment_peaks(e: ExpSum, length: float) -> tuple[Real, Real]:
     return values, times
 
 
-def _segment(e: ExpSum, length: float) -> tuple[Real, Real, tuple[np.ndarray, Real, Real]]:
-    """Peaks per channel, and every refined contender: (channel, value, local time) arrays."""
+def _segment(
+    e: ExpSum, length: float, rivals: bool = False
+) -> tuple[Real, Real, tuple[np.ndarray, Real, Real]]:
+    """Peaks per channel, and the refined contenders: (channel, value, local time) arrays.
+
+    The contenders are the local maxima whose dense sample is within the grid's error bound of
+    the best sample (only they can hold the peak); with `rivals`, also every local maximum
+    within `CANDIDATE_RATIO` of the best.
+    """
     chans = e.channels
     none = (np.zeros(0, int), np.zeros(0), np.zeros(0))
     values, times = np.zeros(chans), np.zeros(chans)
@@ -113,50 +127,51 @@ def _segment(e: ExpSum, length: float) -> tuple[Real, Real, tuple[np.ndarray, Re
     n_c = _count(length, max(cut, 1e-12), COARSE_SAMPLES_PER_PERIOD)
     h_c = length / (n_c - 1)
     t_c = h_c * np.arange(n_c)
-    lo_part = ExpSum(e.s[low], e.q[low], e.a[:, low])
-    hi_part = ExpSum(e.s[~low], e.q[~low], e.a[:, ~low])
-    x_lo = lo_part.uniform(h_c, n_c)
-    x = np.abs(x_lo + hi_part.uniform(h_c, n_c)) if hi_part.s.size else np.abs(x_lo)
-    best = x.max(axis=1)
+    x_lo = ExpSum(e.s[low], e.q[low], e.a[:, low]).uniform(h_c, n_c)
+    # |x - x_lo| is at most the tail's amplitudes, decaying: `bound` at every coarse sample,
+    # so the best sample less its bound is a value some time of the segment reaches
+    if low.all():
+        bound = np.zeros((chans, n_c))
+    else:
+        decay = np.exp(np.multiply.outer(np.minimum(e.s[~low].real, 0.0), t_c))
+        bound = amp[:, ~low] @ decay
+    best = (np.abs(x_lo) - bound).max(axis=1)
     # |x| <= |x_lo| + bound on each interval: x_lo deviates from its chord by at most
-    # h^2/8 max|x_lo''|, and the tail by the sum of its amplitudes, decaying from the left end
+    # h^2/8 max|x_lo''|, and the tail is bounded from the interval's left end
     curv = (amp[:, low] * rate[low] ** 2).sum(axis=1) * h_c**2 / 8.0
-    decay = np.exp(np.multiply.outer(np.minimum(e.s[~low].real, 0.0), t_c[:-1]))
-    bound = amp[:, ~low] @ decay if hi_part.s.size else np.zeros((chans, n_c - 1))
     chord = np.maximum(np.abs(x_lo[:, :-1]), np.abs(x_lo[:, 1:]))
-    upper = chord + curv[:, None] + bound
-    maybe = upper >= best[:, None]
+    maybe = chord + curv[:, None] + bound[:, :-1] >= best[:, None]
 
-    # dense pass, shared by all channels, on the intervals where any channel may peak
-    n_f = _count(h_c, fine, SAMPLES_PER_PERIOD)
-    rows_l, tc_l, lo_l, hi_l = [], [], [], []
-    for a, b in _runs(maybe.any(axis=0)):
-        count = min(MAX_GRID, (b - a) * (n_f - 1) + 1)
-        step = (b - a) * h_c / (count - 1)
-        t = a * h_c + step * np.arange(count)
-        xs = np.abs(e.uniform(step, count, a * h_c))
-        top = xs.argmax(axis=1)
-        here = xs[np.arange(chans), top]
-        better = here > values
-        values[better], times[better] = here[better], t[top[better]]
-        cand = (
-            _local_maxima(xs)
-            & (xs >= CANDIDATE_RATIO * here[:, None])
-            & maybe[:, np.clip((t / h_c).astype(int), a, b - 1)]
-        )
-        if cand.sum() > MAX_CANDIDATES * chans:  # keep each channel's best few
-            rank = np.argsort(np.argsort(-np.where(cand, xs, -1.0), axis=1), axis=1)
-            cand &= rank < MAX_CANDIDATES
-        rows, idx = np.nonzero(cand)
-        rows_l.append(rows)
-        tc_l.append(t[idx])
-        lo_l.append(t[np.maximum(idx - 1, 0)])
-        hi_l.append(t[np.minimum(idx + 1, count - 1)])
-    rows = np.concatenate(rows_l).astype(int)
+    # dense pass on the intervals where any channel may peak, all at once
+    flagged = np.flatnonzero(maybe.any(axis=0))
+    n_f = max(2, min(_count(h_c, fine, SAMPLES_PER_PERIOD), MAX_GRID // flagged.size + 1))
+    h_f = h_c / (n_f - 1)
+    t = (flagged * h_c)[:, None] + h_f * np.arange(n_f)  # (M, n_f)
+    xs = np.abs(_dense(e, h_c * flagged.astype(float), h_f, n_f)).reshape(chans, -1)
+    t = t.ravel()
+    top = xs.argmax(axis=1)
+    values, times = xs[np.arange(chans), top], t[top]
+    # local maxima in time order; a run of flagged intervals ends where the next is not flagged
+    prev = np.full(xs.shape, -np.inf)
+    nxt = np.full(xs.shape, -np.inf)
+    prev[:, 1:], nxt[:, :-1] = xs[:, :-1], xs[:, 1:]
+    gap = np.flatnonzero(np.diff(flagged) != 1)  # rows followed by a gap
+    prev[:, (gap + 1) * n_f] = -np.inf
+    nxt[:, gap * n_f + n_f - 1] = -np.inf
+    peak = (xs >= prev) & (xs > nxt) & np.repeat(maybe[:, flagged], n_f, axis=1)
+    # between samples a maximum exceeds its best sample by at most h^2/8 max|x''|
+    slack = (amp * rate**2).sum(axis=1) * h_f**2 / 8.0
+    cand = peak & (xs >= (values - slack)[:, None])
+    if rivals:
+        cand |= peak & (xs >= CANDIDATE_RATIO * values[:, None])
+    if cand.sum() > MAX_CANDIDATES * chans:  # keep each channel's best few
+        rank = np.argsort(np.argsort(-np.where(cand, xs, -1.0), axis=1), axis=1)
+        cand &= rank < MAX_CANDIDATES
+    rows, idx = np.nonzero(cand)
     if not rows.size:
         return values, times, none
     val, tc = _refine(
-        e, rows, np.concatenate(tc_l), np.concatenate(lo_l), np.concatenate(hi_l), length
+        e, rows, t[idx], np.maximum(t[idx] - h_f, 0.0), np.minimum(t[idx] + h_f, length), length
     )
     for r, v, tt in zip(rows, val, tc, strict=True):
         if v > values[r]:
@@ -164,32 +179,47 @@ def _segment(e: ExpSum, length: float) -> tuple[Real, Real, tuple[np.ndarray, Re
     return values, times, (rows, val, tc)
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """Maximal runs of True in `mask` as sample ranges ``(first, last + 1)`` of the intervals."""
-    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-    return [(int(s), int(t)) for s, t in zip(starts, ends, strict=True)]
+#: Elements of one block of the dense pass (bounds memory).
+_DENSE_BLOCK = 1 << 20
+
+
+def _dense(e: ExpSum, starts: Real, step: float, n: int) -> Real:
+    """Values on ``starts[i] + j * step``, j < n, shape (C, len(starts), n)."""
+    if e.q.any():
+        t = starts[:, None] + step * np.arange(n)
+        return e(t.ravel()).reshape(e.channels, starts.size, n)
+    grid = exp_grid(e.s, step, n)
+    out = np.empty((n, starts.size, e.channels))
+    per = max(1, _DENSE_BLOCK // (e.channels * max(e.s.size, n)))
+    for i in range(0, starts.size, per):
+        c = e.a[None] * np.exp(np.multiply.outer(starts[i : i + per], e.s))[:, None, :]
+        out[:, i : i + per] = re_matmul(grid, c.reshape(-1, e.s.size)).reshape(n, -1, e.channels)
+    return out.transpose(2, 1, 0)
 
 
 def peaks(pieces: Sequence[Piece]) -> tuple[Real, Real]:
     """Per channel, the peak ``max |x(t)|`` over all pieces and its time (s)."""
-    values, times, _ = peaks_and_contenders(pieces)
+    values, times, _ = _peaks(pieces, rivals=False)
     return values, times
 
 
 def peaks_and_contenders(pieces: Sequence[Piece]) -> tuple[Real, Real, list[Real]]:
     """Peaks and times per channel, and per channel the times (s) of every local maximum that
     came within `CANDIDATE_RATIO` of its segment's best: the peak's rivals."""
+    return _peaks(pieces, rivals=True)
+
+
+def _peaks(pieces: Sequence[Piece], rivals: bool) -> tuple[Real, Real, list[Real]]:
     channels = pieces[0].outputs.channels
     values, times = np.zeros(channels), np.zeros(channels)
-    rivals: list[list[Real]] = [[] for _ in range(channels)]
+    found: list[list[Real]] = [[] for _ in range(channels)]
     for p in pieces:
-        v, t, (rows, _, tc) = _segment(p.outputs, p.length)
+        v, t, (rows, _, tc) = _segment(p.outputs, p.length, rivals)
         better = v > values
         values[better], times[better] = v[better], p.start + t[better]
         for c in range(channels):
-            rivals[c].append(p.start + tc[rows == c])
-    return values, times, [np.concatenate(r) for r in rivals]
+            found[c].append(p.start + tc[rows == c])
+    return values, times, [np.concatenate(r) for r in found]
 
 
 def sample(pieces: Sequence[Piece], t: Real) -> Real:
