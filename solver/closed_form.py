@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from solver.expsum import Eigen, ExpSum, Real, concat, respond
-from solver.models import QUANTITIES, Absorber, Coupling, LoadModel, Scenario
+from solver.models import QUANTITIES, Coupling, LoadModel, Scenario
 from solver.system import (
     SubsystemMatrices,
     beam_omegas,
@@ -57,20 +57,18 @@ class Segment:
     outputs: ExpSum
 
 
-def segments(scn: Scenario, absorbers: Sequence[Absorber | None] | None = None) -> list[Segment]:
+def segments(scn: Scenario, mats: Sequence[SubsystemMatrices] | None = None) -> list[Segment]:
     """Closed-form histories of `scn` over its window, one `Segment` per event interval.
 
     Parameters
     ----------
     scn : a scenario for which `applies` is true.
-    absorbers : per subsystem, an absorber replacing its own (None keeps the scenario's).
+    mats : per subsystem, its state matrices (default: built from `scn`).
     """
     if not applies(scn):
         raise ValueError("`scn`: the closed form does not cover moving_mass or two-way riding")
-    mats = [
-        subsystem_matrices(s, None if absorbers is None else absorbers[j])
-        for j, s in enumerate(scn.subsystems)
-    ]
+    if mats is None:
+        mats = [subsystem_matrices(s) for s in scn.subsystems]
     n = scn.modes
     two_way = scn.coupling == Coupling.two_way
     sizes = [m.size for m in mats]
@@ -140,19 +138,25 @@ def _subsystem_outputs(x: ExpSum, y: ExpSum, mats: SubsystemMatrices) -> ExpSum:
     """The `PER_SUBSYSTEM` output channels from the subsystem state `x` and base motion `y`."""
     k = mats.size
     both = concat(x, y)  # channels: state (k), Y
-    w = np.zeros((5, k + 1))
+    w = np.zeros((6, k + 1))  # in QUANTITIES order; acceleration is the velocity's derivative
     w[0:2, :k] = mats.outputs[0:2]  # displacement, velocity
-    w[2, 0], w[2, k] = 1.0, -1.0  # relative displacement
-    w[3, :k] = mats.outputs[2]  # absorber stroke
-    w[4, k] = 1.0  # beam deflection
-    base = both.project(w)
-    acc = base.project(np.array([[0.0, 1.0, 0.0, 0.0, 0.0]])).derivative()
-    ordered = concat(base, acc)  # disp, vel, rel, stroke, beam, acc
-    return ordered.project(np.eye(6)[[0, 1, 5, 2, 3, 4]])
+    w[3, 0], w[3, k] = 1.0, -1.0  # relative displacement
+    w[4, :k] = mats.outputs[2]  # absorber stroke
+    w[5, k] = 1.0  # beam deflection
+    out = both.project(w)
+    if not out.q.any():  # the derivative keeps the terms
+        out.a[2] = out.a[1] * out.s
+        return out
+    acc = out.project(np.eye(6)[1:2]).derivative()
+    return concat(out.project(np.eye(6)[[0, 1, 3, 4, 5]]), acc).project(
+        np.eye(6)[[0, 1, 5, 2, 3, 4]]
+    )
 
 
 def _base_input(y: ExpSum, mats: SubsystemMatrices) -> ExpSum:
     """Subsystem forcing ``b_y Y + b_v Y'`` on its state channels."""
+    if not y.q.any():
+        return ExpSum(y.s, y.q, np.outer(mats.b_y, y.a[0]) + np.outer(mats.b_v, y.a[0] * y.s))
     yy = concat(y, y.derivative())
     return yy.project(np.stack([mats.b_y, mats.b_v], axis=1))
 
@@ -176,7 +180,7 @@ def _beam(
     ratio = inertia_ratio(scn, active)
     eig = _beam_eigen(beam_omegas(scn), scn.beam.damping_ratio, ratio)
     forcing = _beam_forcing(scn, active, t0)
-    beam = respond(eig, forcing.project(np.eye(2 * n) / (1.0 + ratio)), z_beam, length)
+    beam = respond(eig, ExpSum(forcing.s, forcing.q, forcing.a / (1.0 + ratio)), z_beam, length)
     return beam, beam.project(_q_rows(n, 2 * n))
 
 
@@ -211,7 +215,7 @@ def base_motions(scn: Scenario, j: int) -> list[tuple[float, float, ExpSum]]:
 
 def _cascade(
     scn: Scenario,
-    mats: list[SubsystemMatrices],
+    mats: Sequence[SubsystemMatrices],
     active: list[int],
     t0: float,
     z_beam: Real,
@@ -223,7 +227,7 @@ def _cascade(
     new_subs = []
     for j, (mt, x0) in enumerate(zip(mats, z_subs, strict=True)):
         y = _base(scn, j, q, active, t0)
-        x = respond(Eigen.of(mt.A), _base_input(y, mt), x0, length)
+        x = respond(mt.eigen, _base_input(y, mt), x0, length)
         parts.append(_subsystem_outputs(x, y, mt))
         new_subs.append(x(np.array([length]))[:, 0])
     return concat(*parts), beam(np.array([length]))[:, 0], new_subs
@@ -231,7 +235,7 @@ def _cascade(
 
 def _coupled(
     scn: Scenario,
-    mats: list[SubsystemMatrices],
+    mats: Sequence[SubsystemMatrices],
     active: list[int],
     t0: float,
     z_beam: Real,

@@ -24,7 +24,7 @@ from solver.models import (
     SubsystemSeries,
 )
 from solver.peaks import peaks, sample
-from solver.system import beam_omegas, rigid_base_modes, subsystem_matrices
+from solver.system import SubsystemMatrices, beam_omegas, rigid_base_modes, subsystem_matrices
 
 Method = Literal["auto", "closed_form", "time_integration"]
 
@@ -56,10 +56,11 @@ def simulate(
     if auto:
         method = "closed_form" if closed_form.applies(scenario) else "time_integration"
     start = time.perf_counter()
+    mats = [subsystem_matrices(s) for s in scenario.subsystems]
     t_series = np.linspace(0.0, scenario.window, samples)
     if method == "closed_form":
         try:
-            segs = closed_form.segments(scenario)
+            segs = closed_form.segments(scenario, mats)
         except DefectiveError:
             if not auto:
                 raise
@@ -72,11 +73,12 @@ def simulate(
     else:
         raise ValueError(f"`method` must be auto, closed_form or time_integration, got {method!r}")
     wall = time.perf_counter() - start
-    return _result(scenario, method, values, times, t_series, series, wall)
+    return _result(scenario, mats, method, values, times, t_series, series, wall)
 
 
 def _result(
     scn: Scenario,
+    mats: list[SubsystemMatrices],
     method: Literal["closed_form", "time_integration"],
     values: Real,
     times: Real,
@@ -85,8 +87,8 @@ def _result(
     wall: float,
 ) -> SimulationResult:
     subs, sub_series = [], []
-    for j, sub in enumerate(scn.subsystems):
-        freqs, ratios = rigid_base_modes(subsystem_matrices(sub))
+    for j, (sub, mt) in enumerate(zip(scn.subsystems, mats, strict=True)):
+        freqs, ratios = rigid_base_modes(mt)
         base = 1 + 6 * j
         pk = {
             name: Peak(value=float(values[base + i]), time=float(times[base + i]))

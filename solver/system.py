@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
 
+from solver.expsum import DefectiveError, Eigen
 from solver.models import Absorber, LoadModel, Scenario, Subsystem
 
 Real = NDArray[np.float64]
@@ -72,6 +74,11 @@ class SubsystemMatrices:
     stiffness: float
     damping: float
 
+    @cached_property
+    def eigen(self) -> Eigen:
+        """Decomposition of `A` (computed once); raises `DefectiveError` when defective."""
+        return Eigen.of(self.A)
+
     @property
     def size(self) -> int:
         """State dimension, 2 or 4."""
@@ -117,7 +124,10 @@ def subsystem_matrices(sub: Subsystem, absorber: Absorber | None = None) -> Subs
 
 def rigid_base_modes(mats: SubsystemMatrices) -> tuple[list[float], list[float]]:
     """Natural frequencies (Hz) and damping ratios of a subsystem on a rigid base, ascending."""
-    lam = np.linalg.eigvals(mats.A)
+    try:
+        lam = mats.eigen.lam
+    except DefectiveError:
+        lam = np.linalg.eigvals(mats.A).astype(complex)
     pairs: list[tuple[float, float]] = []
     real = sorted(float(x.real) for x in lam if x.imag == 0)
     for x in lam:
