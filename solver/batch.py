@@ -254,21 +254,26 @@ def _channel_peaks(hist: _Histories, length: float) -> Real:
     tail = (amp_p * ~low_p).sum(axis=1) + (amp_h * ~low_h).sum(axis=1)
     count = _samples(length, cut, COARSE_SAMPLES_PER_PERIOD)
     h_c = length / (count - 1)
+    # coarse histories, time first: (count, n) for the low terms and for all terms
     Ep = _basis(s, qd, h_c, count)
-    Eh = _pole_grid(lam, h_c, count)
-    both = re_matmul(Ep, np.concatenate([pc * low_p, pc * ~low_p])).T.reshape(2, n, count)
-    hh = np.stack([hc * low_h, hc * ~low_h], axis=1)  # (n, 2, poles)
-    both += np.matmul(hh, Eh).real.transpose(1, 0, 2)
-    x_low = both[0]
-    x_all = both[0] + both[1]
-    best_coarse = np.abs(x_all).max(axis=1)
+    Eh = exp_grid(lam, h_c, count)  # (count, n, poles)
+    xp = re_matmul(Ep, np.concatenate([pc * low_p, pc])).reshape(count, 2, n)
+    x_low, x_all = xp[:, 0], xp[:, 1]
+    for p in range(lam.shape[1]):
+        term = (Eh[:, :, p] * hc[:, p]).real
+        x_all += term
+        if low_h[:, p].all():
+            x_low += term
+        elif low_h[:, p].any():
+            x_low += term * low_h[:, p]
+    best_coarse = np.abs(x_all).max(axis=0)
     curv = ((amp_p * low_p) * rate_p**2).sum(axis=1) + ((amp_h * low_h) * rate_h**2).sum(axis=1)
-    chord = np.maximum(np.abs(x_low[:, :-1]), np.abs(x_low[:, 1:]))
-    upper = chord + (curv * h_c**2 / 8.0 + tail)[:, None]
+    ax = np.abs(x_low)
+    upper = np.maximum(ax[:-1], ax[1:]) + curv * h_c**2 / 8.0 + tail  # (count - 1, n)
     # every interval whose bound reaches the best sample may hold the peak
-    need = int((upper >= best_coarse[:, None]).sum(axis=1).max())
+    need = int((upper >= best_coarse).sum(axis=0).max())
     k = max(1, min(WINDOWS, need, count - 1))
-    win = np.argpartition(-upper, k - 1, axis=1)[:, :k]  # (n, k) interval indices
+    win = np.argpartition(-upper.T, k - 1, axis=1)[:, :k]  # (n, k) interval indices
     # fine samples in the chosen intervals, resolving every significant term
     sig_p = (amp_p >= SIGNIFICANT * total[:, None]).any(axis=0)
     sig_h = amp_h >= SIGNIFICANT * total[:, None]
@@ -281,16 +286,19 @@ def _channel_peaks(hist: _Histories, length: float) -> Real:
     t0 = win * h_c  # (n, k)
     if qd.any():
         tt = t0[:, :, None] + h_f * np.arange(per)  # (n, k, per)
-        x_f = np.einsum("nk,nwfk->nwf", pc, _basis_at(s, qd, tt)).real
-    else:
-        shifted = pc[:, None, :] * np.exp(t0[:, :, None] * s[None, None, :])
-        x_f = re_matmul(_basis(s, qd, h_f, per), shifted.reshape(n * k, -1))
-        x_f = x_f.T.reshape(n, k, per)
-    hs = hc[:, None, :] * np.exp(t0[:, :, None] * lam[:, None, :])  # (n, k, 4)
-    x_f += np.matmul(hs, _pole_grid(lam, h_f, per)).real
-    flat = np.abs(x_f).reshape(n, -1)
-    j = flat.argmax(axis=1)
-    t = t0[np.arange(n), j // per] + h_f * (j % per)
+        x_f = np.einsum("nk,nwfk->fnw", pc, _basis_at(s, qd, tt)).real
+    else:  # the coarse grid holds exp(s t0): the windows' shifts cost no exponential
+        shifted = pc[:, None, :] * Ep[win]
+        x_f = re_matmul(_basis(s, qd, h_f, per), shifted.reshape(n * k, -1)).reshape(per, n, k)
+    hs = hc[:, None, :] * Eh[win, np.arange(n)[:, None]]  # (n, k, poles)
+    Ef = exp_grid(lam, h_f, per)  # (per, n, poles)
+    for p in range(lam.shape[1]):
+        x_f += (Ef[:, :, None, p] * hs[None, :, :, p]).real
+    af = np.abs(x_f)  # (per, n, k)
+    w = af.max(axis=0).argmax(axis=1)
+    j = af[:, np.arange(n), w].argmax(axis=0)
+    t = t0[np.arange(n), w] + h_f * j
+    fine_best = af[j, np.arange(n), w]
     lo, hi = np.maximum(t - h_f, 0.0), np.minimum(t + h_f, length)
     d1 = hist.derivative()
     d2 = d1.derivative()
@@ -298,7 +306,7 @@ def _channel_peaks(hist: _Histories, length: float) -> Real:
         g, gg = d1.at(t), d2.at(t)
         t = np.clip(t - np.where(gg != 0, g / np.where(gg != 0, gg, 1.0), 0.0), lo, hi)
     exact = np.abs(hist.at(t))
-    return np.maximum.reduce([exact, flat.max(axis=1), best_coarse])
+    return np.maximum.reduce([exact, fine_best, best_coarse])
 
 
 def _basis_at(s: NDArray[np.complex128], qd: NDArray[np.int64], t: Real) -> NDArray[np.complex128]:
@@ -335,11 +343,6 @@ def _cut(amp_p: Real, rate_p: Real, amp_h: Real, rate_h: Real, total: Real) -> f
 
 def _samples(length: float, omega: float, per_period: int) -> int:
     return int(min(MAX_GRID, max(16, np.ceil(length * omega * per_period / (2 * np.pi)) + 1)))
-
-
-def _pole_grid(lam: NDArray[np.complex128], step: float, count: int) -> NDArray[np.complex128]:
-    """``exp(lam t_j)`` on the uniform grid, (n, 4, count)."""
-    return exp_grid(lam, step, count, time_last=True)
 
 
 def _derivative_matrix(
