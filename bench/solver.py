@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -31,6 +32,7 @@ def median_time(fn, repeat: int) -> float:  # type: ignore[no-untyped-def]
 
 
 def main() -> None:
+    threadpool_limits(1)  # one core, as the targets say (and as the service's solver processes)
     scn = crane_bench()
     print("scenario: paper Table 3 crane, zeta 2 %, 20 modes, 20 s, cab with absorber")
     fast = simulate(scn)
