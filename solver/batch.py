@@ -24,7 +24,7 @@ from solver.peaks import segment_peaks
 #: Samples per period of the highest significant frequency in the fine windows.
 SAMPLES_PER_PERIOD = 12
 #: Samples per period of the cut rate on the coarse grid.
-COARSE_SAMPLES_PER_PERIOD = 16
+COARSE_SAMPLES_PER_PERIOD = 8
 #: Base-motion terms below this fraction of the total amplitude are dropped.
 PRUNE = 1e-10
 #: Terms above the coarse grid's cut rate hold at most this fraction of a design's amplitude.
