@@ -1,0 +1,52 @@
+"""Exponential grids by doubling against direct exponentials."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from solver.expsum import ExpSum, exp_grid, re_matmul
+
+
+def _exponents() -> np.ndarray:
+    rng = np.random.default_rng(3)
+    # forced terms (pure imaginary), lightly and heavily damped modes, a real decay
+    return np.concatenate(
+        [
+            1j * rng.uniform(0.01, 2000.0, 8),
+            -rng.uniform(0.01, 40.0, 8) + 1j * rng.uniform(1.0, 2000.0, 8),
+            [-3.0 + 0j],
+        ]
+    )
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 64, 1000, 4097])
+def test_exp_grid_matches_exp(n: int) -> None:
+    s, step = _exponents(), 20.0 / 999
+    direct = np.exp(np.multiply.outer(step * np.arange(n), s))
+    grid = exp_grid(s, step, n)
+    assert grid.shape == (n, s.size)
+    # a phase w t carries a rounding of about eps w t in either way of computing it
+    assert np.abs(grid - direct).max() <= 1e-15 * (1.0 + np.abs(s).max() * step * n)
+    np.testing.assert_array_equal(exp_grid(s, step, n, time_last=True), grid.T)
+
+
+def test_exp_grid_flushes_instead_of_subnormals() -> None:
+    s = np.array([-50.0 + 3j, -1.0 + 0j])
+    grid = exp_grid(s, 0.1, 2000)  # exp(-50 t) underflows past t = 14 s
+    tiny = np.abs(grid)
+    assert not ((tiny > 0) & (tiny < np.finfo(float).tiny)).any()
+    t = 0.1 * np.arange(2000)
+    assert np.abs(grid[:, 0] - np.exp(s[0] * t)).max() <= 1e-15
+    np.testing.assert_allclose(grid[:, 1].real, np.exp(-t), rtol=1e-12)
+
+
+def test_uniform_and_re_matmul_match_direct_evaluation() -> None:
+    s = _exponents()
+    rng = np.random.default_rng(4)
+    a = rng.normal(size=(3, s.size)) + 1j * rng.normal(size=(3, s.size))
+    e = ExpSum(s, np.zeros(s.size, np.int64), a)
+    t = 0.37 + 0.01 * np.arange(500)
+    np.testing.assert_allclose(e.uniform(0.01, 500, start=0.37), e(t), rtol=0, atol=1e-11)
+    g = rng.normal(size=(7, s.size)) + 1j * rng.normal(size=(7, s.size))
+    np.testing.assert_allclose(re_matmul(g, a), (g @ a.T).real, rtol=0, atol=1e-12)
