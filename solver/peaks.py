@@ -144,6 +144,8 @@ def _segment(
 
     # dense pass on the intervals where any channel may peak, all at once
     flagged = np.flatnonzero(maybe.any(axis=0))
+    if not flagged.size:  # only if the samples are not finite: no interval can hold the peak
+        return values, times, none
     n_f = max(2, min(_count(h_c, fine, SAMPLES_PER_PERIOD), MAX_GRID // flagged.size + 1))
     h_f = h_c / (n_f - 1)
     t = (flagged * h_c)[:, None] + h_f * np.arange(n_f)  # (M, n_f)
