@@ -183,6 +183,7 @@ def _chunk(
         H = V * h[:, None, :]  # homogeneous: state i, pole j
         y_pairs = np.where(qd == top, both.a[0][parent], 0.0)
         D = _derivative_matrix(s, qd, parent)
+        grids: dict[tuple[float, int], tuple[NDArray[np.complex128], NDArray[np.complex128]]] = {}
         for name in names:
             pc = np.einsum("i,nik->nk", W[name], P)
             if name == "relative_displacement":
@@ -190,7 +191,7 @@ def _chunk(
             hist = _Histories(pc, np.einsum("i,nij->nj", W[name], H), s, qd, lam, D)
             if name == "acceleration":
                 hist = hist.derivative()
-            best[name] = np.maximum(best[name], _channel_peaks(hist.folded(), length))
+            best[name] = np.maximum(best[name], _channel_peaks(hist.folded(), length, grids))
         # state at the end of the segment, for the next one
         end_p = np.exp(s * length) * np.power(length, qd)
         x0 = (P @ end_p).real + np.einsum("nij,nj->ni", H, np.exp(lam * length)).real
@@ -235,12 +236,18 @@ class _Histories:
         return (np.einsum("nk,nk->n", self.pc, bp) + homog).real
 
 
-def _channel_peaks(hist: _Histories, length: float) -> Real:
+def _channel_peaks(
+    hist: _Histories,
+    length: float,
+    grids: dict[tuple[float, int], tuple[NDArray[np.complex128], NDArray[np.complex128]]],
+) -> Real:
     """Per design, ``max |x|`` of `hist` on ``[0, length]`` (s).
 
     A coarse grid resolves the terms below a cut rate; the rest is bounded by the sum of its
     amplitudes. The `WINDOWS` coarse intervals with the highest upper bound are sampled finely,
-    and the best fine sample is refined by Newton steps on the exact derivatives.
+    and the best fine sample is refined by Newton steps on the exact derivatives. `grids`
+    keeps the basis and pole grids by (step, count): the quantities of one segment share
+    exponents and poles, so each grid is built once.
     """
     pc, hc, s, qd, lam = hist.pc, hist.hc, hist.s, hist.qd, hist.lam
     n = pc.shape[0]
@@ -255,8 +262,9 @@ def _channel_peaks(hist: _Histories, length: float) -> Real:
     count = _samples(length, cut, COARSE_SAMPLES_PER_PERIOD)
     h_c = length / (count - 1)
     # coarse histories, time first: (count, n) for the low terms and for all terms
-    Ep = _basis(s, qd, h_c, count)
-    Eh = exp_grid(lam, h_c, count)  # (count, n, poles)
+    if (h_c, count) not in grids:
+        grids[h_c, count] = _basis(s, qd, h_c, count), exp_grid(lam, h_c, count)
+    Ep, Eh = grids[h_c, count]  # (count, K) and (count, n, poles)
     xp = re_matmul(Ep, np.concatenate([pc * low_p, pc])).reshape(count, 2, n)
     x_low, x_all = xp[:, 0], xp[:, 1]
     for p in range(lam.shape[1]):
@@ -284,14 +292,16 @@ def _channel_peaks(hist: _Histories, length: float) -> Real:
     per = _samples(h_c, fine, SAMPLES_PER_PERIOD)
     h_f = h_c / (per - 1)
     t0 = win * h_c  # (n, k)
+    if (h_f, per) not in grids:
+        grids[h_f, per] = _basis(s, qd, h_f, per), exp_grid(lam, h_f, per)
+    Bf, Ef = grids[h_f, per]  # (per, K) and (per, n, poles)
     if qd.any():
         tt = t0[:, :, None] + h_f * np.arange(per)  # (n, k, per)
         x_f = np.einsum("nk,nwfk->fnw", pc, _basis_at(s, qd, tt)).real
     else:  # the coarse grid holds exp(s t0): the windows' shifts cost no exponential
         shifted = pc[:, None, :] * Ep[win]
-        x_f = re_matmul(_basis(s, qd, h_f, per), shifted.reshape(n * k, -1)).reshape(per, n, k)
+        x_f = re_matmul(Bf, shifted.reshape(n * k, -1)).reshape(per, n, k)
     hs = hc[:, None, :] * Eh[win, np.arange(n)[:, None]]  # (n, k, poles)
-    Ef = exp_grid(lam, h_f, per)  # (per, n, poles)
     for p in range(lam.shape[1]):
         x_f += (Ef[:, :, None, p] * hs[None, :, :, p]).real
     af = np.abs(x_f)  # (per, n, k)
