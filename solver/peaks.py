@@ -148,9 +148,9 @@ def _segment(
         return values, times, none
     n_f = max(2, min(_count(h_c, fine, SAMPLES_PER_PERIOD), MAX_GRID // flagged.size + 1))
     h_f = h_c / (n_f - 1)
-    t = (flagged * h_c)[:, None] + h_f * np.arange(n_f)  # (M, n_f)
-    xs = np.abs(_dense(e, h_c * flagged.astype(float), h_f, n_f)).reshape(chans, -1)
-    t = t.ravel()
+    starts = h_c * flagged.astype(float)
+    xs = np.abs(_dense(e, starts, h_f, n_f)).reshape(chans, -1)
+    t = (starts[:, None] + h_f * np.arange(n_f)).ravel()  # sample times, in xs's order
     top = xs.argmax(axis=1)
     values, times = xs[np.arange(chans), top], t[top]
     # local maxima in time order; a run of flagged intervals ends where the next is not flagged
