@@ -6,8 +6,12 @@ Real arithmetic only (casadi has no complex numbers, no symbolic eigen-decomposi
 - the particular part ``Re sum_k H(s_k) g_k exp(s_k t)`` uses the closed-form transfer
   functions of the two-mass subsystem, with complex numbers carried as (re, im) pairs and the
   constant ``exp(s_k t)`` as numeric matrices;
-- the homogeneous part ``expm(A t) r`` uses a matrix exponential made of casadi operations:
-  a Taylor polynomial with scaling and squaring, stepped along the uniform grid.
+- the homogeneous part ``expm(A t) r`` at any sample time uses a binary ladder: the times are
+  multiples of a quantum ``delta = length / 2^LEVELS`` and ``expm(A 2^k delta) - I`` for every
+  level ``k`` comes from one short Taylor polynomial and ``LEVELS`` exact doublings
+  (``X -> 2X + X^2``, carried as ``expm - I`` so that no digit is lost near the identity); a
+  sample's state is the product of the levels of its time's set bits, applied to all samples at
+  once as ``LEVELS`` matrix products. The symbolic core stays small whatever the sample count.
 
 Under one-way coupling the base motion does not depend on the absorber, so it is computed once
 by `solver.closed_form.base_motions`. Values match the numpy path to about 1e-12 relative and
@@ -30,13 +34,15 @@ from solver.expsum import ExpSum, concat
 from solver.models import Coupling, Scenario
 
 Real = NDArray[np.float64]
+#: Slots per scenario, per segment, of a `Twin.parametric` function.
+Layout = tuple[tuple[int, ...], ...]
 
 #: Samples per period of the highest frequency kept on the twin's grid.
 SAMPLES_PER_PERIOD = 10
 #: Base-motion terms above the grid's cut hold at most this fraction of its amplitude.
 TAIL = 1e-2
-#: Taylor order of the matrix exponential (after scaling to norm <= 1/2: error < 1e-17).
-TAYLOR = 14
+#: Bits of a sample's time within its segment (the quantum is length / 2^LEVELS).
+LEVELS = 28
 #: Channels the twin can produce.
 CHANNELS = (
     "displacement",
@@ -54,19 +60,19 @@ def supported(scn: Scenario) -> bool:
 
 @dataclass(frozen=True)
 class Samples:
-    """Where the twin samples one scenario: per segment a uniform grid, then extra times.
+    """Where the twin samples one scenario: per segment its start and local sample times.
 
-    `count[i]` samples spaced `step[i]` from the segment start, then `extra[i]` (local, s).
+    `ticks[i]` are the local times of segment i in units of its quantum `quantum[i]` (s; the
+    segment's length is ``2^LEVELS`` quanta), in output order.
     """
 
     start: list[float]
-    step: list[float]
-    count: list[int]
-    extra: list[Real]
+    quantum: list[float]
+    ticks: list[NDArray[np.int64]]
 
     def local(self, i: int) -> Real:
         """Local sample times of segment i, s, in output order."""
-        return np.concatenate([self.step[i] * np.arange(self.count[i]), self.extra[i]])
+        return self.quantum[i] * self.ticks[i].astype(np.float64)
 
     def global_times(self) -> Real:
         """All sample times from t = 0, s, in output order."""
@@ -97,53 +103,151 @@ class Twin:
                     f"scenarios[{i}]: the base motion is resonant (an undamped beam forced at "
                     "its own frequency); the twin needs plain exponentials"
                 )
+        self._exponents = [[concat(y, y.derivative()).s for _, _, y in segs] for segs in self.bases]
+        self._cores: dict[tuple[int, tuple[str, ...]], ca.Function] = {}
         lo, hi, _ = log_box(problem)
         self.box_hi = np.exp(hi)
         self.box_lo = np.exp(lo)
 
     def grid(self, i: int, extra: Sequence[float] = ()) -> Samples:
-        """Sample times of scenario i: a uniform grid per segment plus `extra` global times."""
+        """Sample times of scenario i: a uniform grid per segment plus `extra` global times.
+
+        Every time is rounded to its segment's quantum (about 1e-12 of the segment's length).
+        """
         sub = self.subs[i]
         w_sub = math.sqrt((sub.stiffness + self.box_hi[1]) / sub.mass)
         w_abs = math.sqrt(self.box_hi[1] / self.box_lo[0])
-        starts, steps, counts, extras = [], [], [], []
-        extra_arr = np.unique(np.asarray(extra, float))
-        for start, length, y in self.bases[i]:
+        placed = self.at(i, extra)
+        ticks = []
+        for seg, (_, length, y) in enumerate(self.bases[i]):
             w = max(_cut(y, TAIL), min(w_abs, 2 * w_sub))
             n = int(max(16, math.ceil(length * w * SAMPLES_PER_PERIOD / (2 * math.pi)) + 1))
-            inside = extra_arr[(extra_arr >= start) & (extra_arr <= start + length)] - start
+            uniform = np.round(np.linspace(0.0, 2.0**LEVELS, n)).astype(np.int64)
+            ticks.append(np.concatenate([uniform, placed.ticks[seg]]))
+        return Samples(placed.start, placed.quantum, ticks)
+
+    def at(self, i: int, times: Sequence[float] | Real) -> Samples:
+        """Samples of scenario i at the global `times` (s) only, each in the segment holding it
+        (a segment's end belongs to the next one) and rounded to that segment's quantum."""
+        t = np.unique(np.asarray(times, float))
+        starts, quanta, ticks = [], [], []
+        segs = self.bases[i]
+        for seg, (start, length, _) in enumerate(segs):
+            last = seg == len(segs) - 1
+            inside = t[(t >= start) & ((t <= start + length) if last else (t < start + length))]
+            quantum = length / 2**LEVELS
             starts.append(start)
-            steps.append(length / (n - 1))
-            counts.append(n)
-            extras.append(inside)
-        return Samples(starts, steps, counts, extras)
+            quanta.append(quantum)
+            ticks.append(np.round((inside - start) / quantum).astype(np.int64))
+        return Samples(starts, quanta, ticks)
+
+    def layout(self, samples: Sequence[Samples]) -> Layout:
+        """The slots `samples` fill exactly: per scenario, per segment its sample count."""
+        return tuple(tuple(t.size for t in s.ticks) for s in samples)
 
     def function(self, channels: Sequence[str], samples: Sequence[Samples]) -> ca.Function:
         """casadi Function ``z (3) -> [channel values at every sample of every scenario]``.
 
-        Outputs are one column per channel, scenarios stacked in order. A small SX core maps
-        ``z`` to transfer-function coefficients and homogeneous samples; the constant
-        ``exp(s_k t_j)`` matrices multiply them as one MX product each.
+        Outputs are one column per channel, scenarios stacked in order: `parametric` with
+        the samples' parameters fixed.
+        """
+        layout = self.layout(samples)
+        fun = self.parametric(channels, layout)
+        z = ca.MX.sym("z", 3)
+        return ca.Function("twin", [z], fun.call([z, ca.DM(self.parameters(samples, layout))]))
+
+    def parametric(self, channels: Sequence[str], layout: Layout) -> ca.Function:
+        """casadi Function ``(z (3), p) -> [channel values at every slot of `layout`]``.
+
+        `layout` gives per scenario and segment a number of slots; `parameters` fills them
+        with sample times (a slot left empty gives 0). Outputs are one column per channel,
+        slots in order. Per scenario a small SX core maps ``z`` to transfer-function
+        coefficients, each segment's initial homogeneous state and its ladder; the slots'
+        ``exp(s_k t_j)`` matrices and the ladder's bit masks, taken from ``p``, act on them as
+        MX products, so one Function serves any sample times that fit the layout.
         """
         for c in channels:
             if c not in CHANNELS:
                 raise ValueError(f"`channels`: unknown {c!r}; choose from {CHANNELS}")
-        zs = ca.SX.sym("z", 3)
+        if len(layout) != len(self.bases) or any(
+            len(slots) != len(segs) for slots, segs in zip(layout, self.bases, strict=True)
+        ):
+            raise ValueError("`layout`: one slot count per segment of every scenario")
         z = ca.MX.sym("z", 3)
+        p = ca.MX.sym("p", self._parameter_count(layout))
         outs: list[list[ca.MX]] = [[] for _ in channels]
-        for i, smp in enumerate(samples):
-            coef, hom, basis, const = self._scenario(i, ca.exp(zs), channels, smp)
-            core = ca.Function(f"core{i}", [zs], coef + hom)
-            res = core(z)
-            n = len(channels)
-            for k in range(n):
-                outs[k].append(ca.mtimes(basis, res[k]) + res[n + k] + ca.DM(const[k]))
-        return ca.Function("twin", [z], [ca.vertcat(*o) for o in outs])
+        at = 0
+        for i, slots in enumerate(layout):
+            res = self._core(i, tuple(channels))(z)
+            n, n_seg = len(channels), len(slots)
+            a_row = res[-1]
+            for seg, size in enumerate(slots):
+                width = 2 * self._exponents[i][seg].size
+                basis = ca.reshape(p[at : at + size * width], size, width)
+                at += size * width
+                masks = ca.reshape(p[at : at + size * (LEVELS + 1)], LEVELS + 1, size)
+                at += size * (LEVELS + 1)
+                base, weight = p[at : at + size], p[at + size : at + 2 * size]
+                at += 2 * size
+                x = _ladder(res[n * n_seg + n_seg + seg], res[n * n_seg + seg], masks)
+                for k, name in enumerate(channels):
+                    v = ca.mtimes(basis, res[k * n_seg + seg]) + _channel(name, x, a_row)
+                    if name == "relative_displacement":
+                        v = v - base
+                    outs[k].append(v * weight)
+        return ca.Function("twin", [z, p], [ca.vertcat(*o) for o in outs])
+
+    def parameters(self, samples: Sequence[Samples], layout: Layout) -> Real:
+        """The parameter vector of `parametric` that places `samples` in `layout`'s slots."""
+        if len(samples) != len(layout):
+            raise ValueError("`samples`: one per scenario of the layout")
+        parts = []
+        for i, (smp, slots) in enumerate(zip(samples, layout, strict=True)):
+            for seg, size in enumerate(slots):
+                ticks = smp.ticks[seg]
+                if ticks.size > size:
+                    raise ValueError(
+                        f"`layout`: scenario {i} segment {seg} has {size} slots for "
+                        f"{ticks.size} samples"
+                    )
+                t = smp.local(seg)
+                s = self._exponents[i][seg]
+                e = np.zeros((size, s.size), complex)
+                e[: t.size] = np.exp(np.multiply.outer(t, s))
+                masks = np.zeros((LEVELS + 1, size))
+                masks[:, : t.size] = (ticks[None, :] >> np.arange(LEVELS + 1)[:, None]) & 1
+                base = np.zeros(size)
+                y = self.bases[i][seg][2]
+                if y.s.size:
+                    base[: t.size] = y(t)[0]
+                weight = np.zeros(size)
+                weight[: t.size] = 1.0
+                parts += [np.hstack([e.real, -e.imag]).ravel("F"), masks.ravel("F"), base, weight]
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    def _parameter_count(self, layout: Layout) -> int:
+        return sum(
+            size * (2 * self._exponents[i][seg].size + LEVELS + 3)
+            for i, slots in enumerate(layout)
+            for seg, size in enumerate(slots)
+        )
+
+    def _core(self, i: int, channels: tuple[str, ...]) -> ca.Function:
+        """SX core of scenario i, ``z -> [coefficients (channel-major, per segment), initial
+        states, ladders (per segment), acceleration row]``; built once per channel set."""
+        key = (i, channels)
+        if key not in self._cores:
+            zs = ca.SX.sym("z", 3)
+            coef, states, ladders, row = self._scenario(i, ca.exp(zs), channels)
+            self._cores[key] = ca.Function(f"core{i}", [zs], [*coef, *states, *ladders, row])
+        return self._cores[key]
 
     def _scenario(
-        self, i: int, p: ca.SX, channels: Sequence[str], smp: Samples
-    ) -> tuple[list[ca.SX], list[ca.SX], ca.DM, list[Real]]:
-        """Per channel: coefficients, homogeneous samples; the basis and constant parts."""
+        self, i: int, p: ca.SX, channels: Sequence[str]
+    ) -> tuple[list[ca.SX], list[ca.SX], list[ca.SX], ca.SX]:
+        """Per channel and segment the coefficients (real parts, then imaginary); per segment
+        the initial homogeneous state and the ladder (``LEVELS + 1`` stacked 4 x 4 blocks); the
+        acceleration row of the state matrix."""
         sub = self.subs[i]
         m1, k1, c1 = sub.mass, sub.stiffness, sub.damping
         ma, ka, cadamp = p[0], p[1], p[2]
@@ -161,15 +265,11 @@ class Twin:
         norm = _norm_bound(m1, k1, c1, self.box_lo, self.box_hi)
         x0 = ca.SX.zeros(4)
         coefs: list[list[ca.SX]] = [[] for _ in channels]
-        homs: list[list[ca.SX]] = [[] for _ in channels]
-        consts: list[list[Real]] = [[] for _ in channels]
-        blocks = []
-        for seg, (_, length, y) in enumerate(self.bases[i]):
-            t = smp.local(seg)
+        states, ladders = [], []
+        for _, length, y in self.bases[i]:
             both = concat(y, y.derivative())
             s = both.s
             g = (k1 * both.a[0] + c1 * both.a[1]) / m1  # forcing of the X'' equation, m/s^2
-            y_vals = y(t)[0] if y.s.size else np.zeros(t.size)
             hx, hxa = _transfer(s, m1, k1, c1, ma, ka, cadamp)
             px = _cmul(hx, g)  # particular X coefficients
             pxa = _cmul(hxa, g)
@@ -177,25 +277,18 @@ class Twin:
             pacc = _cmul(pv, s)
             state_p0 = ca.vertcat(ca.sum1(px[0]), ca.sum1(pv[0]), ca.sum1(pxa[0]), ca.sum1(pva[0]))
             r = x0 - state_p0
-            xh = _homogeneous(A, r, smp.step[seg], smp.count[seg], smp.extra[seg], norm)
-            e = np.exp(np.multiply.outer(t, s))  # T x K
-            blocks.append(ca.DM(np.hstack([e.real, -e.imag])))
+            states.append(r)
+            levels = _levels(A, length / 2**LEVELS, norm)
+            ladders.append(ca.vertcat(*levels))
             for k, name in enumerate(channels):
-                zero = np.zeros(t.size)
-                if name == "displacement":
-                    c, h, const = px, xh[0, :].T, zero
-                elif name == "velocity":
-                    c, h, const = pv, xh[1, :].T, zero
-                elif name == "acceleration":
-                    c, h, const = pacc, ca.mtimes(A[1, :], xh).T, zero
-                elif name == "relative_displacement":
-                    c, h, const = px, xh[0, :].T, -y_vals
-                else:
-                    c = (pxa[0] - px[0], pxa[1] - px[1])
-                    h, const = (xh[2, :] - xh[0, :]).T, zero
+                c = {
+                    "displacement": px,
+                    "velocity": pv,
+                    "acceleration": pacc,
+                    "relative_displacement": px,
+                    "absorber_stroke": (pxa[0] - px[0], pxa[1] - px[1]),
+                }[name]
                 coefs[k].append(ca.vertcat(c[0], c[1]))
-                homs[k].append(h)
-                consts[k].append(const)
             eL = np.exp(s * length)
             end_p = ca.vertcat(
                 *[
@@ -203,13 +296,8 @@ class Twin:
                     for c in (px, pv, pxa, pva)
                 ]
             )
-            x0 = end_p + ca.mtimes(_expm(A * length, norm * length), r)
-        return (
-            [ca.vertcat(*c) for c in coefs],
-            [ca.vertcat(*h) for h in homs],
-            ca.diagcat(*blocks),
-            [np.concatenate(c) for c in consts],
-        )
+            x0 = end_p + r + ca.mtimes(levels[-1], r)  # expm(A length) r
+        return [c for per in coefs for c in per], states, ladders, A[1, :]
 
 
 def _cut(y: ExpSum, tail: float) -> float:
@@ -232,45 +320,48 @@ def _norm_bound(m1: float, k1: float, c1: float, lo: Real, hi: Real) -> float:
     return max(1.0, row2, row4)
 
 
-def _expm(M: ca.SX, bound: float) -> ca.SX:
-    """``expm(M)`` by a Taylor polynomial after scaling ``||M|| <= bound`` to at most 1/2."""
-    squarings = max(0, math.ceil(math.log2(max(bound, 1e-300) / 0.5)))
-    S = M / (2.0**squarings)
-    eye = ca.SX.eye(M.shape[0])
+def _levels(A: ca.SX, quantum: float, norm: float) -> list[ca.SX]:
+    """``expm(A 2^k quantum) - I`` for ``k <= LEVELS``: a Taylor series at the quantum, then
+    doublings ``X -> 2X + X^2`` (exact for ``expm - I``, without cancellation)."""
+    S = A * quantum
+    eye = ca.SX.eye(4)
+    order = 1
+    while (norm * quantum) ** (order + 1) / math.factorial(order + 1) > 1e-17 * norm * quantum:
+        order += 1
     E = eye
-    for k in range(TAYLOR, 0, -1):  # Horner: I + S/1 (I + S/2 (I + ...))
+    for k in range(order, 1, -1):  # Horner: S (I + S/2 (I + S/3 (...)))
         E = eye + ca.mtimes(S, E) / k
-    for _ in range(squarings):
-        E = ca.mtimes(E, E)
-    return E
+    X = ca.mtimes(S, E)
+    out = [X]
+    for _ in range(LEVELS):
+        X = 2 * X + ca.mtimes(X, X)
+        out.append(X)
+    return out
 
 
-def _homogeneous(A: ca.SX, r: ca.SX, step: float, count: int, extra: Real, norm: float) -> ca.SX:
-    """``expm(A t) r`` on ``t = j step`` (j < count), then on the `extra` times: 4 x T.
+def _ladder(levels: ca.MX, r: ca.MX, masks: ca.MX) -> ca.MX:
+    """``expm(A t_j) r`` at every slot: 4 x T.
 
-    The uniform part uses blocks: powers ``expm(A step)^i`` for i < 64 stacked once, and one
-    product per block of 64 samples.
+    `levels` stacks ``expm(A 2^k quantum) - I`` (k <= LEVELS) as (4 LEVELS + 4) x 4; row k
+    of `masks` ((LEVELS + 1) x T) holds bit k of each slot's time in quanta: the factor of
+    level k applies where it is set (the factors commute).
     """
-    width = min(64, count)
-    phi = _expm(A * step, norm * step)
-    powers = [ca.SX.eye(4)]
-    for _ in range(width - 1):
-        powers.append(ca.mtimes(phi, powers[-1]))
-    stacked = ca.vertcat(*powers)  # (4 width) x 4
-    jump = ca.mtimes(phi, powers[-1])  # expm(A step width)
-    cols = []
-    x = r
-    for b in range(0, count, width):
-        block = ca.reshape(ca.mtimes(stacked, x), 4, width)
-        cols.append(block[:, : min(width, count - b)])
-        x = ca.mtimes(jump, x)
-    grid = ca.horzcat(*cols)
-    # an extra time steps from the grid sample just before it: a short, cheap exponential
-    for t in extra:
-        j = min(int(float(t) // step), count - 1)
-        dt = float(t) - j * step
-        cols.append(ca.mtimes(_expm(A * dt, norm * dt), grid[:, j]))
-    return ca.horzcat(*cols)
+    x = ca.repmat(r, 1, masks.shape[1])
+    for k in range(LEVELS + 1):
+        step = ca.mtimes(levels[4 * k : 4 * k + 4, :], x)
+        x = x + step * ca.repmat(masks[k, :], 4, 1)
+    return x
+
+
+def _channel(name: str, x: ca.MX, a_row: ca.MX) -> ca.MX:
+    """The homogeneous part of channel `name` from the states `x` (4 x T), as a column."""
+    if name in ("displacement", "relative_displacement"):
+        return x[0, :].T
+    if name == "velocity":
+        return x[1, :].T
+    if name == "acceleration":
+        return ca.mtimes(a_row, x).T
+    return (x[2, :] - x[0, :]).T
 
 
 def _transfer(

@@ -1,23 +1,36 @@
 """``ipopt``: epigraph minimax on the casadi twin, exact derivatives, several starts.
 
 ``min t  s.t.  -t <= x(t_k; z) <= t`` on the twin's samples (one `t` per scenario for the
-``mean`` aggregate), with ``z`` the log of the free absorber parameters. After each solve the
-design is verified at full accuracy; where the true peak exceeds the epigraph (a peak between
-samples), its times join the samples and the solve repeats from there, so the reported peak is
-the true one. The result is never worse than the start.
+``mean`` aggregate), with ``z`` the log of the free absorber parameters. The samples are an
+exchange set: the twin's grid samples within `KEEP` of their channel's peak at each round's
+design and the verified peak times (and their rivals). After each solve the design is verified
+at full accuracy; where the true peak exceeds the epigraph (a peak between samples, or one that
+grew where no sample was), the new design's samples join the set and the solve repeats from
+there, so the reported peak is the true one. The result is never worse than the start.
+
+The NLP is built once: the samples are its parameters (`Twin.parametric`), so a round costs a
+solve, not a new symbolic problem, until its samples outgrow the NLP's slots.
 """
 
 from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
 
 import casadi as ca
 import numpy as np
 
 from optim.evaluate import Evaluator, Verified
 from optim.methods._base import STROKE_MARGIN, Design, Outcome, better, design
-from optim.twin import Twin
+from optim.twin import Layout, Samples, Twin
 
 #: Sample re-refinement rounds per start at most.
-ROUNDS = 6
+ROUNDS = 10
+#: Grid samples at or above this fraction of their channel's peak join the epigraph's samples.
+KEEP = 0.5
+#: Slots of a new NLP per sample of the round that needs it (later rounds add samples).
+SPARE = 1.5
 #: Relative agreement of the epigraph with the verified peak that ends the rounds.
 AGREEMENT = 1e-6
 #: IPOPT iterations per solve at most.
@@ -30,48 +43,108 @@ def run_ipopt(ev: Evaluator, starts: list[Design]) -> Outcome:
     candidates: list[Design] = []
     messages = []
     converged = False
-    extra: list[list[float]] = [[] for _ in ev.problem.scenarios]  # shared by the starts
+    exchange = Exchange(ev, twin)  # shared by the starts
     for start in starts:
-        best, ok, msg = solve_from(ev, twin, start, extra)
+        best, ok, msg = solve_from(ev, twin, start, exchange)
         candidates.append(best.design)
         converged |= ok
         messages.append(msg)
     return Outcome(candidates, converged, "; ".join(dict.fromkeys(messages)))
 
 
+class Exchange:
+    """The epigraph's sample times per scenario, grown round after round (never shrunk), and
+    the one NLP that serves every round whose samples fit its slots.
+
+    Parameters
+    ----------
+    ev, twin : the problem's evaluator and twin; the channels are the objective and, with a
+        stroke limit, the absorber stroke.
+    """
+
+    def __init__(self, ev: Evaluator, twin: Twin) -> None:
+        p = ev.problem
+        self.ev, self.twin = ev, twin
+        self.channels = [p.objective] + (
+            ["absorber_stroke"] if p.max_absorber_stroke is not None else []
+        )
+        grids = [twin.grid(i) for i in range(len(p.scenarios))]
+        self.screen = twin.function(self.channels, grids)  # numeric only: the whole grid
+        self.grid_times = [g.global_times() for g in grids]
+        self.owner = np.concatenate([np.full(g.size, i) for i, g in enumerate(self.grid_times)])
+        self.times = [np.empty(0) for _ in p.scenarios]
+        self._nlp: _Epigraph | None = None
+
+    def add(self, z: np.ndarray, at: Verified) -> list[Samples]:
+        """Add the grid samples within `KEEP` of their peak at `z` and `at`'s peak times.
+
+        A channel's peak is its scenario's under the ``mean`` aggregate and the worst over
+        the scenarios under ``max`` (a scenario far below the worst one adds no sample).
+        """
+        values = [np.abs(np.array(v).ravel()) for v in self.screen.call([self.ev.full_log(z)])]
+        worst = self.ev.problem.aggregate == "max"
+        for i, grid in enumerate(self.grid_times):
+            mine = self.owner == i
+            keep = np.zeros(grid.size, bool)
+            for v in values:
+                x = v[mine]
+                keep |= x >= KEEP * (v.max() if worst else x.max())
+            self.times[i] = np.union1d(self.times[i], np.concatenate([grid[keep], at.times[i]]))
+        return [self.twin.at(i, t) for i, t in enumerate(self.times)]
+
+    def epigraph(self, samples: list[Samples]) -> tuple[_Epigraph, np.ndarray, np.ndarray]:
+        """The NLP for `samples` (built again only when they outgrow its slots or the free
+        variables changed), the parameters that place them and which slots they fill."""
+        need = self.twin.layout(samples)
+        ev = self.ev
+        key = (tuple(ev.free), tuple(ev.lo[~ev.free]))
+        nlp = self._nlp
+        if nlp is None or nlp.key != key or (_flat(need) > _flat(nlp.layout)).any():
+            layout = tuple(tuple(int(SPARE * n) + 8 for n in slots) for slots in need)
+            fun = self.twin.parametric(self.channels, layout)
+            owner = np.concatenate([np.full(sum(s), i) for i, s in enumerate(layout)])
+            nlp = self._nlp = _Epigraph(ev, fun, owner, key, layout)
+        used = np.concatenate(
+            [np.arange(c) < n for n, c in zip(_flat(need), _flat(nlp.layout), strict=True)]
+        )
+        return nlp, self.twin.parameters(samples, nlp.layout), used
+
+
+def _flat(layout: Layout) -> np.ndarray:
+    """Slot counts of every segment of every scenario, in order."""
+    return np.array([n for slots in layout for n in slots], dtype=np.int64)
+
+
 def solve_from(
-    ev: Evaluator, twin: Twin, start: Design, extra: list[list[float]] | None = None
+    ev: Evaluator, twin: Twin, start: Design, exchange: Exchange | None = None
 ) -> tuple[Verified, bool, str]:
     """Rounds of IPOPT from `start`; the best verified design, convergence, IPOPT's word.
 
-    `extra` holds per scenario the peak times sampled besides the grid; each round adds the
-    verified iterate's. Passing the same lists to several starts lets a later start sample
-    from its first round the peaks the earlier ones found.
+    `exchange` holds the sample times and the NLP; each round adds the verified iterate's
+    samples. Passing the same one to several starts lets a later start sample from its first
+    round what the earlier ones found, on the same NLP.
     """
     p = ev.problem
     limit = p.max_absorber_stroke
-    z = ev.to_z(np.array(start))[0]
+    z = z_current = ev.to_z(np.array(start))[0]
     best = ev.verify(start)
     current = best
-    if extra is None:
-        extra = [[] for _ in p.scenarios]
+    if exchange is None:
+        exchange = Exchange(ev, twin)
     status = "no solve"
     for _ in range(ROUNDS):
-        for i, times in enumerate(current.times):
-            extra[i] += times
-        samples = [twin.grid(i, extra[i]) for i in range(len(p.scenarios))]
-        channels = [p.objective] + (["absorber_stroke"] if limit is not None else [])
-        fun = twin.function(channels, samples)
-        owner = np.concatenate([np.full(s.global_times().size, i) for i, s in enumerate(samples)])
-        epi = _Epigraph(ev, fun, owner, current)
-        z_new, epigraph, status = epi.solve(z, current)
+        epi, params, used = exchange.epigraph(exchange.add(z_current, current))
+        z_new, epigraph, status = epi.solve(z, best, params, used)
         v = ev.verify(design(ev.to_design(z_new)[0]))
-        if better(v, best, limit):
-            best = v
-        if epi.capped and status.startswith("Maximum_Iterations"):
+        if epi.budget.spent:
             ev.out_of_budget()  # the budget, not IPOPT, ended the solve
         close = abs(v.objective - epigraph) <= AGREEMENT * max(v.objective, 1e-300)
-        z, current = z_new, v
+        if _succeeded(status) and not v.feasible(limit):
+            close = False  # the stroke peaked where no sample was
+        z_current, current = z_new, v  # its samples join the set; the next solve starts
+        # from the best design
+        if better(v, best, limit):
+            best, z = v, z_new
         if close:
             return best, _succeeded(status), status
         if not _succeeded(status):
@@ -83,15 +156,64 @@ def _succeeded(status: str) -> bool:
     return status.startswith("Solve_Succeeded") or "Acceptable" in status
 
 
-class _Epigraph:
-    """``min t s.t. -t <= x_k(z) <= t`` over every sample of a round (and the stroke limit)."""
+class _Budget(ca.Callback):
+    """IPOPT's iteration callback: asks IPOPT to stop when a solve's share of the evaluation
+    budget or the wall time left is spent (`spent` then says so)."""
 
-    def __init__(self, ev: Evaluator, fun: ca.Function, owner: np.ndarray, at: Verified):
+    def __init__(self, nx: int, ng: int, n_p: int) -> None:
+        ca.Callback.__init__(self)
+        self.sizes = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "lam_p": n_p, "f": 1}
+        self.iterations, self.max_iter, self.deadline, self.spent = 0, MAX_ITER, math.inf, False
+        self.construct("budget", {})
+
+    def arm(self, max_iter: int, seconds: float) -> None:
+        """Limits of the next solve: iterations and wall time, s."""
+        self.iterations, self.max_iter, self.spent = 0, max_iter, False
+        self.deadline = time.perf_counter() + seconds
+
+    def get_n_in(self) -> int:
+        return int(ca.nlpsol_n_out())
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return str(ca.nlpsol_out(i))
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(self.sizes.get(str(ca.nlpsol_out(i)), 0), 1)
+
+    def eval(self, arg: Sequence[ca.DM]) -> list[int]:
+        self.iterations += 1
+        if self.iterations >= self.max_iter or time.perf_counter() >= self.deadline:
+            self.spent = True
+        return [int(self.spent)]
+
+
+class _Epigraph:
+    """``min t s.t. -t <= x_k(z) <= t`` over the slots of `layout` (and the stroke limit).
+
+    Built once on a parametric twin `fun` ``(z, p)``; each solve takes the parameters that
+    place its samples, and the objective's scale.
+    """
+
+    def __init__(
+        self,
+        ev: Evaluator,
+        fun: ca.Function,
+        owner: np.ndarray,
+        key: tuple[object, ...],
+        layout: Layout,
+    ) -> None:
         p = ev.problem
-        self.ev, self.owner = ev, owner
-        self.scale = max(at.objective, 1e-300)
+        self.ev, self.key, self.layout = ev, key, layout
         n_scen = len(p.scenarios)
         zf = ca.MX.sym("z", ev.dim)
+        params = ca.MX.sym("p", fun.size1_in(1))
+        scale = ca.MX.sym("scale")
         parts, k = [], 0
         for i in range(3):
             if ev.free[i]:
@@ -99,53 +221,64 @@ class _Epigraph:
                 k += 1
             else:
                 parts.append(ca.MX(float(ev.lo[i])))
-        outs = fun.call([ca.vertcat(*parts)])
-        x = outs[0] / self.scale
+        outs = fun.call([ca.vertcat(*parts), params])
+        x = outs[0] / scale
         self.n_t = 1 if p.aggregate == "max" else n_scen
         tees = ca.MX.sym("t", self.n_t)
         select = np.zeros((owner.size, self.n_t))
         select[np.arange(owner.size), 0 if self.n_t == 1 else owner] = 1.0
         tt = ca.mtimes(ca.DM(select), tees)
         g = [x - tt, -x - tt]
-        self.limit = p.max_absorber_stroke
-        if self.limit is not None:
-            st = outs[1] / (self.limit * (1 - STROKE_MARGIN))
+        limit = p.max_absorber_stroke
+        if limit is not None:
+            st = outs[1] / (limit * (1 - STROKE_MARGIN))
             g += [st - 1.0, -st - 1.0]
+        self.rows = len(g)  # constraint rows per slot
         f = tees[0] if self.n_t == 1 else ca.sum1(tees) / n_scen
-        left = ev.left()  # iterations take one constraint evaluation, and line searches more
-        max_iter = MAX_ITER if left is None else min(MAX_ITER, max(1, (left - 1) // 2))
-        self.capped = max_iter < MAX_ITER
+        w, gg, pp = ca.vertcat(zf, tees), ca.vertcat(*g), ca.vertcat(params, scale)
+        self.budget = _Budget(w.numel(), gg.numel(), pp.numel())
         self.solver = ca.nlpsol(
             "epigraph",
             "ipopt",
-            {"x": ca.vertcat(zf, tees), "f": f, "g": ca.vertcat(*g)},
+            {"x": w, "f": f, "g": gg, "p": pp},
             {
                 "print_time": False,
                 "ipopt.print_level": 0,
                 "ipopt.sb": "yes",
-                "ipopt.tol": 1e-10,
+                "ipopt.tol": 1e-8,
                 "ipopt.constr_viol_tol": 1e-10,
-                "ipopt.max_iter": max_iter,
-                "ipopt.max_wall_time": max(1e-3, ev.seconds_left()),
+                "ipopt.max_iter": MAX_ITER,
                 "ipopt.mu_strategy": "adaptive",
+                "iteration_callback": self.budget,
             },
         )
 
-    def solve(self, z0: np.ndarray, at: Verified) -> tuple[np.ndarray, float, str]:
-        """One solve from `z0`; the new z, the aggregated epigraph value, IPOPT's status."""
+    def solve(
+        self, z0: np.ndarray, at: Verified, params: np.ndarray, used: np.ndarray
+    ) -> tuple[np.ndarray, float, str]:
+        """One solve from `z0` (the design `at`) on the samples `params` place in the `used`
+        slots (the others stay unconstrained); the new z, the aggregated epigraph value,
+        IPOPT's status."""
         ev = self.ev
-        peaks = [s.objective / self.scale * 1.01 for s in at.scenarios]
+        scale = max(at.objective, 1e-300)
+        peaks = [s.objective / scale * 1.01 for s in at.scenarios]
         t0 = [max(peaks)] if self.n_t == 1 else peaks
         lbx = np.concatenate([ev.lo[ev.free], np.zeros(self.n_t)])
         ubx = np.concatenate([ev.hi[ev.free], np.full(self.n_t, np.inf)])
+        left = ev.left()  # iterations take one constraint evaluation, and line searches more
+        self.budget.arm(
+            MAX_ITER if left is None else min(MAX_ITER, max(1, (left - 1) // 2)),
+            max(1e-3, ev.seconds_left()),
+        )
         sol = self.solver(
             x0=np.concatenate([z0, t0]),
+            p=np.concatenate([params, [scale]]),
             lbx=lbx,
             ubx=ubx,
             lbg=-np.inf,
-            ubg=0.0,
+            ubg=np.where(np.tile(used, self.rows), 0.0, np.inf),
         )
         stats = self.solver.stats()
         ev.count(int(stats.get("n_call_nlp_g", 0)) or 1)
         w = np.array(sol["x"]).ravel()
-        return w[: ev.dim], float(sol["f"]) * self.scale, str(stats.get("return_status", "?"))
+        return w[: ev.dim], float(sol["f"]) * scale, str(stats.get("return_status", "?"))

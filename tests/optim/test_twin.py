@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from optim.evaluate import with_absorber
-from optim.twin import CHANNELS, Twin
+from optim.twin import CHANNELS, LEVELS, Twin
 from solver import closed_form
 from solver.peaks import sample
 from tests.optim.problems import crane_cab
@@ -63,3 +63,34 @@ def test_twin_rejects_two_way() -> None:
     scn = p.scenarios[0].model_copy(update={"coupling": "two_way"})
     with pytest.raises(ValueError, match="one-way"):
         Twin(p.model_copy(update={"scenarios": [scn]}))
+
+
+def test_parametric_slots_hold_any_samples(
+    setup: tuple[object, Twin, ca.Function, np.ndarray],
+) -> None:
+    """One parametric Function serves other sample times; empty slots give exactly 0."""
+    p, tw, _, _ = setup
+    smp = [tw.at(0, [0.0, 1.25, 7.5, 7.5 + 1e-9, 14.0, 21.333])]
+    need = tw.layout(smp)
+    layout = tuple(tuple(n + 3 for n in slots) for slots in need)
+    fun = tw.parametric(list(CHANNELS), layout)
+    got = [np.array(v).ravel() for v in fun.call([np.log(DESIGN), tw.parameters(smp, layout)])]
+    used = np.concatenate([np.arange(c) < n for n, c in zip(need[0], layout[0], strict=True)])
+    ref = _numpy(p, DESIGN, smp[0].global_times())
+    for name, g in zip(CHANNELS, got, strict=True):
+        r = ref[INDEX[name]]
+        np.testing.assert_allclose(g[used], r, rtol=0, atol=1e-9 * np.abs(r).max(), err_msg=name)
+        assert (g[~used] == 0).all(), name
+    with pytest.raises(ValueError, match="slots"):
+        tw.parameters(smp, tuple(tuple(max(0, n - 1) for n in slots) for slots in need))
+
+
+def test_samples_are_quantised_and_placed_once() -> None:
+    """A time on a segment boundary belongs to the later segment; times round to the quantum."""
+    tw = Twin(crane_cab())
+    (start, length, _), (start2, _, _) = tw.bases[0][:2]
+    smp = tw.at(0, [start2, start2, start + 0.3])
+    assert [t.size for t in smp.ticks] == [1, 1]
+    assert smp.start[1] == start2 and smp.ticks[1][0] == 0
+    assert abs(smp.global_times()[0] - (start + 0.3)) <= smp.quantum[0]
+    assert smp.quantum[0] == length / 2**LEVELS
