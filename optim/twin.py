@@ -105,14 +105,30 @@ class Twin:
                 )
         self._exponents = [[concat(y, y.derivative()).s for _, _, y in segs] for segs in self.bases]
         self._cores: dict[tuple[int, tuple[str, ...]], ca.Function] = {}
+        self._ladders: dict[int, ca.Function] = {}
         lo, hi, _ = log_box(problem)
         self.box_hi = np.exp(hi)
         self.box_lo = np.exp(lo)
+        # scenarios whose subsystems are equal share one state matrix, hence one ladder: its
+        # quantum covers their longest segment
+        keys = [(s.mass, s.stiffness, s.damping) for s in self.subs]
+        self.group = [keys.index(k) for k in keys]
+        longest = {
+            g: max(
+                length
+                for h, segs in zip(self.group, self.bases, strict=True)
+                if h == g
+                for _, length, _ in segs
+            )
+            for g in set(self.group)
+        }
+        self.quantum = [longest[g] / 2**LEVELS for g in self.group]
 
     def grid(self, i: int, extra: Sequence[float] = ()) -> Samples:
         """Sample times of scenario i: a uniform grid per segment plus `extra` global times.
 
-        Every time is rounded to its segment's quantum (about 1e-12 of the segment's length).
+        Every time is rounded to the scenario's quantum (``2^-LEVELS`` of the longest segment
+        of the scenarios that share its subsystem).
         """
         sub = self.subs[i]
         w_sub = math.sqrt((sub.stiffness + self.box_hi[1]) / sub.mass)
@@ -122,20 +138,20 @@ class Twin:
         for seg, (_, length, y) in enumerate(self.bases[i]):
             w = max(_cut(y, TAIL), min(w_abs, 2 * w_sub))
             n = int(max(16, math.ceil(length * w * SAMPLES_PER_PERIOD / (2 * math.pi)) + 1))
-            uniform = np.round(np.linspace(0.0, 2.0**LEVELS, n)).astype(np.int64)
+            uniform = np.round(np.linspace(0.0, length / self.quantum[i], n)).astype(np.int64)
             ticks.append(np.concatenate([uniform, placed.ticks[seg]]))
         return Samples(placed.start, placed.quantum, ticks)
 
     def at(self, i: int, times: Sequence[float] | Real) -> Samples:
         """Samples of scenario i at the global `times` (s) only, each in the segment holding it
-        (a segment's end belongs to the next one) and rounded to that segment's quantum."""
+        (a segment's end belongs to the next one) and rounded to the scenario's quantum."""
         t = np.unique(np.asarray(times, float))
         starts, quanta, ticks = [], [], []
         segs = self.bases[i]
         for seg, (start, length, _) in enumerate(segs):
             last = seg == len(segs) - 1
             inside = t[(t >= start) & ((t <= start + length) if last else (t < start + length))]
-            quantum = length / 2**LEVELS
+            quantum = self.quantum[i]
             starts.append(start)
             quanta.append(quantum)
             ticks.append(np.round((inside - start) / quantum).astype(np.int64))
@@ -175,23 +191,42 @@ class Twin:
             raise ValueError("`layout`: one slot count per segment of every scenario")
         z = ca.MX.sym("z", 3)
         p = ca.MX.sym("p", self._parameter_count(layout))
-        outs: list[list[ca.MX]] = [[] for _ in channels]
+        n = len(channels)
+        cores = [self._core(i, tuple(channels))(z) for i in range(len(layout))]
+        blocks: dict[tuple[int, int], tuple[ca.MX, ca.MX, ca.MX]] = {}
+        groups: dict[int, list[tuple[int, int, ca.MX, ca.MX]]] = {}
         at = 0
         for i, slots in enumerate(layout):
-            res = self._core(i, tuple(channels))(z)
-            n, n_seg = len(channels), len(slots)
-            a_row = res[-1]
+            n_seg = len(slots)
             for seg, size in enumerate(slots):
                 width = 2 * self._exponents[i][seg].size
                 basis = ca.reshape(p[at : at + size * width], size, width)
                 at += size * width
                 masks = ca.reshape(p[at : at + size * (LEVELS + 1)], LEVELS + 1, size)
                 at += size * (LEVELS + 1)
-                base, weight = p[at : at + size], p[at + size : at + 2 * size]
+                blocks[i, seg] = (basis, p[at : at + size], p[at + size : at + 2 * size])
                 at += 2 * size
-                x = _ladder(res[n * n_seg + n_seg + seg], res[n * n_seg + seg], masks)
+                x0 = ca.repmat(cores[i][n * n_seg + seg], 1, size)
+                groups.setdefault(self.group[i], []).append((i, seg, x0, masks))
+        states: dict[tuple[int, int], ca.MX] = {}
+        for g, parts in groups.items():  # one ladder pass per group of equal subsystems
+            x = _ladder(
+                self._group_ladder(g)(z),
+                ca.horzcat(*[x0 for _, _, x0, _ in parts]),
+                ca.horzcat(*[m for _, _, _, m in parts]),
+            )
+            col = 0
+            for i, seg, x0, _ in parts:
+                states[i, seg] = x[:, col : col + x0.shape[1]]
+                col += x0.shape[1]
+        outs: list[list[ca.MX]] = [[] for _ in channels]
+        for i, slots in enumerate(layout):
+            n_seg, a_row = len(slots), cores[i][-1]
+            for seg in range(n_seg):
+                basis, base, weight = blocks[i, seg]
                 for k, name in enumerate(channels):
-                    v = ca.mtimes(basis, res[k * n_seg + seg]) + _channel(name, x, a_row)
+                    v = ca.mtimes(basis, cores[i][k * n_seg + seg])
+                    v = v + _channel(name, states[i, seg], a_row)
                     if name == "relative_displacement":
                         v = v - base
                     outs[k].append(v * weight)
@@ -234,20 +269,27 @@ class Twin:
 
     def _core(self, i: int, channels: tuple[str, ...]) -> ca.Function:
         """SX core of scenario i, ``z -> [coefficients (channel-major, per segment), initial
-        states, ladders (per segment), acceleration row]``; built once per channel set."""
+        states (per segment), acceleration row]``; built once per channel set."""
         key = (i, channels)
         if key not in self._cores:
             zs = ca.SX.sym("z", 3)
-            coef, states, ladders, row = self._scenario(i, ca.exp(zs), channels)
-            self._cores[key] = ca.Function(f"core{i}", [zs], [*coef, *states, *ladders, row])
+            coef, states, row = self._scenario(i, ca.exp(zs), channels)
+            self._cores[key] = ca.Function(f"core{i}", [zs], [*coef, *states, row])
         return self._cores[key]
 
-    def _scenario(
-        self, i: int, p: ca.SX, channels: Sequence[str]
-    ) -> tuple[list[ca.SX], list[ca.SX], list[ca.SX], ca.SX]:
-        """Per channel and segment the coefficients (real parts, then imaginary); per segment
-        the initial homogeneous state and the ladder (``LEVELS + 1`` stacked 4 x 4 blocks); the
-        acceleration row of the state matrix."""
+    def _group_ladder(self, g: int) -> ca.Function:
+        """SX ladder of group g, ``z -> expm(A 2^k quantum) - I`` stacked for k <= LEVELS."""
+        if g not in self._ladders:
+            zs = ca.SX.sym("z", 3)
+            sub = self.subs[g]
+            norm = _norm_bound(sub.mass, sub.stiffness, sub.damping, self.box_lo, self.box_hi)
+            levels = _levels(self._state_matrix(g, ca.exp(zs)), self.quantum[g], norm)
+            self._ladders[g] = ca.Function(f"ladder{g}", [zs], [ca.vertcat(*levels)])
+        return self._ladders[g]
+
+    def _state_matrix(self, i: int, p: ca.SX) -> ca.SX:
+        """State matrix of scenario i's subsystem with the absorber ``p = (mass, stiffness,
+        damping)``; states (X, X', XA, XA')."""
         sub = self.subs[i]
         m1, k1, c1 = sub.mass, sub.stiffness, sub.damping
         ma, ka, cadamp = p[0], p[1], p[2]
@@ -262,10 +304,21 @@ class Twin:
         A[3, 1] = cadamp / ma
         A[3, 2] = -ka / ma
         A[3, 3] = -cadamp / ma
+        return A
+
+    def _scenario(
+        self, i: int, p: ca.SX, channels: Sequence[str]
+    ) -> tuple[list[ca.SX], list[ca.SX], ca.SX]:
+        """Per channel and segment the coefficients (real parts, then imaginary); per segment
+        the initial homogeneous state; the acceleration row of the state matrix."""
+        sub = self.subs[i]
+        m1, k1, c1 = sub.mass, sub.stiffness, sub.damping
+        ma, ka, cadamp = p[0], p[1], p[2]
+        A = self._state_matrix(i, p)
         norm = _norm_bound(m1, k1, c1, self.box_lo, self.box_hi)
         x0 = ca.SX.zeros(4)
         coefs: list[list[ca.SX]] = [[] for _ in channels]
-        states, ladders = [], []
+        states = []
         for _, length, y in self.bases[i]:
             both = concat(y, y.derivative())
             s = both.s
@@ -278,8 +331,7 @@ class Twin:
             state_p0 = ca.vertcat(ca.sum1(px[0]), ca.sum1(pv[0]), ca.sum1(pxa[0]), ca.sum1(pva[0]))
             r = x0 - state_p0
             states.append(r)
-            levels = _levels(A, length / 2**LEVELS, norm)
-            ladders.append(ca.vertcat(*levels))
+            top = _levels(A, length / 2**LEVELS, norm)[-1]  # expm(A length) - I
             for k, name in enumerate(channels):
                 c = {
                     "displacement": px,
@@ -296,8 +348,8 @@ class Twin:
                     for c in (px, pv, pxa, pva)
                 ]
             )
-            x0 = end_p + r + ca.mtimes(levels[-1], r)  # expm(A length) r
-        return [c for per in coefs for c in per], states, ladders, A[1, :]
+            x0 = end_p + r + ca.mtimes(top, r)  # expm(A length) r
+        return [c for per in coefs for c in per], states, A[1, :]
 
 
 def _cut(y: ExpSum, tail: float) -> float:
@@ -339,14 +391,14 @@ def _levels(A: ca.SX, quantum: float, norm: float) -> list[ca.SX]:
     return out
 
 
-def _ladder(levels: ca.MX, r: ca.MX, masks: ca.MX) -> ca.MX:
-    """``expm(A t_j) r`` at every slot: 4 x T.
+def _ladder(levels: ca.MX, x0: ca.MX, masks: ca.MX) -> ca.MX:
+    """``expm(A t_j) x0_j`` at every slot j: 4 x T.
 
     `levels` stacks ``expm(A 2^k quantum) - I`` (k <= LEVELS) as (4 LEVELS + 4) x 4; row k
     of `masks` ((LEVELS + 1) x T) holds bit k of each slot's time in quanta: the factor of
     level k applies where it is set (the factors commute).
     """
-    x = ca.repmat(r, 1, masks.shape[1])
+    x = x0
     for k in range(LEVELS + 1):
         step = ca.mtimes(levels[4 * k : 4 * k + 4, :], x)
         x = x + step * ca.repmat(masks[k, :], 4, 1)

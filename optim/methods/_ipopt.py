@@ -31,6 +31,8 @@ ROUNDS = 10
 KEEP = 0.5
 #: Slots of a new NLP per sample of the round that needs it (later rounds add samples).
 SPARE = 1.5
+#: A verified peak time within this fraction of the grid step of a newer one gives way to it.
+MERGE = 0.25
 #: Relative agreement of the epigraph with the verified peak that ends the rounds.
 AGREEMENT = 1e-6
 #: IPOPT iterations per solve at most.
@@ -72,7 +74,11 @@ class Exchange:
         self.screen = twin.function(self.channels, grids)  # numeric only: the whole grid
         self.grid_times = [g.global_times() for g in grids]
         self.owner = np.concatenate([np.full(g.size, i) for i, g in enumerate(self.grid_times)])
-        self.times = [np.empty(0) for _ in p.scenarios]
+        # peak times closer than this to a newer one are the same maximum: the newer replaces
+        # them (a cluster of near-equal samples makes the active constraints degenerate)
+        self.gap = [MERGE * float(np.diff(g).max()) for g in self.grid_times]
+        self.picked = [np.empty(0) for _ in p.scenarios]  # grid samples
+        self.peaks = [np.empty(0) for _ in p.scenarios]  # verified peak times
         self._nlp: _Epigraph | None = None
 
     def add(self, z: np.ndarray, at: Verified) -> list[Samples]:
@@ -89,8 +95,17 @@ class Exchange:
             for v in values:
                 x = v[mine]
                 keep |= x >= KEEP * (v.max() if worst else x.max())
-            self.times[i] = np.union1d(self.times[i], np.concatenate([grid[keep], at.times[i]]))
-        return [self.twin.at(i, t) for i, t in enumerate(self.times)]
+            self.picked[i] = np.union1d(self.picked[i], grid[keep])
+            new = np.unique(at.times[i])
+            old = self.peaks[i]
+            if new.size and old.size:
+                near = np.abs(old[:, None] - new[None, :]).min(axis=1) < self.gap[i]
+                old = old[~near]
+            self.peaks[i] = np.union1d(old, new)
+        return [
+            self.twin.at(i, np.union1d(a, b))
+            for i, (a, b) in enumerate(zip(self.picked, self.peaks, strict=True))
+        ]
 
     def epigraph(self, samples: list[Samples]) -> tuple[_Epigraph, np.ndarray, np.ndarray]:
         """The NLP for `samples` (built again only when they outgrow its slots or the free

@@ -88,9 +88,33 @@ def test_parametric_slots_hold_any_samples(
 def test_samples_are_quantised_and_placed_once() -> None:
     """A time on a segment boundary belongs to the later segment; times round to the quantum."""
     tw = Twin(crane_cab())
-    (start, length, _), (start2, _, _) = tw.bases[0][:2]
+    (start, _, _), (start2, _, _) = tw.bases[0][:2]
     smp = tw.at(0, [start2, start2, start + 0.3])
     assert [t.size for t in smp.ticks] == [1, 1]
     assert smp.start[1] == start2 and smp.ticks[1][0] == 0
     assert abs(smp.global_times()[0] - (start + 0.3)) <= smp.quantum[0]
-    assert smp.quantum[0] == length / 2**LEVELS
+    assert smp.quantum == [max(x for _, x, _ in tw.bases[0]) / 2**LEVELS] * 2
+
+
+def test_scenarios_sharing_a_subsystem_share_one_ladder() -> None:
+    """Two load speeds: one ladder (the slower transit's quantum) serves both scenarios."""
+    p = crane_cab()
+    scn = p.scenarios[0]
+    fast = scn.model_copy(
+        update={"loads": [scn.loads[0].model_copy(update={"speed": 4.0})], "duration": 18.0}
+    )
+    p = p.model_copy(update={"scenarios": [scn, fast]})
+    tw = Twin(p)
+    assert tw.group == [0, 0] and tw.quantum[0] == tw.quantum[1]
+    smp = [tw.grid(i, extra=[2.2, 9.9]) for i in range(2)]
+    got = [np.array(v).ravel() for v in tw.function(list(CHANNELS), smp).call([np.log(DESIGN)])]
+    sizes = [s.global_times().size for s in smp]
+    for i, s in enumerate(smp):
+        one = p.model_copy(update={"scenarios": [p.scenarios[i]]})
+        ref = _numpy(one, DESIGN, s.global_times())
+        rows = slice(sum(sizes[:i]), sum(sizes[: i + 1]))
+        for name, g in zip(CHANNELS, got, strict=True):
+            r = ref[INDEX[name]]
+            np.testing.assert_allclose(
+                g[rows], r, rtol=0, atol=1e-9 * np.abs(r).max(), err_msg=f"{i} {name}"
+            )
