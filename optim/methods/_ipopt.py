@@ -1,15 +1,14 @@
 """``ipopt``: epigraph minimax on the casadi twin, exact derivatives, several starts.
 
 ``min t  s.t.  -t <= x(t_k; z) <= t`` on the twin's samples (one `t` per scenario for the
-``mean`` aggregate), with ``z`` the log of the free absorber parameters. The samples are an
-exchange set: the twin's grid samples within `KEEP` of their channel's peak at each round's
-design and the verified peak times (and their rivals). After each solve the design is verified
-at full accuracy; where the true peak exceeds the epigraph (a peak between samples, or one that
-grew where no sample was), the new design's samples join the set and the solve repeats from
-there, so the reported peak is the true one. The result is never worse than the start.
+``mean`` aggregate), with ``z`` the log of the free absorber parameters, on the samples of
+an `Exchange`. After each solve the design is verified at full accuracy; where the true peak
+exceeds the epigraph (a peak between samples, or one that grew where no sample was), the new
+design's samples join the set and the solve repeats from the best design so far, so the
+reported peak is the true one. The result is never worse than the start.
 
-The NLP is built once: the samples are its parameters (`Twin.parametric`), so a round costs a
-solve, not a new symbolic problem, until its samples outgrow the NLP's slots.
+The NLP is built once per layout of the exchange's slots: the samples are its parameters, so
+a round costs a solve, not a new symbolic problem.
 """
 
 from __future__ import annotations
@@ -23,16 +22,11 @@ import numpy as np
 
 from optim.evaluate import Evaluator, Verified
 from optim.methods._base import STROKE_MARGIN, Design, Outcome, better, design
-from optim.twin import Layout, Samples, Twin
+from optim.methods._exchange import Exchange, Placed
+from optim.twin import Twin
 
 #: Sample re-refinement rounds per start at most.
 ROUNDS = 10
-#: Grid samples at or above this fraction of their channel's peak join the epigraph's samples.
-KEEP = 0.5
-#: Slots of a new NLP per sample of the round that needs it (later rounds add samples).
-SPARE = 1.5
-#: A verified peak time within this fraction of the grid step of a newer one gives way to it.
-MERGE = 0.25
 #: Relative agreement of the epigraph with the verified peak that ends the rounds.
 AGREEMENT = 1e-6
 #: IPOPT iterations per solve at most.
@@ -54,82 +48,6 @@ def run_ipopt(ev: Evaluator, starts: list[Design]) -> Outcome:
     return Outcome(candidates, converged, "; ".join(dict.fromkeys(messages)))
 
 
-class Exchange:
-    """The epigraph's sample times per scenario, grown round after round (never shrunk), and
-    the one NLP that serves every round whose samples fit its slots.
-
-    Parameters
-    ----------
-    ev, twin : the problem's evaluator and twin; the channels are the objective and, with a
-        stroke limit, the absorber stroke.
-    """
-
-    def __init__(self, ev: Evaluator, twin: Twin) -> None:
-        p = ev.problem
-        self.ev, self.twin = ev, twin
-        self.channels = [p.objective] + (
-            ["absorber_stroke"] if p.max_absorber_stroke is not None else []
-        )
-        grids = [twin.grid(i) for i in range(len(p.scenarios))]
-        self.screen = twin.function(self.channels, grids)  # numeric only: the whole grid
-        self.grid_times = [g.global_times() for g in grids]
-        self.owner = np.concatenate([np.full(g.size, i) for i, g in enumerate(self.grid_times)])
-        # peak times closer than this to a newer one are the same maximum: the newer replaces
-        # them (a cluster of near-equal samples makes the active constraints degenerate)
-        self.gap = [MERGE * float(np.diff(g).max()) for g in self.grid_times]
-        self.picked = [np.empty(0) for _ in p.scenarios]  # grid samples
-        self.peaks = [np.empty(0) for _ in p.scenarios]  # verified peak times
-        self._nlp: _Epigraph | None = None
-
-    def add(self, z: np.ndarray, at: Verified) -> list[Samples]:
-        """Add the grid samples within `KEEP` of their peak at `z` and `at`'s peak times.
-
-        A channel's peak is its scenario's under the ``mean`` aggregate and the worst over
-        the scenarios under ``max`` (a scenario far below the worst one adds no sample).
-        """
-        values = [np.abs(np.array(v).ravel()) for v in self.screen.call([self.ev.full_log(z)])]
-        worst = self.ev.problem.aggregate == "max"
-        for i, grid in enumerate(self.grid_times):
-            mine = self.owner == i
-            keep = np.zeros(grid.size, bool)
-            for v in values:
-                x = v[mine]
-                keep |= x >= KEEP * (v.max() if worst else x.max())
-            self.picked[i] = np.union1d(self.picked[i], grid[keep])
-            new = np.unique(at.times[i])
-            old = self.peaks[i]
-            if new.size and old.size:
-                near = np.abs(old[:, None] - new[None, :]).min(axis=1) < self.gap[i]
-                old = old[~near]
-            self.peaks[i] = np.union1d(old, new)
-        return [
-            self.twin.at(i, np.union1d(a, b))
-            for i, (a, b) in enumerate(zip(self.picked, self.peaks, strict=True))
-        ]
-
-    def epigraph(self, samples: list[Samples]) -> tuple[_Epigraph, np.ndarray, np.ndarray]:
-        """The NLP for `samples` (built again only when they outgrow its slots or the free
-        variables changed), the parameters that place them and which slots they fill."""
-        need = self.twin.layout(samples)
-        ev = self.ev
-        key = (tuple(ev.free), tuple(ev.lo[~ev.free]))
-        nlp = self._nlp
-        if nlp is None or nlp.key != key or (_flat(need) > _flat(nlp.layout)).any():
-            layout = tuple(tuple(int(SPARE * n) + 8 for n in slots) for slots in need)
-            fun = self.twin.parametric(self.channels, layout)
-            owner = np.concatenate([np.full(sum(s), i) for i, s in enumerate(layout)])
-            nlp = self._nlp = _Epigraph(ev, fun, owner, key, layout)
-        used = np.concatenate(
-            [np.arange(c) < n for n, c in zip(_flat(need), _flat(nlp.layout), strict=True)]
-        )
-        return nlp, self.twin.parameters(samples, nlp.layout), used
-
-
-def _flat(layout: Layout) -> np.ndarray:
-    """Slot counts of every segment of every scenario, in order."""
-    return np.array([n for slots in layout for n in slots], dtype=np.int64)
-
-
 def solve_from(
     ev: Evaluator, twin: Twin, start: Design, exchange: Exchange | None = None
 ) -> tuple[Verified, bool, str]:
@@ -148,8 +66,11 @@ def solve_from(
         exchange = Exchange(ev, twin)
     status = "no solve"
     for _ in range(ROUNDS):
-        epi, params, used = exchange.epigraph(exchange.add(z_current, current))
-        z_new, epigraph, status = epi.solve(z, best, params, used)
+        exchange.add(z_current, current)
+        placed = exchange.place()
+        key = ("ipopt", tuple(ev.free), tuple(ev.lo[~ev.free]))  # the NLP fixes the others
+        epi = exchange.derived(key, lambda pl: _Epigraph(ev, pl), placed)
+        z_new, epigraph, status = epi.solve(z, best, placed)
         v = ev.verify(design(ev.to_design(z_new)[0]))
         if epi.budget.spent:
             ev.out_of_budget()  # the budget, not IPOPT, ended the solve
@@ -209,22 +130,16 @@ class _Budget(ca.Callback):
 
 
 class _Epigraph:
-    """``min t s.t. -t <= x_k(z) <= t`` over the slots of `layout` (and the stroke limit).
+    """``min t s.t. -t <= x_k(z) <= t`` over the slots of `placed` (and the stroke limit).
 
-    Built once on a parametric twin `fun` ``(z, p)``; each solve takes the parameters that
-    place its samples, and the objective's scale.
+    Built once on the parametric twin of the exchange's layout; each solve takes the
+    parameters that place its samples, and the objective's scale.
     """
 
-    def __init__(
-        self,
-        ev: Evaluator,
-        fun: ca.Function,
-        owner: np.ndarray,
-        key: tuple[object, ...],
-        layout: Layout,
-    ) -> None:
+    def __init__(self, ev: Evaluator, placed: Placed) -> None:
         p = ev.problem
-        self.ev, self.key, self.layout = ev, key, layout
+        self.ev = ev
+        fun, owner = placed.fun, placed.owner
         n_scen = len(p.scenarios)
         zf = ca.MX.sym("z", ev.dim)
         params = ca.MX.sym("p", fun.size1_in(1))
@@ -268,12 +183,9 @@ class _Epigraph:
             },
         )
 
-    def solve(
-        self, z0: np.ndarray, at: Verified, params: np.ndarray, used: np.ndarray
-    ) -> tuple[np.ndarray, float, str]:
-        """One solve from `z0` (the design `at`) on the samples `params` place in the `used`
-        slots (the others stay unconstrained); the new z, the aggregated epigraph value,
-        IPOPT's status."""
+    def solve(self, z0: np.ndarray, at: Verified, placed: Placed) -> tuple[np.ndarray, float, str]:
+        """One solve from `z0` (the design `at`) on the samples of `placed` (its empty slots
+        stay unconstrained); the new z, the aggregated epigraph value, IPOPT's status."""
         ev = self.ev
         scale = max(at.objective, 1e-300)
         peaks = [s.objective / scale * 1.01 for s in at.scenarios]
@@ -287,11 +199,11 @@ class _Epigraph:
         )
         sol = self.solver(
             x0=np.concatenate([z0, t0]),
-            p=np.concatenate([params, [scale]]),
+            p=np.concatenate([placed.params, [scale]]),
             lbx=lbx,
             ubx=ubx,
             lbg=-np.inf,
-            ubg=np.where(np.tile(used, self.rows), 0.0, np.inf),
+            ubg=np.where(np.tile(placed.used, self.rows), 0.0, np.inf),
         )
         stats = self.solver.stats()
         ev.count(int(stats.get("n_call_nlp_g", 0)) or 1)

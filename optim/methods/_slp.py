@@ -4,8 +4,9 @@ At ``z`` every sampled ``+-x_k`` near the peaks is linearised with the twin's Ja
 and ``min t  s.t.  +-(x_k + J_k d) <= t, |d|_inf <= rho`` is solved (Clarabel through cvxpy,
 HiGHS as fallback). The step is followed further while the sampled peak keeps falling by a fair
 share of the predicted fall; ``rho`` grows after good steps and shrinks after poor ones. When
-the trust region closes, the design is verified at full accuracy; a true peak between samples
-adds its time to the samples and the iteration goes on.
+the trust region closes, the design is verified at full accuracy; the samples are an
+`Exchange` set, so a true peak between samples (or one that grew where no sample was) adds the
+design's samples and the iteration goes on.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 
 from optim.evaluate import Evaluator, Verified
 from optim.methods._base import STROKE_MARGIN, Design, Outcome, better, design
+from optim.methods._exchange import Exchange, Placed
 from optim.twin import Twin
 
 #: LP iterations in all at most.
@@ -27,12 +29,13 @@ ACTIVE = 0.3
 #: Weight of the relative stroke excess against the (scaled) objective.
 PENALTY = 10.0
 #: Verification rounds (sample re-refinement) at most.
-ROUNDS = 4
+ROUNDS = 8
 
 
 def run_slp(ev: Evaluator, starts: list[Design]) -> Outcome:
     """SLP from each start; the best verified design of each is a candidate."""
-    results = [_from(ev, s) for s in starts]
+    exchange = Exchange(ev, Twin(ev.problem))  # shared by the starts
+    results = [_from(ev, exchange, s) for s in starts]
     return Outcome(
         [r.design for r, _, _ in results],
         any(ok for _, ok, _ in results),
@@ -40,20 +43,18 @@ def run_slp(ev: Evaluator, starts: list[Design]) -> Outcome:
     )
 
 
-def _from(ev: Evaluator, start: Design) -> tuple[Verified, bool, str]:
+def _from(ev: Evaluator, exchange: Exchange, start: Design) -> tuple[Verified, bool, str]:
     p = ev.problem
     limit = p.max_absorber_stroke
-    twin = Twin(p)
-    best = ev.verify(start)
-    extra: list[list[float]] = [[] for _ in p.scenarios]
+    best = current = ev.verify(start)
     z = ev.to_z(np.array(best.design))[0]
     iterations, converged, message = 0, False, "iteration limit"
     for _ in range(ROUNDS):
-        for i, times in enumerate(best.times):
-            extra[i] += times
-        lin, owner = _linearisation(ev, twin, extra)
-        z, merit, iterations, closed = _iterate(ev, lin, owner, z, iterations)
-        v = ev.verify(design(ev.to_design(z)[0]))
+        exchange.add(z, current)
+        placed = exchange.place()
+        fun, lin = exchange.derived("slp", _linearisation, placed)
+        z, merit, iterations, closed = _iterate(ev, fun, lin, placed, z, iterations)
+        v = current = ev.verify(design(ev.to_design(z)[0]))
         if better(v, best, limit):
             best = v
         if closed and abs(v.objective - merit) <= 1e-6 * v.objective:
@@ -64,19 +65,14 @@ def _from(ev: Evaluator, start: Design) -> tuple[Verified, bool, str]:
     return best, converged, message
 
 
-def _linearisation(
-    ev: Evaluator, twin: Twin, extra: list[list[float]]
-) -> tuple[ca.Function, np.ndarray]:
-    """``z -> [values..., jacobians...]`` of the objective (and stroke) samples."""
-    p = ev.problem
-    channels = [p.objective] + (["absorber_stroke"] if p.max_absorber_stroke is not None else [])
-    samples = [twin.grid(i, extra[i]) for i in range(len(p.scenarios))]
-    fun = twin.function(channels, samples)
+def _linearisation(placed: Placed) -> tuple[ca.Function, ca.Function]:
+    """``(z, p) -> [values...]`` and ``(z, p) -> [values..., jacobians...]`` of the objective
+    (and stroke) samples of `placed`'s layout."""
+    fun = placed.fun
     z = ca.MX.sym("z", 3)
-    outs = fun.call([z])
-    lin = ca.Function("linearised", [z], [*outs, *[ca.jacobian(o, z) for o in outs]])
-    owner = np.concatenate([np.full(s.global_times().size, i) for i, s in enumerate(samples)])
-    return lin, owner
+    p = ca.MX.sym("p", fun.size1_in(1))
+    outs = fun.call([z, p])
+    return fun, ca.Function("linearised", [z, p], [*outs, *[ca.jacobian(o, z) for o in outs]])
 
 
 def _merit(ev: Evaluator, vals: list[np.ndarray], owner: np.ndarray, scale: float) -> float:
@@ -92,7 +88,12 @@ def _merit(ev: Evaluator, vals: list[np.ndarray], owner: np.ndarray, scale: floa
 
 
 def _iterate(
-    ev: Evaluator, lin: ca.Function, owner: np.ndarray, z: np.ndarray, iterations: int
+    ev: Evaluator,
+    fun: ca.Function,
+    lin: ca.Function,
+    placed: Placed,
+    z: np.ndarray,
+    iterations: int,
 ) -> tuple[np.ndarray, float, int, bool]:
     """Trust-region LP steps on the twin; the final z, its sampled merit, iterations, closed."""
     p = ev.problem
@@ -100,11 +101,17 @@ def _iterate(
     n_scen = len(p.scenarios)
     rho = RHO0
 
+    owner, params = placed.owner, placed.params
+
     def at(z: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
-        res = [np.array(r) for r in lin(ev.full_log(z))]
+        res = [np.array(r) for r in lin.call([ev.full_log(z), params])]
         ev.count(1)
         n = len(res) // 2
         return [r.ravel() for r in res[:n]], [r[:, ev.free] for r in res[n:]]
+
+    def values(z: np.ndarray) -> list[np.ndarray]:  # a trial point: no Jacobian needed yet
+        ev.count(1)
+        return [np.array(r).ravel() for r in fun.call([ev.full_log(z), params])]
 
     vals, jacs = at(z)
     scale = max(float(np.abs(vals[0]).max()), 1e-300)
@@ -142,16 +149,17 @@ def _iterate(
             alpha = 1.0
             while alpha <= 64.0:  # a valley bends away from the box: follow the step further
                 trial = np.clip(z + alpha * step, ev.lo[ev.free], ev.hi[ev.free])
-                v_new, j_new = at(trial)
+                v_new = values(trial)
                 new = _merit(ev, v_new, owner, scale)
                 gain = merit - new
                 if not (predicted > 0 and gain >= 0.1 * alpha * predicted):
                     break
-                best_step = (trial, v_new, j_new, new, gain)
+                best_step = (trial, new, gain)
                 accepted = True
                 alpha *= 2.0
             if accepted:
-                z, vals, jacs, merit, gain = best_step
+                z, merit, gain = best_step
+                vals, jacs = at(z)
                 if gain >= 0.75 * predicted:
                     rho = min(2 * rho, 2.0)
             else:

@@ -1,0 +1,129 @@
+"""The exchange set of sample times that the twin-based methods (ipopt, slp) constrain.
+
+A minimax over a continuous time axis is solved on finitely many samples: the twin's grid
+samples within `KEEP` of their channel's peak at each round's design, and the verified peak
+times (and their rivals). The set only grows; each round's design adds its samples. The
+samples sit in the slots of one parametric twin (`Twin.parametric`), so a new round needs new
+parameters, not a new symbolic function, until the samples outgrow the slots.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Hashable
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+import casadi as ca
+import numpy as np
+
+from optim.evaluate import Evaluator, Verified
+from optim.twin import Layout, Twin
+
+#: Grid samples at or above this fraction of their channel's peak join the set.
+KEEP = 0.5
+#: Slots of a new layout per sample of the round that needs it (later rounds add samples).
+SPARE = 1.5
+#: A verified peak time within this fraction of the grid step of a newer one gives way to it.
+MERGE = 0.25
+
+T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class Placed:
+    """The current samples in the slots of a parametric twin.
+
+    `fun` is ``(z (3), p) -> [channel values per slot]`` for `layout`; `params` places the
+    samples; `used` marks the slots that hold one (the others give 0); `owner` is each slot's
+    scenario.
+    """
+
+    fun: ca.Function
+    layout: Layout
+    params: np.ndarray
+    used: np.ndarray
+    owner: np.ndarray
+
+
+class Exchange:
+    """Sample times per scenario, grown round after round (never shrunk).
+
+    Parameters
+    ----------
+    ev, twin : the problem's evaluator and twin; the channels are the objective and, with a
+        stroke limit, the absorber stroke.
+    """
+
+    def __init__(self, ev: Evaluator, twin: Twin) -> None:
+        p = ev.problem
+        self.ev, self.twin = ev, twin
+        self.channels = [p.objective] + (
+            ["absorber_stroke"] if p.max_absorber_stroke is not None else []
+        )
+        grids = [twin.grid(i) for i in range(len(p.scenarios))]
+        self.screen = twin.function(self.channels, grids)  # numeric only: the whole grid
+        self.grid_times = [g.global_times() for g in grids]
+        self.owner = np.concatenate([np.full(g.size, i) for i, g in enumerate(self.grid_times)])
+        # peak times closer than this to a newer one are the same maximum: the newer replaces
+        # them (a cluster of near-equal samples makes the active constraints degenerate)
+        self.gap = [MERGE * float(np.diff(g).max()) for g in self.grid_times]
+        self.picked = [np.empty(0) for _ in p.scenarios]  # grid samples
+        self.peaks = [np.empty(0) for _ in p.scenarios]  # verified peak times
+        self._layout: Layout | None = None
+        self._fun: ca.Function | None = None
+        self._derived: dict[Hashable, Any] = {}
+
+    def add(self, z: np.ndarray, at: Verified) -> None:
+        """Add the grid samples within `KEEP` of their peak at `z` (log of the free
+        variables) and the peak times of `at` (the verified design at `z`).
+
+        A channel's peak is its scenario's under the ``mean`` aggregate and the worst over
+        the scenarios under ``max`` (a scenario far below the worst one adds no sample).
+        """
+        values = [np.abs(np.array(v).ravel()) for v in self.screen.call([self.ev.full_log(z)])]
+        worst = self.ev.problem.aggregate == "max"
+        for i, grid in enumerate(self.grid_times):
+            mine = self.owner == i
+            keep = np.zeros(grid.size, bool)
+            for v in values:
+                x = v[mine]
+                keep |= x >= KEEP * (v.max() if worst else x.max())
+            self.picked[i] = np.union1d(self.picked[i], grid[keep])
+            new = np.unique(at.times[i])
+            old = self.peaks[i]
+            if new.size and old.size:
+                near = np.abs(old[:, None] - new[None, :]).min(axis=1) < self.gap[i]
+                old = old[~near]
+            self.peaks[i] = np.union1d(old, new)
+
+    def place(self) -> Placed:
+        """The samples in the slots of the current layout (a larger one when they outgrow
+        it: `SPARE` slots per sample)."""
+        samples = [
+            self.twin.at(i, np.union1d(a, b))
+            for i, (a, b) in enumerate(zip(self.picked, self.peaks, strict=True))
+        ]
+        need = _flat(self.twin.layout(samples))
+        if self._layout is None or (need > _flat(self._layout)).any():
+            self._layout = tuple(tuple(int(SPARE * t.size) + 8 for t in s.ticks) for s in samples)
+            self._fun = self.twin.parametric(self.channels, self._layout)
+            self._derived = {}
+        assert self._fun is not None
+        have = _flat(self._layout)
+        used = np.concatenate([np.arange(c) < n for n, c in zip(need, have, strict=True)])
+        owner = np.concatenate([np.full(sum(s), i) for i, s in enumerate(self._layout)])
+        params = self.twin.parameters(samples, self._layout)
+        return Placed(self._fun, self._layout, params, used, owner)
+
+    def derived(self, key: Hashable, build: Callable[[Placed], T], placed: Placed) -> T:
+        """What `build` makes of `placed`'s function, kept until the layout changes (a
+        method's NLP or linearisation, under its own `key`)."""
+        if key not in self._derived:
+            self._derived[key] = build(placed)
+        out: T = self._derived[key]
+        return out
+
+
+def _flat(layout: Layout) -> np.ndarray:
+    """Slot counts of every segment of every scenario, in order."""
+    return np.array([n for slots in layout for n in slots], dtype=np.int64)
