@@ -8,7 +8,7 @@ from optim.methods._ipopt import run_ipopt
 from optim.methods._optuna import run_optuna
 
 #: Trials of the global search.
-GLOBAL_TRIALS = 256
+GLOBAL_TRIALS = 128
 #: IPOPT starts taken from the global search (its best distinct designs).
 POLISH = 2
 
