@@ -1,10 +1,11 @@
 """The exchange set of sample times that the twin-based methods (ipopt, slp) constrain.
 
-A minimax over a continuous time axis is solved on finitely many samples: the twin's grid
-samples within `KEEP` of their channel's peak at each round's design, and the verified peak
-times (and their rivals). The set only grows; each round's design adds its samples. The
-samples sit in the slots of one parametric twin (`Twin.parametric`), so a new round needs new
-parameters, not a new symbolic function, until the samples outgrow the slots.
+A minimax over a continuous time axis is solved on finitely many samples: at each round's
+design, the local maxima of the twin's grid samples within `KEEP` of their channel's peak with
+their neighbours, and the verified peak times (and their rivals). The set only grows; each
+round's design adds its samples. The samples sit in the slots of one parametric twin
+(`Twin.parametric`), so a new round needs new parameters, not a new symbolic function, until
+the samples outgrow the slots.
 """
 
 from __future__ import annotations
@@ -19,12 +20,12 @@ import numpy as np
 from optim.evaluate import Evaluator, Verified
 from optim.twin import Layout, Twin
 
-#: Grid samples at or above this fraction of their channel's peak join the set.
+#: Local maxima of the grid samples at or above this fraction of their channel's peak join
+#: the set, with `NEIGHBOURS` grid samples on either side.
 KEEP = 0.5
+NEIGHBOURS = 2
 #: Slots of a new layout per sample of the round that needs it (later rounds add samples).
 SPARE = 1.5
-#: A verified peak time within this fraction of the grid step of a newer one gives way to it.
-MERGE = 0.25
 
 T = TypeVar("T")
 
@@ -64,9 +65,6 @@ class Exchange:
         self.screen = twin.function(self.channels, grids)  # numeric only: the whole grid
         self.grid_times = [g.global_times() for g in grids]
         self.owner = np.concatenate([np.full(g.size, i) for i, g in enumerate(self.grid_times)])
-        # peak times closer than this to a newer one are the same maximum: the newer replaces
-        # them (a cluster of near-equal samples makes the active constraints degenerate)
-        self.gap = [MERGE * float(np.diff(g).max()) for g in self.grid_times]
         self.picked = [np.empty(0) for _ in p.scenarios]  # grid samples
         self.peaks = [np.empty(0) for _ in p.scenarios]  # verified peak times
         self._layout: Layout | None = None
@@ -74,8 +72,9 @@ class Exchange:
         self._derived: dict[Hashable, Any] = {}
 
     def add(self, z: np.ndarray, at: Verified) -> None:
-        """Add the grid samples within `KEEP` of their peak at `z` (log of the free
-        variables) and the peak times of `at` (the verified design at `z`).
+        """Add the local maxima of the grid samples within `KEEP` of their peak at `z` (log of
+        the free variables), with `NEIGHBOURS` samples on each side, and the peak times of `at`
+        (the verified design at `z`).
 
         A channel's peak is its scenario's under the ``mean`` aggregate and the worst over
         the scenarios under ``max`` (a scenario far below the worst one adds no sample).
@@ -87,14 +86,13 @@ class Exchange:
             keep = np.zeros(grid.size, bool)
             for v in values:
                 x = v[mine]
-                keep |= x >= KEEP * (v.max() if worst else x.max())
+                high = x >= KEEP * (v.max() if worst else x.max())
+                top = np.flatnonzero(high & _local_max(x))
+                for d in range(-NEIGHBOURS, NEIGHBOURS + 1):
+                    keep[np.clip(top + d, 0, grid.size - 1)] = True
             self.picked[i] = np.union1d(self.picked[i], grid[keep])
-            new = np.unique(at.times[i])
-            old = self.peaks[i]
-            if new.size and old.size:
-                near = np.abs(old[:, None] - new[None, :]).min(axis=1) < self.gap[i]
-                old = old[~near]
-            self.peaks[i] = np.union1d(old, new)
+            # every peak time stays: dropping older ones near newer ones lets the rounds cycle
+            self.peaks[i] = np.union1d(self.peaks[i], at.times[i])
 
     def place(self) -> Placed:
         """The samples in the slots of the current layout (a larger one when they outgrow
@@ -122,6 +120,14 @@ class Exchange:
             self._derived[key] = build(placed)
         out: T = self._derived[key]
         return out
+
+
+def _local_max(x: np.ndarray) -> np.ndarray:
+    """Where the samples `x` are at least their neighbours (the ends against their one)."""
+    out = np.ones(x.size, bool)
+    out[1:] &= x[1:] >= x[:-1]
+    out[:-1] &= x[:-1] >= x[1:]
+    return out
 
 
 def _flat(layout: Layout) -> np.ndarray:

@@ -94,17 +94,19 @@ def _succeeded(status: str) -> bool:
 
 class _Budget(ca.Callback):
     """IPOPT's iteration callback: asks IPOPT to stop when a solve's share of the evaluation
-    budget or the wall time left is spent (`spent` then says so)."""
+    budget or the wall time left is spent (`spent` then says so; IPOPT's own `MAX_ITER` is
+    not the budget)."""
 
     def __init__(self, nx: int, ng: int, n_p: int) -> None:
         ca.Callback.__init__(self)
         self.sizes = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "lam_p": n_p, "f": 1}
-        self.iterations, self.max_iter, self.deadline, self.spent = 0, MAX_ITER, math.inf, False
+        self.iterations, self.deadline, self.spent = 0, math.inf, False
+        self.cap: int | None = None
         self.construct("budget", {})
 
-    def arm(self, max_iter: int, seconds: float) -> None:
-        """Limits of the next solve: iterations and wall time, s."""
-        self.iterations, self.max_iter, self.spent = 0, max_iter, False
+    def arm(self, cap: int | None, seconds: float) -> None:
+        """Limits of the next solve from the budget: iterations (None: none) and wall time, s."""
+        self.iterations, self.cap, self.spent = 0, cap, False
         self.deadline = time.perf_counter() + seconds
 
     def get_n_in(self) -> int:
@@ -123,8 +125,10 @@ class _Budget(ca.Callback):
         return ca.Sparsity.dense(self.sizes.get(str(ca.nlpsol_out(i)), 0), 1)
 
     def eval(self, arg: Sequence[ca.DM]) -> list[int]:
-        self.iterations += 1
-        if self.iterations >= self.max_iter or time.perf_counter() >= self.deadline:
+        self.iterations += 1  # IPOPT calls at every iteration, its first included
+        if self.cap is not None and self.iterations > self.cap:
+            self.spent = True
+        if time.perf_counter() >= self.deadline:
             self.spent = True
         return [int(self.spent)]
 
@@ -193,10 +197,8 @@ class _Epigraph:
         lbx = np.concatenate([ev.lo[ev.free], np.zeros(self.n_t)])
         ubx = np.concatenate([ev.hi[ev.free], np.full(self.n_t, np.inf)])
         left = ev.left()  # iterations take one constraint evaluation, and line searches more
-        self.budget.arm(
-            MAX_ITER if left is None else min(MAX_ITER, max(1, (left - 1) // 2)),
-            max(1e-3, ev.seconds_left()),
-        )
+        cap = None if left is None or (left - 1) // 2 >= MAX_ITER else max(1, (left - 1) // 2)
+        self.budget.arm(cap, max(1e-3, ev.seconds_left()))
         sol = self.solver(
             x0=np.concatenate([z0, t0]),
             p=np.concatenate([placed.params, [scale]]),

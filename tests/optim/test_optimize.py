@@ -252,3 +252,14 @@ def test_slow_time_integration_cannot_hold_the_optimiser() -> None:
     body.update(method="optuna", time_limit=0.1)
     with pytest.raises(TimeLimitError, match="`modes`: the time integration"):
         optimize(DesignProblem.model_validate(body))
+
+
+def test_time_limit_stops_ipopt_mid_solve() -> None:
+    """The wall-time budget reaches into IPOPT (its iteration callback): a 3-free robust
+    problem given 0.5 s ends with the best design verified so far, status budget_exhausted."""
+    p = _robust_problem()
+    p = p.model_copy(update={"bounds": crane_cab().bounds, "method": "ipopt", "time_limit": 0.5})
+    res = optimize(p)
+    assert res.status is Status.budget_exhausted
+    assert res.objective < res.baselines.no_absorber
+    assert res.wall_time < 5.0  # unbounded, the same problem takes several seconds
