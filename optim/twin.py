@@ -7,11 +7,15 @@ Real arithmetic only (casadi has no complex numbers, no symbolic eigen-decomposi
   functions of the two-mass subsystem, with complex numbers carried as (re, im) pairs and the
   constant ``exp(s_k t)`` as numeric matrices;
 - the homogeneous part ``expm(A t) r`` at any sample time uses a binary ladder: the times are
-  multiples of a quantum ``delta = length / 2^LEVELS`` and ``expm(A 2^k delta) - I`` for every
-  level ``k`` comes from one short Taylor polynomial and ``LEVELS`` exact doublings
-  (``X -> 2X + X^2``, carried as ``expm - I`` so that no digit is lost near the identity); a
-  sample's state is the product of the levels of its time's set bits, applied to all samples at
-  once as ``LEVELS`` matrix products. The symbolic core stays small whatever the sample count.
+  multiples of a quantum ``delta`` (``2^-LEVELS`` of the longest segment of the scenarios that
+  share the subsystem) and ``expm(A 2^k delta) - I`` for every level ``k`` comes from one short
+  Taylor polynomial and ``LEVELS`` exact doublings (``X -> 2X + X^2``, carried as ``expm - I``
+  so that no digit is lost near the identity); a sample's state is the product of the levels
+  of its time's set bits, applied to all samples at once as ``LEVELS + 1`` matrix products.
+
+The symbolic core does not depend on the samples: `Twin.parametric` takes their times as
+parameters (the ``exp(s_k t)`` rows and the ladder's bits), so one casadi Function, and one NLP
+built on it, serves any sample set that fits its slots.
 
 Under one-way coupling the base motion does not depend on the absorber, so it is computed once
 by `solver.closed_form.base_motions`. Values match the numpy path to about 1e-12 relative and
@@ -41,7 +45,8 @@ Layout = tuple[tuple[int, ...], ...]
 SAMPLES_PER_PERIOD = 10
 #: Base-motion terms above the grid's cut hold at most this fraction of its amplitude.
 TAIL = 1e-2
-#: Bits of a sample's time within its segment (the quantum is length / 2^LEVELS).
+#: Bits of a sample's local time: the quantum is 2^-LEVELS of the longest segment (8e-8 s for a
+#: 21 s window; a sample moves at most half of it).
 LEVELS = 28
 #: Channels the twin can produce.
 CHANNELS = (
