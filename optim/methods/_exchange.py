@@ -17,8 +17,10 @@ from typing import Any, TypeVar
 import casadi as ca
 import numpy as np
 
-from optim.evaluate import Evaluator, Verified
+from optim.evaluate import Evaluator, Verified, with_absorber
 from optim.twin import Layout, Twin
+from solver import closed_form
+from solver.expsum import DefectiveError
 
 #: Local maxima of the grid samples at or above this fraction of their channel's peak join
 #: the set, with `NEIGHBOURS` grid samples on either side.
@@ -62,9 +64,15 @@ class Exchange:
             ["absorber_stroke"] if p.max_absorber_stroke is not None else []
         )
         grids = [twin.grid(i) for i in range(len(p.scenarios))]
-        self.screen = twin.function(self.channels, grids)  # numeric only: the whole grid
         self.grid_times = [g.global_times() for g in grids]
-        self.owner = np.concatenate([np.full(g.size, i) for i, g in enumerate(self.grid_times)])
+        # the grid of segment k of scenario i is uniform: (step, count) per segment
+        self.uniform = [
+            [
+                (length / (t.size - 1), t.size)
+                for (_, length, _), t in zip(segs, g.ticks, strict=True)
+            ]
+            for segs, g in zip(twin.bases, grids, strict=True)
+        ]
         self.picked = [np.empty(0) for _ in p.scenarios]  # grid samples
         self.peaks = [np.empty(0) for _ in p.scenarios]  # verified peak times
         self._layout: Layout | None = None
@@ -79,14 +87,13 @@ class Exchange:
         A channel's peak is its scenario's under the ``mean`` aggregate and the worst over
         the scenarios under ``max`` (a scenario far below the worst one adds no sample).
         """
-        values = [np.abs(np.array(v).ravel()) for v in self.screen.call([self.ev.full_log(z)])]
+        values = self._screen(z)
         worst = self.ev.problem.aggregate == "max"
+        peak = np.max([v.max(axis=1) for v in values], axis=0)  # per channel, over scenarios
         for i, grid in enumerate(self.grid_times):
-            mine = self.owner == i
             keep = np.zeros(grid.size, bool)
-            for v in values:
-                x = v[mine]
-                high = x >= KEEP * (v.max() if worst else x.max())
+            for c, x in enumerate(values[i]):
+                high = x >= KEEP * (peak[c] if worst else x.max())
                 top = np.flatnonzero(high & _local_max(x))
                 for d in range(-NEIGHBOURS, NEIGHBOURS + 1):
                     keep[np.clip(top + d, 0, grid.size - 1)] = True
@@ -94,16 +101,48 @@ class Exchange:
             # every peak time stays: dropping older ones near newer ones lets the rounds cycle
             self.peaks[i] = np.union1d(self.peaks[i], at.times[i])
 
+    def _screen(self, z: np.ndarray) -> list[np.ndarray]:
+        """Per scenario, ``|channel|`` on the grid at `z` (channels x samples), from the numpy
+        closed form on each segment's uniform grid (a design without one: no sample)."""
+        ev = self.ev
+        p, j = ev.problem, ev.problem.subsystem
+        d = ev.to_design(np.asarray(z, float).reshape(1, -1))[0]
+        rows = [closed_form.channel(j, c) for c in self.channels]
+        out = []
+        for i, scn in enumerate(p.scenarios):
+            try:
+                segs = closed_form.segments(with_absorber(scn, j, (d[0], d[1], d[2])))
+            except DefectiveError:  # (nearly) repeated modes: only the peak times join
+                out.append(np.zeros((len(rows), self.grid_times[i].size)))
+                continue
+            out.append(
+                np.abs(
+                    np.concatenate(
+                        [
+                            seg.outputs.uniform(step, n)[rows]
+                            for seg, (step, n) in zip(segs, self.uniform[i], strict=True)
+                        ],
+                        axis=1,
+                    )
+                )
+            )
+        return out
+
     def place(self) -> Placed:
         """The samples in the slots of the current layout (a larger one when they outgrow
-        it: `SPARE` slots per sample)."""
+        it: per segment `SPARE` slots per sample, and at least twice the old count, so that
+        the layouts, hence the builds of what derives from them, stay few)."""
         samples = [
             self.twin.at(i, np.union1d(a, b))
             for i, (a, b) in enumerate(zip(self.picked, self.peaks, strict=True))
         ]
         need = _flat(self.twin.layout(samples))
         if self._layout is None or (need > _flat(self._layout)).any():
-            self._layout = tuple(tuple(int(SPARE * t.size) + 8 for t in s.ticks) for s in samples)
+            old = self._layout or tuple(tuple(0 for _ in s.ticks) for s in samples)
+            self._layout = tuple(
+                tuple(max(int(SPARE * t.size) + 8, 2 * c) for t, c in zip(s.ticks, o, strict=True))
+                for s, o in zip(samples, old, strict=True)
+            )
             self._fun = self.twin.parametric(self.channels, self._layout)
             self._derived = {}
         assert self._fun is not None
