@@ -26,7 +26,13 @@ from optim.methods._exchange import Exchange, Placed
 from optim.twin import Twin
 
 #: Sample re-refinement rounds per start at most.
-ROUNDS = 10
+ROUNDS = 12
+#: Trust region of a round around its start (the best design), log units: smallest, largest
+#: (the first). After a round whose design was no better (the samples misled the solve) it
+#: shrinks to half that step; after one whose design improved with its epigraph within
+#: `FAITHFUL` of the truth, it doubles.
+RADIUS_MIN, RADIUS_MAX = 1e-3, 16.0
+FAITHFUL = 1e-2
 #: Relative agreement of the epigraph with the verified peak that ends the rounds.
 AGREEMENT = 1e-6
 #: IPOPT iterations per solve at most.
@@ -65,22 +71,38 @@ def solve_from(
     if exchange is None:
         exchange = Exchange(ev, twin)
     status = "no solve"
+    radius = RADIUS_MAX
+    lo, hi = ev.lo[ev.free], ev.hi[ev.free]
     for _ in range(ROUNDS):
         exchange.add(z_current, current)
         placed = exchange.place()
         key = ("ipopt", tuple(ev.free), tuple(ev.lo[~ev.free]))  # the NLP fixes the others
         epi = exchange.derived(key, lambda pl: _Epigraph(ev, pl), placed)
-        z_new, epigraph, status = epi.solve(z, best, placed)
+        box = (np.maximum(lo, z - radius), np.minimum(hi, z + radius))
+        z_new, epigraph, status = epi.solve(z, best, placed, box)
         v = ev.verify(design(ev.to_design(z_new)[0]))
         if epi.budget.spent:
             ev.out_of_budget()  # the budget, not IPOPT, ended the solve
-        close = abs(v.objective - epigraph) <= AGREEMENT * max(v.objective, 1e-300)
+        gap = abs(v.objective - epigraph) / max(v.objective, 1e-300)
+        close = gap <= AGREEMENT
         if _succeeded(status) and not v.feasible(limit):
             close = False  # the stroke peaked where no sample was
+        # a design on the trust region's edge (not the box's) may improve further out
+        edge = ((z_new <= box[0] + 1e-9) & (box[0] > lo)) | (
+            (z_new >= box[1] - 1e-9) & (box[1] < hi)
+        )
         z_current, current = z_new, v  # its samples join the set; the next solve starts
         # from the best design
         if better(v, best, limit):
             best, z = v, z_new
+            if gap <= FAITHFUL:
+                radius = min(2.0 * radius, RADIUS_MAX)
+        else:
+            step = float(np.abs(z_new - z).max())
+            radius = max(min(radius, step) / 2.0, RADIUS_MIN)
+            close = close and radius <= RADIUS_MIN  # a worse design: try closer to the best
+        if edge.any():
+            close = False
         if close:
             return best, _succeeded(status), status
         if not _succeeded(status):
@@ -187,15 +209,18 @@ class _Epigraph:
             },
         )
 
-    def solve(self, z0: np.ndarray, at: Verified, placed: Placed) -> tuple[np.ndarray, float, str]:
-        """One solve from `z0` (the design `at`) on the samples of `placed` (its empty slots
-        stay unconstrained); the new z, the aggregated epigraph value, IPOPT's status."""
+    def solve(
+        self, z0: np.ndarray, at: Verified, placed: Placed, box: tuple[np.ndarray, np.ndarray]
+    ) -> tuple[np.ndarray, float, str]:
+        """One solve from `z0` (the design `at`) within `box` (bounds of the free log
+        variables) on the samples of `placed` (its empty slots stay unconstrained); the new
+        z, the aggregated epigraph value, IPOPT's status."""
         ev = self.ev
         scale = max(at.objective, 1e-300)
         peaks = [s.objective / scale * 1.01 for s in at.scenarios]
         t0 = [max(peaks)] if self.n_t == 1 else peaks
-        lbx = np.concatenate([ev.lo[ev.free], np.zeros(self.n_t)])
-        ubx = np.concatenate([ev.hi[ev.free], np.full(self.n_t, np.inf)])
+        lbx = np.concatenate([box[0], np.zeros(self.n_t)])
+        ubx = np.concatenate([box[1], np.full(self.n_t, np.inf)])
         left = ev.left()  # iterations take one constraint evaluation, and line searches more
         cap = None if left is None or (left - 1) // 2 >= MAX_ITER else max(1, (left - 1) // 2)
         self.budget.arm(cap, max(1e-3, ev.seconds_left()))

@@ -11,6 +11,7 @@ import numpy as np
 from optim.baselines import den_hartog
 from optim.evaluate import Evaluator, ShareSpent, Stop, Verified
 from optim.methods._base import Design, Outcome, best_of
+from optim.methods._exchange import Exchange
 from optim.methods._ipopt import solve_from
 from optim.problem import FrontPoint
 from optim.twin import Twin
@@ -21,7 +22,8 @@ MASSES = 6
 
 
 def run_pareto(ev: Evaluator, starts: list[Design]) -> Outcome:
-    """One IPOPT solve per mass with the mass fixed; the front is what no other dominates."""
+    """IPOPT per mass with the mass fixed, from Den Hartog's tuning and from the previous
+    mass's best design (continuation along the front); the front is what no other dominates."""
     p = ev.problem
     lo, hi = p.bounds.mass
     masses = np.geomspace(lo, hi, MASSES) if hi > lo else np.array([lo])
@@ -30,20 +32,27 @@ def run_pareto(ev: Evaluator, starts: list[Design]) -> Outcome:
     twin = Twin(p)
     stopped: Stop | None = None
     cut = False  # some mass ended with its share spent, not converged
+    previous: Verified | None = None
     for k, m in enumerate(masses):
         dh = den_hartog(sub, float(m))
         try:
             # each mass its share of what is left, so that a budget reaches every mass
             with ev.share(1.0 / (len(masses) - k)), ev.fixing(0, float(m)):
                 start = ev.to_design(ev.to_z(np.array([dh.mass, dh.stiffness, dh.damping])))[0]
-                solve_from(ev, twin, (float(m), float(start[1]), float(start[2])))
+                starts = [(float(m), float(start[1]), float(start[2]))]
+                if previous is not None:
+                    starts.append((float(m), previous.design[1], previous.design[2]))
+                exchange = Exchange(ev, twin)
+                for s in starts:
+                    solve_from(ev, twin, s, exchange)
         except ShareSpent:  # this mass's share is spent: its best verified design stands
             cut = True
         except Stop as stop:  # the budget itself ran out: the front of the masses reached
             stopped = stop
         at_m = [v for v in ev.verified if v.design[0] == float(m)]
         if at_m:
-            points.append(best_of(at_m, p.max_absorber_stroke))
+            previous = best_of(at_m, p.max_absorber_stroke)
+            points.append(previous)
         if stopped is not None:
             break
     if not points:
