@@ -7,7 +7,7 @@ import numpy as np
 from optim.baselines import den_hartog
 from optim.evaluate import Evaluator, Progress, SharedStudy, Stop, Verified, evaluate
 from optim.methods import METHODS
-from optim.methods._base import Design, best_of, random_starts
+from optim.methods._base import Design, best_of, den_hartog_start, random_starts
 from optim.problem import Baselines, DesignProblem, DesignResult, Status
 from optim.twin import supported
 from solver import Absorber
@@ -117,11 +117,7 @@ class _Fixed(Exception):  # noqa: N818 (control flow, not an error)
 
 def dh_start(ev: Evaluator) -> Design:
     """Den Hartog's tuning for the middle (geometric) mass, clipped into the box."""
-    p = ev.problem
-    mass = float(np.exp(0.5 * (ev.lo[0] + ev.hi[0])))
-    ab = den_hartog(p.scenarios[0].subsystems[p.subsystem], mass)
-    d = ev.to_design(ev.to_z(np.array([ab.mass, ab.stiffness, ab.damping])))[0]
-    return (float(d[0]), float(d[1]), float(d[2]))
+    return den_hartog_start(ev, float(np.exp(0.5 * (ev.lo[0] + ev.hi[0]))))
 
 
 def screened_starts(ev: Evaluator, seed: int) -> list[Design]:

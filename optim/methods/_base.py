@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from optim.baselines import den_hartog
 from optim.evaluate import Evaluator, Verified
 from optim.problem import FrontPoint
 
@@ -64,3 +65,10 @@ def random_starts(ev: Evaluator, n: int, seed: int) -> list[Design]:
     lo, hi = ev.lo[ev.free], ev.hi[ev.free]
     u = (rng.permuted(np.tile(np.arange(n), (ev.dim, 1)), axis=1).T + rng.random((n, ev.dim))) / n
     return [design(d) for d in ev.to_design(lo + u * (hi - lo))]
+
+
+def den_hartog_start(ev: Evaluator, mass: float) -> Design:
+    """Den Hartog's tuning for absorber `mass` (kg), clipped into the box."""
+    p = ev.problem
+    ab = den_hartog(p.scenarios[0].subsystems[p.subsystem], mass)
+    return design(ev.to_design(ev.to_z(np.array([ab.mass, ab.stiffness, ab.damping])))[0])

@@ -1,16 +1,16 @@
 """``pareto``: the front of absorber mass against objective.
 
 For a ladder of masses across the mass bounds, stiffness and damping are tuned by IPOPT
-(started from Den Hartog's tuning for that mass); the non-dominated designs form the front.
+(started from Den Hartog's tuning for that mass and from the previous mass's best design); the
+non-dominated designs form the front.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from optim.baselines import den_hartog
 from optim.evaluate import Evaluator, ShareSpent, Stop, Verified
-from optim.methods._base import Design, Outcome, best_of
+from optim.methods._base import Design, Outcome, best_of, den_hartog_start
 from optim.methods._exchange import Exchange
 from optim.methods._ipopt import solve_from
 from optim.problem import FrontPoint
@@ -27,19 +27,17 @@ def run_pareto(ev: Evaluator, starts: list[Design]) -> Outcome:
     p = ev.problem
     lo, hi = p.bounds.mass
     masses = np.geomspace(lo, hi, MASSES) if hi > lo else np.array([lo])
-    sub = p.scenarios[0].subsystems[p.subsystem]
     points: list[Verified] = []
     twin = Twin(p)
     stopped: Stop | None = None
     cut = False  # some mass ended with its share spent, not converged
     previous: Verified | None = None
     for k, m in enumerate(masses):
-        dh = den_hartog(sub, float(m))
         try:
             # each mass its share of what is left, so that a budget reaches every mass
             with ev.share(1.0 / (len(masses) - k)), ev.fixing(0, float(m)):
-                start = ev.to_design(ev.to_z(np.array([dh.mass, dh.stiffness, dh.damping])))[0]
-                starts = [(float(m), float(start[1]), float(start[2]))]
+                start = den_hartog_start(ev, float(m))
+                starts = [(float(m), start[1], start[2])]
                 if previous is not None:
                     starts.append((float(m), previous.design[1], previous.design[2]))
                 exchange = Exchange(ev, twin)
