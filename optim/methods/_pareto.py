@@ -36,8 +36,7 @@ def run_pareto(ev: Evaluator, starts: list[Design]) -> Outcome:
         try:
             # each mass its share of what is left, so that a budget reaches every mass
             with ev.share(1.0 / (len(masses) - k)), ev.fixing(0, float(m)):
-                start = den_hartog_start(ev, float(m))
-                starts = [(float(m), start[1], start[2])]
+                starts = [den_hartog_start(ev, float(m))]  # the mass is fixed at m
                 if previous is not None:
                     starts.append((float(m), previous.design[1], previous.design[2]))
                 exchange = Exchange(ev, twin)
