@@ -37,6 +37,10 @@ FAITHFUL = 1e-2
 AGREEMENT = 1e-6
 #: IPOPT iterations per solve at most.
 MAX_ITER = 150
+#: A solve also ends after this many consecutive iterations at IPOPT's acceptable level
+#: (tolerance 1e-6; its default waits 15): a round's samples are provisional, and the
+#: verified peak, not IPOPT's last digits, decides whether the rounds end.
+ACCEPTABLE_ITER = 3
 
 
 def run_ipopt(ev: Evaluator, starts: list[Design]) -> Outcome:
@@ -206,6 +210,7 @@ class _Epigraph:
                 "ipopt.max_iter": MAX_ITER,
                 "ipopt.mu_strategy": "adaptive",
                 "iteration_callback": self.budget,
+                "ipopt.acceptable_iter": ACCEPTABLE_ITER,
             },
         )
 
