@@ -24,7 +24,7 @@ from solver.expsum import DefectiveError
 
 #: Local maxima of the grid samples at or above this fraction of their channel's peak join
 #: the set, with `NEIGHBOURS` grid samples on either side.
-KEEP = 0.5
+KEEP = 0.7
 NEIGHBOURS = 2
 #: Slots of a new layout per sample of the round that needs it (later rounds add samples).
 SPARE = 1.5
