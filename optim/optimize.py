@@ -7,7 +7,7 @@ import numpy as np
 from optim.baselines import den_hartog
 from optim.evaluate import Evaluator, Progress, SharedStudy, Stop, Verified, evaluate
 from optim.methods import METHODS
-from optim.methods._base import Design, best_of, den_hartog_start, random_starts
+from optim.methods._base import Design, best_of, den_hartog_start, screened_starts
 from optim.problem import Baselines, DesignProblem, DesignResult, Status
 from optim.twin import supported
 from solver import Absorber
@@ -16,10 +16,7 @@ from solver.integrate import deadline
 #: The whole call (search, then baselines and final verification) ends its time integrations
 #: within ``GRACE * time_limit + GRACE_SECONDS``; the search itself keeps ``time_limit``.
 GRACE, GRACE_SECONDS = 2.0, 10.0
-#: Designs of the seeded Latin-hypercube screen that picks the local methods' starts (at
-#: most a quarter of an evaluation budget)...
-SCREEN = 128
-#: ...and how many of its best join Den Hartog's tuning as starts.
+#: How many of the best designs of the seeded screen join Den Hartog's tuning as starts.
 SCREENED_STARTS = 2
 
 
@@ -65,7 +62,7 @@ def _optimize(
     try:
         if ev.dim == 0:  # every variable fixed: nothing to search, only to evaluate
             raise _Fixed
-        starts += screened_starts(ev, problem.seed)
+        starts += screened_starts(ev, problem.seed, SCREENED_STARTS)
         outcome = METHODS[method](ev, starts)
         candidates, front, message = outcome.candidates, outcome.front, outcome.message
         if outcome.exhausted:
@@ -118,18 +115,6 @@ class _Fixed(Exception):  # noqa: N818 (control flow, not an error)
 def dh_start(ev: Evaluator) -> Design:
     """Den Hartog's tuning for the middle (geometric) mass, clipped into the box."""
     return den_hartog_start(ev, float(np.exp(0.5 * (ev.lo[0] + ev.hi[0]))))
-
-
-def screened_starts(ev: Evaluator, seed: int) -> list[Design]:
-    """The best designs of a seeded Latin-hypercube screen, feasible ones first."""
-    if ev.dim == 0:
-        return []
-    left = ev.left()
-    size = SCREEN if left is None else max(SCREENED_STARTS, min(SCREEN, left // 4))
-    pool = random_starts(ev, size, seed)
-    obj, stroke = ev.screen(np.array(pool))
-    order = np.lexsort((obj, ~ev.feasible_mask(stroke)))
-    return [pool[i] for i in order[:SCREENED_STARTS]]
 
 
 def _best(ev: Evaluator, candidates: list[Design], fallback: Design) -> Verified:

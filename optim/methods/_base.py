@@ -72,3 +72,21 @@ def den_hartog_start(ev: Evaluator, mass: float) -> Design:
     p = ev.problem
     ab = den_hartog(p.scenarios[0].subsystems[p.subsystem], mass)
     return design(ev.to_design(ev.to_z(np.array([ab.mass, ab.stiffness, ab.damping])))[0])
+
+
+#: Designs of the seeded Latin-hypercube screen that picks the local methods' starts (at most
+#: a quarter of what is left of an evaluation budget).
+SCREEN = 128
+
+
+def screened_starts(ev: Evaluator, seed: int, n: int) -> list[Design]:
+    """The `n` best designs of a seeded Latin-hypercube screen of the free variables (batched
+    evaluation), feasible ones first."""
+    if ev.dim == 0:
+        return []
+    left = ev.left()
+    size = SCREEN if left is None else max(n, min(SCREEN, left // 4))
+    pool = random_starts(ev, size, seed)
+    obj, stroke = ev.screen(np.array(pool))
+    order = np.lexsort((obj, ~ev.feasible_mask(stroke)))
+    return [pool[i] for i in order[:n]]

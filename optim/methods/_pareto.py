@@ -1,8 +1,8 @@
 """``pareto``: the front of absorber mass against objective.
 
 For a ladder of masses across the mass bounds, stiffness and damping are tuned by IPOPT
-(started from Den Hartog's tuning for that mass and from the previous mass's best design); the
-non-dominated designs form the front.
+(started from Den Hartog's tuning for that mass, from the previous mass's best design and from
+the best design of a seeded screen at that mass); the non-dominated designs form the front.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from optim.evaluate import Evaluator, ShareSpent, Stop, Verified
-from optim.methods._base import Design, Outcome, best_of, den_hartog_start
+from optim.methods._base import Design, Outcome, best_of, den_hartog_start, screened_starts
 from optim.methods._exchange import Exchange
 from optim.methods._ipopt import solve_from
 from optim.problem import FrontPoint
@@ -22,8 +22,9 @@ MASSES = 6
 
 
 def run_pareto(ev: Evaluator, starts: list[Design]) -> Outcome:
-    """IPOPT per mass with the mass fixed, from Den Hartog's tuning and from the previous
-    mass's best design (continuation along the front); the front is what no other dominates."""
+    """IPOPT per mass with the mass fixed, from Den Hartog's tuning, from the previous mass's
+    best design (continuation along the front) and from the best of a screen at that mass;
+    the front is what no other dominates."""
     p = ev.problem
     lo, hi = p.bounds.mass
     masses = np.geomspace(lo, hi, MASSES) if hi > lo else np.array([lo])
@@ -39,6 +40,8 @@ def run_pareto(ev: Evaluator, starts: list[Design]) -> Outcome:
                 starts = [den_hartog_start(ev, float(m))]  # the mass is fixed at m
                 if previous is not None:
                     starts.append((float(m), previous.design[1], previous.design[2]))
+                # and the screen's best at this mass: another basin than the two above
+                starts += screened_starts(ev, p.seed + k, 1)
                 exchange = Exchange(ev, twin)
                 for s in starts:
                     solve_from(ev, twin, s, exchange)

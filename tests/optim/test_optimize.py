@@ -175,6 +175,10 @@ def test_pareto_front_is_monotone() -> None:
     assert masses == sorted(masses)
     assert all(b < a for a, b in itertools.pairwise(values))
     assert res.objective == pytest.approx(min(values), rel=1e-12)
+    # each mass is tuned, not only continued: at the heaviest mass the front meets the grid
+    # optimum (Den Hartog's tuning and continuation alone stopped at 0.1300 by 12 kg)
+    assert masses[-1] == pytest.approx(30.0, rel=1e-12)
+    assert values[-1] <= grid_optimum("displacement") * (1 + 1e-3)
 
 
 CONTRACT = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
