@@ -3,9 +3,11 @@
 Under one-way coupling the base motion Y(t) of a subsystem does not depend on its absorber:
 it is computed once as an exponential sum, and the response of every design follows from the
 design's 4 x 4 eigen-decomposition. On a common time grid the histories of a whole chunk of
-designs are one real matrix product; each peak is the best sample refined by one Newton step
-on the sampled derivatives and evaluated exactly there. Accuracy: about 1e-5 relative to the
-full-accuracy `solver.simulate` peaks (tested to 1e-4).
+designs are one real matrix product (the shared exponents) plus a stack of small ones (each
+design's poles); the coarse samples and an amplitude bound pick the intervals that may hold a
+peak, these are sampled finely, and the best fine sample is refined by Newton steps on the
+exact derivatives. Accuracy: the benchmark's designs agree with the full-accuracy
+`solver.simulate` peaks to about 1e-12; the tests hold them to 1e-4.
 """
 
 from __future__ import annotations
@@ -29,8 +31,9 @@ COARSE_SAMPLES_PER_PERIOD = 8
 PRUNE = 1e-10
 #: Terms above the coarse grid's cut rate hold at most this fraction of a design's amplitude.
 TAIL = 3e-2
-#: Terms below this fraction of a design's amplitude do not set the fine step.
-SIGNIFICANT = 1e-7
+#: The fine step resolves every term but a tail whose amplitudes sum to at most this fraction
+#: of the design's best coarse sample (a lower bound of its peak): the error it may cause.
+FINE_TAIL = 1e-6
 #: Coarse intervals sampled finely per design at most (those whose bound reaches the best).
 WINDOWS = 24
 #: Newton steps on the exact derivatives.
@@ -256,39 +259,28 @@ def _channel_peaks(
     amp_h = np.abs(hc)
     rate_h = np.abs(lam)
     total = amp_p.sum(axis=1) + amp_h.sum(axis=1)
-    cut = _cut(amp_p, rate_p, amp_h, rate_h, total)
+    cut = _cut(amp_p, rate_p, amp_h, rate_h, TAIL * total)
     low_p, low_h = rate_p <= cut, rate_h <= cut
     tail = (amp_p * ~low_p).sum(axis=1) + (amp_h * ~low_h).sum(axis=1)
     count = _samples(length, cut, COARSE_SAMPLES_PER_PERIOD)
     h_c = length / (count - 1)
-    # coarse histories, time first: (count, n) for the low terms and for all terms
+    # coarse histories, time first: (count, n)
     if (h_c, count) not in grids:
         grids[h_c, count] = _basis(s, qd, h_c, count), exp_grid(lam, h_c, count)
     Ep, Eh = grids[h_c, count]  # (count, K) and (count, n, poles)
-    xp = re_matmul(Ep, np.concatenate([pc * low_p, pc])).reshape(count, 2, n)
-    x_low, x_all = xp[:, 0], xp[:, 1]
-    for p in range(lam.shape[1]):
-        term = (Eh[:, :, p] * hc[:, p]).real
-        x_all += term
-        if low_h[:, p].all():
-            x_low += term
-        elif low_h[:, p].any():
-            x_low += term * low_h[:, p]
-    best_coarse = np.abs(x_all).max(axis=0)
+    x = re_matmul(Ep, pc) + _re_poles(Eh, hc)
+    ax = np.abs(x)
+    best_coarse = ax.max(axis=0)
+    # between two samples |x| stays below the larger one plus the chord error of the low
+    # terms, h^2/8 max|x_low''|, plus the tail's amplitude at either end
     curv = ((amp_p * low_p) * rate_p**2).sum(axis=1) + ((amp_h * low_h) * rate_h**2).sum(axis=1)
-    ax = np.abs(x_low)
-    upper = np.maximum(ax[:-1], ax[1:]) + curv * h_c**2 / 8.0 + tail  # (count - 1, n)
+    upper = np.maximum(ax[:-1], ax[1:]) + curv * h_c**2 / 8.0 + 2.0 * tail  # (count - 1, n)
     # every interval whose bound reaches the best sample may hold the peak
     need = int((upper >= best_coarse).sum(axis=0).max())
     k = max(1, min(WINDOWS, need, count - 1))
     win = np.argpartition(-upper.T, k - 1, axis=1)[:, :k]  # (n, k) interval indices
-    # fine samples in the chosen intervals, resolving every significant term
-    sig_p = (amp_p >= SIGNIFICANT * total[:, None]).any(axis=0)
-    sig_h = amp_h >= SIGNIFICANT * total[:, None]
-    fine = max(
-        float(np.abs(s.imag)[sig_p].max(initial=0.0)),
-        float(np.where(sig_h, np.abs(lam.imag), 0.0).max()),
-    )
+    # fine samples in the chosen intervals, resolving all terms but a negligible tail
+    fine = _cut(amp_p, np.abs(s.imag), amp_h, np.abs(lam.imag), FINE_TAIL * best_coarse)
     per = _samples(h_c, fine, SAMPLES_PER_PERIOD)
     h_f = h_c / (per - 1)
     t0 = win * h_c  # (n, k)
@@ -302,8 +294,10 @@ def _channel_peaks(
         shifted = pc[:, None, :] * Ep[win]
         x_f = re_matmul(Bf, shifted.reshape(n * k, -1)).reshape(per, n, k)
     hs = hc[:, None, :] * Eh[win, np.arange(n)[:, None]]  # (n, k, poles)
-    for p in range(lam.shape[1]):
-        x_f += (Ef[:, :, None, p] * hs[None, :, :, p]).real
+    # Re(Ef . hs) per design: a stack of small real products, (n, per, k) seen as (per, n, k)
+    x_f += np.matmul(
+        Ef.view(np.float64).transpose(1, 0, 2), _re_parts(hs).transpose(0, 2, 1)
+    ).transpose(1, 0, 2)
     af = np.abs(x_f)  # (per, n, k)
     w = af.max(axis=0).argmax(axis=1)
     j = af[:, np.arange(n), w].argmax(axis=0)
@@ -317,6 +311,19 @@ def _channel_peaks(
         t = np.clip(t - np.where(gg != 0, g / np.where(gg != 0, gg, 1.0), 0.0), lo, hi)
     exact = np.abs(hist.at(t))
     return np.maximum.reduce([exact, fine_best, best_coarse])
+
+
+def _re_parts(c: NDArray[np.complex128]) -> Real:
+    """Real coefficients ``[Re c, -Im c]`` interleaved on the last axis: with a complex array
+    `e` viewed as float, ``e.view(float) . _re_parts(c)`` is ``Re(e . c)``."""
+    out = np.empty((*c.shape[:-1], 2 * c.shape[-1]))
+    out[..., 0::2], out[..., 1::2] = c.real, -c.imag
+    return out
+
+
+def _re_poles(E: NDArray[np.complex128], h: NDArray[np.complex128]) -> Real:
+    """``Re(sum_p E[t, n, p] h[n, p])``: each design's homogeneous part on a grid, (T, n)."""
+    return np.einsum("tnj,nj->tn", E.view(np.float64), _re_parts(h))
 
 
 def _basis_at(s: NDArray[np.complex128], qd: NDArray[np.int64], t: Real) -> NDArray[np.complex128]:
@@ -337,15 +344,16 @@ def _basis(
     return e
 
 
-def _cut(amp_p: Real, rate_p: Real, amp_h: Real, rate_h: Real, total: Real) -> float:
-    """Lowest rate (1/s) above which every design's terms hold at most `TAIL` of its amplitude."""
+def _cut(amp_p: Real, rate_p: Real, amp_h: Real, rate_h: Real, limit: Real) -> float:
+    """Lowest rate (1/s) above which the amplitudes of each design's terms sum to at most its
+    `limit` (per design)."""
     amp = np.concatenate([amp_p, amp_h], axis=1)
     rates = np.concatenate([np.broadcast_to(rate_p, amp_p.shape), rate_h], axis=1)
     order = np.argsort(rates, axis=1)
     a = np.take_along_axis(amp, order, axis=1)
     r = np.take_along_axis(rates, order, axis=1)
     above = np.cumsum(a[:, ::-1], axis=1)[:, ::-1]  # above[:, i]: terms i and higher
-    ok = above <= TAIL * total[:, None]
+    ok = above <= limit[:, None]
     first = np.where(ok.any(axis=1), ok.argmax(axis=1), a.shape[1])
     cut = np.where(first > 0, r[np.arange(r.shape[0]), np.maximum(first - 1, 0)], 0.0)
     return float(cut.max())
