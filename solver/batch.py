@@ -232,12 +232,6 @@ class _Histories:
             lam=np.take_along_axis(self.lam, take, axis=1),
         )
 
-    def at(self, t: Real) -> Real:
-        """Design n's value at its own time ``t[n]`` (s)."""
-        bp = _basis_at(self.s, self.qd, t)
-        homog = np.einsum("nj,nj->n", self.hc, np.exp(self.lam * t[:, None]))
-        return (np.einsum("nk,nk->n", self.pc, bp) + homog).real
-
 
 def _channel_peaks(
     hist: _Histories,
@@ -307,10 +301,18 @@ def _channel_peaks(
     d1 = hist.derivative()
     d2 = d1.derivative()
     for _ in range(NEWTON_STEPS):
-        g, gg = d1.at(t), d2.at(t)
+        g, gg = _at([d1, d2], t)
         t = np.clip(t - np.where(gg != 0, g / np.where(gg != 0, gg, 1.0), 0.0), lo, hi)
-    exact = np.abs(hist.at(t))
+    exact = np.abs(_at([hist], t)[0])
     return np.maximum.reduce([exact, fine_best, best_coarse])
+
+
+def _at(hists: list[_Histories], t: Real) -> list[Real]:
+    """Each of `hists` (histories of one basis and one set of poles, e.g. a history and its
+    derivatives) for design n at its own time ``t[n]`` (s); the exponentials are shared."""
+    bp = _basis_at(hists[0].s, hists[0].qd, t)
+    eh = np.exp(hists[0].lam * t[:, None])
+    return [(np.einsum("nk,nk->n", h.pc, bp) + np.einsum("nj,nj->n", h.hc, eh)).real for h in hists]
 
 
 def _re_parts(c: NDArray[np.complex128]) -> Real:
