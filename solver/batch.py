@@ -270,9 +270,8 @@ def _channel_peaks(
     curv = ((amp_p * low_p) * rate_p**2).sum(axis=1) + ((amp_h * low_h) * rate_h**2).sum(axis=1)
     upper = np.maximum(ax[:-1], ax[1:]) + curv * h_c**2 / 8.0 + 2.0 * tail  # (count - 1, n)
     # every interval whose bound reaches the best sample may hold the peak
-    need = int((upper >= best_coarse).sum(axis=0).max())
-    k = max(1, min(WINDOWS, need, count - 1))
-    win = np.argpartition(-upper.T, k - 1, axis=1)[:, :k]  # (n, k) interval indices
+    win = _windows(upper, best_coarse)  # (n, k) interval indices
+    k = win.shape[1]
     # fine samples in the chosen intervals, resolving all terms but a negligible tail
     fine = _cut(amp_p, np.abs(s.imag), amp_h, np.abs(lam.imag), FINE_TAIL * best_coarse)
     per = _samples(h_c, fine, SAMPLES_PER_PERIOD)
@@ -305,6 +304,23 @@ def _channel_peaks(
         t = np.clip(t - np.where(gg != 0, g / np.where(gg != 0, gg, 1.0), 0.0), lo, hi)
     exact = np.abs(_at([hist], t)[0])
     return np.maximum.reduce([exact, fine_best, best_coarse])
+
+
+def _windows(upper: Real, best: Real) -> NDArray[np.int64]:
+    """Per design, the coarse intervals whose upper bound `upper` (intervals x designs)
+    reaches its `best` sample, padded with its first one; at most `WINDOWS`, the highest
+    bounds when more reach it. Shape (designs, k)."""
+    reach = (upper >= best).T  # (n, intervals); the best sample's intervals always reach it
+    counts = reach.sum(axis=1)
+    k = int(counts.max())
+    if k > WINDOWS or not counts.all():  # (no interval reaches a best that is not finite)
+        k = max(1, min(WINDOWS, k))
+        return np.argpartition(-upper.T, k - 1, axis=1)[:, :k]
+    rows, cols = np.nonzero(reach)  # row-major: each design's intervals in order
+    first = np.cumsum(counts) - counts
+    win = np.repeat(cols[first][:, None], k, axis=1)
+    win[rows, np.arange(rows.size) - first[rows]] = cols
+    return win
 
 
 def _at(hists: list[_Histories], t: Real) -> list[Real]:
