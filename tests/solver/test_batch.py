@@ -80,3 +80,19 @@ def test_batch_routes_ill_conditioned_designs(monkeypatch: pytest.MonkeyPatch) -
     slow = batch_peaks(scn, designs)
     for q in QUANTITIES:
         np.testing.assert_allclose(slow[q], fast[q], rtol=RTOL)
+
+
+def test_windows_are_the_intervals_that_can_hold_the_peak() -> None:
+    # bounds of 5 coarse intervals (rows) for 3 designs (columns) against each best sample
+    upper = np.array(
+        [[1.0, 0.2, 0.9], [0.4, 0.3, 0.9], [1.2, 0.2, 0.9], [0.1, 0.5, 0.1], [1.0, 0.1, 0.9]]
+    )
+    win = batch._windows(upper, np.array([1.0, 0.5, 0.9]))
+    assert win.shape == (3, 4)  # design 2 has 4 reaching intervals, the others pad
+    assert set(win[0]) == {0, 2, 4} and list(win[0][:3]) == [0, 2, 4]
+    assert set(win[1]) == {3}
+    assert list(win[2]) == [0, 1, 2, 4]
+    # more than WINDOWS reach the best: the highest bounds; a best that is not finite: some
+    many = np.linspace(2.0, 1.0, batch.WINDOWS + 5)[:, None]
+    assert sorted(batch._windows(many, np.array([0.0]))[0]) == list(range(batch.WINDOWS))
+    assert batch._windows(upper, np.array([np.nan, 0.5, 0.9])).shape[0] == 3
