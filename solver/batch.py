@@ -2,19 +2,20 @@
 
 Under one-way coupling the base motion Y(t) of a subsystem does not depend on its absorber:
 it is computed once as an exponential sum, and the response of every design follows from the
-design's 4 x 4 eigen-decomposition. On a common time grid the histories of a whole chunk of
-designs are one real matrix product (the shared exponents) plus a stack of small ones (each
-design's poles); the coarse samples and an amplitude bound pick the intervals that may hold a
-peak, these are sampled finely, and the best fine sample is refined by Newton steps on the
-exact derivatives. Accuracy: the benchmark's designs agree with the full-accuracy
-`solver.simulate` peaks to about 1e-12; the tests hold them to 1e-4.
-"""
+design's 4 x 4 eigen-decomposition. On a common coarse grid the shared exponents' part of a
+whole chunk of designs is one real matrix product; compiled kernels (numba) add each design's
+poles, pick the intervals whose amplitude bound reaches the best sample, sample those finely
+and refine the best fine sample by Newton steps on the exact derivatives. Accuracy: the
+benchmark's designs agree with the full-accuracy `solver.simulate` peaks to about 1e-13; the
+tests hold them to 1e-4. The kernels compile when this module is first imported and are
+cached beside it."""
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, replace
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -33,17 +34,20 @@ PRUNE = 1e-10
 TAIL = 3e-2
 #: The fine step resolves every term but a tail whose amplitudes sum to at most this fraction
 #: of the design's best coarse sample (a lower bound of its peak): the error it may cause.
-FINE_TAIL = 1e-6
+FINE_TAIL = 1e-5
 #: Coarse intervals sampled finely per design at most (those whose bound reaches the best).
 WINDOWS = 24
 #: Newton steps on the exact derivatives.
-NEWTON_STEPS = 3
+NEWTON_STEPS = 2
 #: Largest grid, coarse or fine.
 MAX_GRID = 200_000
 #: Designs evaluated together (bounds memory).
 CHUNK = 256
 #: Largest number of designs per call.
 MAX_DESIGNS = 1_000_000
+
+#: Exponential grids shared by the quantities of one chunk and segment.
+Grids = tuple[NDArray[np.complex128], ...]
 
 
 def batch_peaks(
@@ -93,8 +97,14 @@ def batch_peaks(
         return out
     # designs whose state matrix is (nearly) defective take the time-integration path
     sub = scenario.subsystems[subsystem]
-    _, V = np.linalg.eig(_matrices(sub.mass, sub.stiffness, sub.damping, d))
-    bad = ~(np.linalg.cond(V) <= MAX_CONDITION)
+    lam, V = np.linalg.eig(_matrices(sub.mass, sub.stiffness, sub.damping, d))
+    try:
+        Vinv = np.linalg.inv(V)
+    except np.linalg.LinAlgError:  # an exactly defective one: each design on its own
+        Vinv = np.array([np.linalg.pinv(v) for v in V])
+    # 1-norm condition number, as `solver.expsum.Eigen.of` takes it
+    cond = np.abs(V).sum(axis=1).max(axis=1) * np.abs(Vinv).sum(axis=1).max(axis=1)
+    bad = ~(cond <= MAX_CONDITION)
     if bad.any():
         slow = _one_by_one(scenario, d[bad], subsystem, dynamic)
         for k in dynamic:
@@ -103,7 +113,9 @@ def batch_peaks(
     order = np.flatnonzero(~bad)[np.argsort(d[~bad, 1] / d[~bad, 0])]
     for i in range(0, order.size, CHUNK):
         rows = order[i : i + CHUNK]
-        res = _chunk(sub.mass, sub.stiffness, sub.damping, d[rows], bases, dynamic)
+        res = _chunk(
+            sub.mass, sub.stiffness, sub.damping, lam[rows], V[rows], Vinv[rows], bases, dynamic
+        )
         for k in dynamic:
             out[k][rows] = res[k]
     return out
@@ -152,13 +164,16 @@ def _chunk(
     m1: float,
     k1: float,
     c1: float,
-    d: Real,
+    lam: NDArray[np.complex128],
+    V: NDArray[np.complex128],
+    Vinv: NDArray[np.complex128],
     bases: list[tuple[float, float, ExpSum]],
     names: list[str],
 ) -> dict[str, Real]:
-    n = d.shape[0]
-    lam, V = np.linalg.eig(_matrices(m1, k1, c1, d))
-    Vinv = np.linalg.inv(V)
+    """Peaks of `names` for designs whose state matrices have poles `lam` (n, 4),
+    eigenvectors `V` (n, 4, 4) and their inverses `Vinv`, on the subsystem of mass `m1` (kg),
+    stiffness `k1` (N/m) and damping `c1` (N s/m) over the base motion's segments `bases`."""
+    n = lam.shape[0]
     x0 = np.zeros((n, 4))
     best = {k: np.zeros(n) for k in names}
     W = {
@@ -180,18 +195,20 @@ def _chunk(
         delta = np.where(tiny, RESONANCE / length, delta)  # resonance: nudged, see module
         power = top - qd
         fact = np.array([_falling(int(q), int(p)) for q, p in zip(top, qd, strict=True)])
-        c = f[:, :, parent] * ((-1.0) ** power * fact) / delta[:, :, parent] ** (power + 1)
-        P = np.einsum("nij,njk->nik", V, c)  # particular state coefficients (n, 4, K')
+        c = f[:, :, parent] / delta[:, :, parent]
+        if power.any():  # repeated exponents: t**q exp(s t) inputs
+            c *= (-1.0) ** power * fact / delta[:, :, parent] ** power
+        P = V @ c  # particular state coefficients (n, 4, K')
         h = np.einsum("nij,nj->ni", Vinv, x0 - P[:, :, qd == 0].sum(axis=2).real)
         H = V * h[:, None, :]  # homogeneous: state i, pole j
         y_pairs = np.where(qd == top, both.a[0][parent], 0.0)
-        D = _derivative_matrix(s, qd, parent)
-        grids: dict[tuple[float, int], tuple[NDArray[np.complex128], NDArray[np.complex128]]] = {}
+        up = _derivative_coupling(qd, parent)
+        grids: dict[tuple[str, float, int], Grids] = {}
         for name in names:
             pc = np.einsum("i,nik->nk", W[name], P)
             if name == "relative_displacement":
                 pc = pc - y_pairs[None, :]
-            hist = _Histories(pc, np.einsum("i,nij->nj", W[name], H), s, qd, lam, D)
+            hist = _Histories(pc, np.einsum("i,nij->nj", W[name], H), s, qd, lam, up)
             if name == "acceleration":
                 hist = hist.derivative()
             best[name] = np.maximum(best[name], _channel_peaks(hist.folded(), length, grids))
@@ -206,8 +223,8 @@ class _Histories:
     """One history per design: ``Re(pc . t**qd exp(s t) + hc . exp(lam t))``.
 
     `pc` (n, K) are coefficients on the basis ``(s, qd)`` shared by all designs; `hc` and `lam`
-    (n, J) are each design's homogeneous coefficients and poles; ``coef' = D @ coef`` on the
-    shared basis.
+    (n, J) are each design's homogeneous coefficients and poles; on the shared basis the
+    derivative's coefficients are ``coef'_i = s_i coef_i + up_i coef_(i+1)``.
     """
 
     pc: NDArray[np.complex128]
@@ -215,11 +232,14 @@ class _Histories:
     s: NDArray[np.complex128]
     qd: NDArray[np.int64]
     lam: NDArray[np.complex128]
-    D: NDArray[np.complex128]
+    up: Real
 
     def derivative(self) -> _Histories:
         """Time derivatives, exact."""
-        return replace(self, pc=self.pc @ self.D.T, hc=self.hc * self.lam)
+        pc = self.pc * self.s
+        if self.up.any():
+            pc[:, :-1] += self.pc[:, 1:] * self.up[:-1]
+        return replace(self, pc=pc, hc=self.hc * self.lam)
 
     def folded(self) -> _Histories:
         """Keep one pole of each conjugate pair, doubled: the homogeneous part is real."""
@@ -234,20 +254,17 @@ class _Histories:
 
 
 def _channel_peaks(
-    hist: _Histories,
-    length: float,
-    grids: dict[tuple[float, int], tuple[NDArray[np.complex128], NDArray[np.complex128]]],
+    hist: _Histories, length: float, grids: dict[tuple[str, float, int], Grids]
 ) -> Real:
     """Per design, ``max |x|`` of `hist` on ``[0, length]`` (s).
 
     A coarse grid resolves the terms below a cut rate; the rest is bounded by the sum of its
-    amplitudes. The `WINDOWS` coarse intervals with the highest upper bound are sampled finely,
-    and the best fine sample is refined by Newton steps on the exact derivatives. `grids`
-    keeps the basis and pole grids by (step, count): the quantities of one segment share
-    exponents and poles, so each grid is built once.
+    amplitudes. `_search` samples finely the coarse intervals whose upper bound reaches the
+    best coarse sample and refines the best fine sample by Newton steps on the exact
+    derivatives. `grids` keeps the exponential grids by (kind, step, count): the quantities of
+    one segment share exponents and poles, so each grid is built once.
     """
     pc, hc, s, qd, lam = hist.pc, hist.hc, hist.s, hist.qd, hist.lam
-    n = pc.shape[0]
     rate_p = np.abs(s) + qd / length
     amp_p = np.abs(pc) * np.power(max(length, 1.0), qd)[None, :]
     amp_h = np.abs(hc)
@@ -258,140 +275,248 @@ def _channel_peaks(
     tail = (amp_p * ~low_p).sum(axis=1) + (amp_h * ~low_h).sum(axis=1)
     count = _samples(length, cut, COARSE_SAMPLES_PER_PERIOD)
     h_c = length / (count - 1)
-    # coarse histories, time first: (count, n)
-    if (h_c, count) not in grids:
-        grids[h_c, count] = _basis(s, qd, h_c, count), exp_grid(lam, h_c, count)
-    Ep, Eh = grids[h_c, count]  # (count, K) and (count, n, poles)
-    x = re_matmul(Ep, pc) + _re_poles(Eh, hc)
-    ax = np.abs(x)
-    best_coarse = ax.max(axis=0)
+    if ("coarse", h_c, count) not in grids:
+        E = exp_grid(s, h_c, count)
+        powered = E * np.power.outer(h_c * np.arange(count), qd) if qd.any() else E
+        grids["coarse", h_c, count] = E, powered
+    E, Ep = grids["coarse", h_c, count]  # (count, K): exp(s t) and t**qd exp(s t)
+    ax = re_matmul(Ep, pc)  # (count, n): the shared basis' part; then |x|, with the poles
+    best = np.empty(ax.shape[1])
+    _add_poles_abs(ax, hc, lam, h_c, best)
     # between two samples |x| stays below the larger one plus the chord error of the low
     # terms, h^2/8 max|x_low''|, plus the tail's amplitude at either end
     curv = ((amp_p * low_p) * rate_p**2).sum(axis=1) + ((amp_h * low_h) * rate_h**2).sum(axis=1)
-    upper = np.maximum(ax[:-1], ax[1:]) + curv * h_c**2 / 8.0 + 2.0 * tail  # (count - 1, n)
-    # every interval whose bound reaches the best sample may hold the peak
-    win = _windows(upper, best_coarse)  # (n, k) interval indices
-    k = win.shape[1]
-    # fine samples in the chosen intervals, resolving all terms but a negligible tail
-    fine = _cut(amp_p, np.abs(s.imag), amp_h, np.abs(lam.imag), FINE_TAIL * best_coarse)
+    margin = curv * h_c**2 / 8.0 + 2.0 * tail
+    # the fine step resolves all terms but a negligible tail
+    fine = _cut(amp_p, np.abs(s.imag), amp_h, np.abs(lam.imag), FINE_TAIL * best)
     per = _samples(h_c, fine, SAMPLES_PER_PERIOD)
     h_f = h_c / (per - 1)
-    t0 = win * h_c  # (n, k)
-    if (h_f, per) not in grids:
-        grids[h_f, per] = _basis(s, qd, h_f, per), exp_grid(lam, h_f, per)
-    Bf, Ef = grids[h_f, per]  # (per, K) and (per, n, poles)
-    if qd.any():
-        tt = t0[:, :, None] + h_f * np.arange(per)  # (n, k, per)
-        x_f = np.einsum("nk,nwfk->fnw", pc, _basis_at(s, qd, tt)).real
-    else:  # the coarse grid holds exp(s t0): the windows' shifts cost no exponential
-        shifted = pc[:, None, :] * Ep[win]
-        x_f = re_matmul(Bf, shifted.reshape(n * k, -1)).reshape(per, n, k)
-    hs = hc[:, None, :] * Eh[win, np.arange(n)[:, None]]  # (n, k, poles)
-    # Re(Ef . hs) per design: a stack of small real products, (n, per, k) seen as (per, n, k)
-    x_f += np.matmul(
-        Ef.view(np.float64).transpose(1, 0, 2), _re_parts(hs).transpose(0, 2, 1)
-    ).transpose(1, 0, 2)
-    af = np.abs(x_f)  # (per, n, k)
-    w = af.max(axis=0).argmax(axis=1)
-    j = af[:, np.arange(n), w].argmax(axis=0)
-    t = t0[np.arange(n), w] + h_f * j
-    fine_best = af[j, np.arange(n), w]
-    lo, hi = np.maximum(t - h_f, 0.0), np.minimum(t + h_f, length)
+    if ("fine", h_f, per) not in grids:
+        grids["fine", h_f, per] = (exp_grid(s, h_f, per),)
+    (F,) = grids["fine", h_f, per]
     d1 = hist.derivative()
     d2 = d1.derivative()
-    for _ in range(NEWTON_STEPS):
-        g, gg = _at([d1, d2], t)
-        t = np.clip(t - np.where(gg != 0, g / np.where(gg != 0, gg, 1.0), 0.0), lo, hi)
-    exact = np.abs(_at([hist], t)[0])
-    return np.maximum.reduce([exact, fine_best, best_coarse])
-
-
-def _windows(upper: Real, best: Real) -> NDArray[np.int64]:
-    """Per design, the coarse intervals whose upper bound `upper` (intervals x designs)
-    reaches its `best` sample, padded with its first one; at most `WINDOWS`, the highest
-    bounds when more reach it. Shape (designs, k)."""
-    reach = (upper >= best).T  # (n, intervals); the best sample's intervals always reach it
-    counts = reach.sum(axis=1)
-    k = int(counts.max())
-    if k > WINDOWS or not counts.all():  # (no interval reaches a best that is not finite)
-        k = max(1, min(WINDOWS, k))
-        return np.argpartition(-upper.T, k - 1, axis=1)[:, :k]
-    rows, cols = np.nonzero(reach)  # row-major: each design's intervals in order
-    first = np.cumsum(counts) - counts
-    win = np.repeat(cols[first][:, None], k, axis=1)
-    win[rows, np.arange(rows.size) - first[rows]] = cols
-    return win
-
-
-def _at(hists: list[_Histories], t: Real) -> list[Real]:
-    """Each of `hists` (histories of one basis and one set of poles, e.g. a history and its
-    derivatives) for design n at its own time ``t[n]`` (s); the exponentials are shared."""
-    bp = _basis_at(hists[0].s, hists[0].qd, t)
-    eh = np.exp(hists[0].lam * t[:, None])
-    return [(np.einsum("nk,nk->n", h.pc, bp) + np.einsum("nj,nj->n", h.hc, eh)).real for h in hists]
-
-
-def _re_parts(c: NDArray[np.complex128]) -> Real:
-    """Real coefficients ``[Re c, -Im c]`` interleaved on the last axis: with a complex array
-    `e` viewed as float, ``e.view(float) . _re_parts(c)`` is ``Re(e . c)``."""
-    out = np.empty((*c.shape[:-1], 2 * c.shape[-1]))
-    out[..., 0::2], out[..., 1::2] = c.real, -c.imag
+    out = np.empty(pc.shape[0])
+    _search(
+        ax, best, margin, E, F, s, qd, pc, d1.pc, d2.pc, hc, lam,
+        h_c, h_f, length, WINDOWS, NEWTON_STEPS, out,
+    )  # fmt: skip
     return out
 
 
-def _re_poles(E: NDArray[np.complex128], h: NDArray[np.complex128]) -> Real:
-    """``Re(sum_p E[t, n, p] h[n, p])``: each design's homogeneous part on a grid, (T, n)."""
-    return np.einsum("tnj,nj->tn", E.view(np.float64), _re_parts(h))
+#: `_search`'s signature: coarse samples and bounds, grids, basis, coefficients, steps, counts
+_SEARCH = (
+    "void(f8[:, ::1], f8[::1], f8[::1], c16[:, ::1], c16[:, ::1], c16[::1], i8[::1],"
+    " c16[:, ::1], c16[:, ::1], c16[:, ::1], c16[:, ::1], c16[:, ::1], f8, f8, f8, i8, i8, f8[::1])"
+)
+#: Pole samples between exact exponentials in the kernels' recurrences (bounds the rounding).
+RESTART = 64
 
 
-def _basis_at(s: NDArray[np.complex128], qd: NDArray[np.int64], t: Real) -> NDArray[np.complex128]:
-    """``t**q exp(s t)`` at times of any shape, with the term axis last."""
-    e = np.exp(t[..., None] * s)
-    if qd.any():
-        e *= np.power(t[..., None], qd)
-    return e
+@numba.njit("void(f8[:, ::1], c16[:, ::1], c16[:, ::1], f8, f8[::1])", cache=True)
+def _add_poles_abs(
+    x: Real, hc: NDArray[np.complex128], lam: NDArray[np.complex128], h: float, best: Real
+) -> None:  # pragma: no cover - compiled
+    """``x[i, n] = |x[i, n] + Re(hc[n] . exp(lam[n] i h))|`` in place, and ``best[n]`` the
+    largest over i. The exponentials advance by one product per sample, restarting from an
+    exact one every `RESTART` samples."""
+    count, n = x.shape
+    P = hc.shape[1]
+    zr, zi = np.empty((P, n)), np.empty((P, n))  # hc exp(lam t), pole-major
+    step = np.exp(lam * h).T.copy()
+    sr, si = step.real.copy(), step.imag.copy()
+    best[:] = 0.0
+    for i in range(count):
+        if i % RESTART == 0:
+            z = (hc * np.exp(lam * (i * h))).T
+            zr[:], zi[:] = z.real, z.imag
+        row = x[i]
+        for p in range(P):
+            for d in range(n):
+                row[d] += zr[p, d]
+                r = zr[p, d] * sr[p, d] - zi[p, d] * si[p, d]
+                zi[p, d] = zr[p, d] * si[p, d] + zi[p, d] * sr[p, d]
+                zr[p, d] = r
+        for d in range(n):
+            v = abs(row[d])
+            row[d] = v
+            if v > best[d] or v != v:  # (a NaN sticks)
+                best[d] = v
 
 
-def _basis(
-    s: NDArray[np.complex128], qd: NDArray[np.int64], step: float, n: int
-) -> NDArray[np.complex128]:
-    """``t**qd exp(s t)`` on ``t_j = j * step``, shape (n, K)."""
-    e = exp_grid(s, step, n)
-    if qd.any():
-        e *= np.power.outer(step * np.arange(n), qd)
-    return e
+@numba.njit("i8[::1](f8[::1], f8, i8)", cache=True)
+def _reaching(upper: Real, best: float, windows: int) -> NDArray[np.int64]:  # pragma: no cover
+    """The intervals whose upper bound `upper` reaches the `best` sample, in time order (a bound
+    or best that is not a number counts as reaching); the `windows` highest bounds when more
+    do, or none."""
+    n = upper.size
+    reach = np.empty(n, np.int64)
+    m = 0
+    for i in range(n):
+        if not upper[i] < best:
+            reach[m] = i
+            m += 1
+    if 0 < m <= windows:
+        return reach[:m]
+    # the highest bounds, kept in descending order by insertion
+    k = min(windows, n)
+    top, at = np.empty(k), np.empty(k, np.int64)
+    m = 0
+    for i in range(n):
+        u = np.inf if np.isnan(upper[i]) else upper[i]
+        if m == k and not u > top[k - 1]:
+            continue
+        j = min(m, k - 1)
+        while j > 0 and top[j - 1] < u:
+            top[j], at[j] = top[j - 1], at[j - 1]
+            j -= 1
+        top[j], at[j] = u, i
+        m = min(m + 1, k)
+    return np.sort(at[:m])
 
 
-def _cut(amp_p: Real, rate_p: Real, amp_h: Real, rate_h: Real, limit: Real) -> float:
+@numba.njit(_SEARCH, cache=True)
+def _search(
+    ax: Real,
+    best: Real,
+    margin: Real,
+    E: NDArray[np.complex128],
+    F: NDArray[np.complex128],
+    s: NDArray[np.complex128],
+    qd: NDArray[np.int64],
+    pc: NDArray[np.complex128],
+    d1: NDArray[np.complex128],
+    d2: NDArray[np.complex128],
+    hc: NDArray[np.complex128],
+    lam: NDArray[np.complex128],
+    h_c: float,
+    h_f: float,
+    length: float,
+    windows: int,
+    newton: int,
+    out: Real,
+) -> None:  # pragma: no cover - compiled; run by every batched evaluation
+    """Fine search per design: ``out[n] = max |x_n|``.
+
+    Design n's history is ``Re(pc[n] . t**qd exp(s t) + hc[n] . exp(lam[n] t))``, its
+    derivatives' coefficients on the shared basis are `d1`, `d2`. `ax` (count, n) holds its
+    coarse samples' magnitudes on step `h_c`, `best` their maximum and `margin` its bound on
+    how far |x| may exceed the samples between them. The intervals that may hold the peak are
+    sampled on step `h_f` (`F` holds ``exp(s j h_f)``, `E` ``exp(s i h_c)``), and the best
+    sample is refined by `newton` Newton steps.
+    """
+    count, n = ax.shape
+    per, K = F.shape
+    P = hc.shape[1]
+    # Re(F . z) = [Re F, -Im F] . [Re z, Im z]: the shared basis' rows, then each design's
+    # poles, against each window's coefficients at its start
+    FT = np.empty((2 * (K + P), per))
+    FT[0 : 2 * K : 2], FT[1 : 2 * K : 2] = F.real.T, -F.imag.T
+    ZT = np.empty((windows, 2 * (K + P)))
+    powered = K > 0 and qd.max() > 0
+    axt = np.ascontiguousarray(ax.T)
+    upper = np.empty(count - 1)
+    for d in range(n):
+        if not np.isfinite(best[d]):
+            out[d] = best[d]
+            continue
+        a = axt[d]
+        for i in range(count - 1):
+            upper[i] = max(a[i], a[i + 1]) + margin[d]
+        reach = _reaching(upper, best[d], windows)
+        kw = reach.size
+        for p in range(P):  # exp(lam j h_f), restarted from an exact one every RESTART
+            g, step = 1.0 + 0.0j, np.exp(lam[d, p] * h_f)
+            for j in range(per):
+                if j % RESTART == 0:
+                    g = np.exp(lam[d, p] * (j * h_f))
+                FT[2 * (K + p), j], FT[2 * (K + p) + 1, j] = g.real, -g.imag
+                g *= step
+        for w in range(kw):
+            for k in range(K):
+                c = pc[d, k] * E[reach[w], k]
+                ZT[w, 2 * k], ZT[w, 2 * k + 1] = c.real, c.imag
+            for p in range(P):
+                c = hc[d, p] * np.exp(lam[d, p] * (reach[w] * h_c))
+                ZT[w, 2 * (K + p)], ZT[w, 2 * (K + p) + 1] = c.real, c.imag
+        if powered:  # t**q exp(s t) does not shift by a factor: one sample at a time
+            X = np.zeros((kw, per))
+            for w in range(kw):
+                for j in range(per):
+                    t = reach[w] * h_c + j * h_f
+                    for r in range(2 * (K + P)):
+                        q = qd[r // 2] if r < 2 * K else 0
+                        X[w, j] += t**q * ZT[w, r] * FT[r, j]
+        else:
+            X = ZT[:kw] @ FT  # (windows, per)
+        top, t_top = -1.0, 0.0
+        for w in range(kw):
+            for j in range(per):
+                if abs(X[w, j]) > top:
+                    top, t_top = abs(X[w, j]), reach[w] * h_c + j * h_f
+        # Newton steps on x' = 0 within the best sample's neighbours
+        t = t_top
+        lo, hi = max(t - h_f, 0.0), min(t + h_f, length)
+        for _ in range(newton):
+            g = gg = 0.0
+            for k in range(K):
+                e = np.exp(s[k] * t) * t ** qd[k]
+                g += (d1[d, k] * e).real
+                gg += (d2[d, k] * e).real
+            for p in range(P):
+                e = hc[d, p] * lam[d, p] * np.exp(lam[d, p] * t)
+                g += e.real
+                gg += (e * lam[d, p]).real
+            if gg != 0.0 and np.isfinite(g / gg):
+                t = min(max(t - g / gg, lo), hi)
+        v = 0.0
+        for k in range(K):
+            v += (pc[d, k] * np.exp(s[k] * t) * t ** qd[k]).real
+        for p in range(P):
+            v += (hc[d, p] * np.exp(lam[d, p] * t)).real
+        out[d] = max(best[d], top, abs(v)) if np.isfinite(v) else max(best[d], top)
+
+
+@numba.njit("f8(f8[:, ::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[::1])", cache=True)
+def _cut(
+    amp_p: Real, rate_p: Real, amp_h: Real, rate_h: Real, limit: Real
+) -> float:  # pragma: no cover - compiled
     """Lowest rate (1/s) above which the amplitudes of each design's terms sum to at most its
-    `limit` (per design)."""
-    amp = np.concatenate([amp_p, amp_h], axis=1)
-    rates = np.concatenate([np.broadcast_to(rate_p, amp_p.shape), rate_h], axis=1)
-    order = np.argsort(rates, axis=1)
-    a = np.take_along_axis(amp, order, axis=1)
-    r = np.take_along_axis(rates, order, axis=1)
-    above = np.cumsum(a[:, ::-1], axis=1)[:, ::-1]  # above[:, i]: terms i and higher
-    ok = above <= limit[:, None]
-    first = np.where(ok.any(axis=1), ok.argmax(axis=1), a.shape[1])
-    cut = np.where(first > 0, r[np.arange(r.shape[0]), np.maximum(first - 1, 0)], 0.0)
-    return float(cut.max())
+    `limit` (per design): shared terms `amp_p` (n, K) at rates `rate_p` (K,), and each
+    design's own, `amp_h` at `rate_h` (n, P)."""
+    down = np.argsort(-rate_p)
+    n, P = amp_h.shape
+    cut = 0.0
+    own = np.empty(P, np.int64)
+    for d in range(n):
+        own[:] = np.argsort(-rate_h[d])
+        acc, i, j = 0.0, 0, 0
+        while i < down.size or j < P:  # all terms, the fastest first, until the sum exceeds
+            if j == P or (i < down.size and rate_p[down[i]] >= rate_h[d, own[j]]):
+                acc += amp_p[d, down[i]]
+                rate = rate_p[down[i]]
+                i += 1
+            else:
+                acc += amp_h[d, own[j]]
+                rate = rate_h[d, own[j]]
+                j += 1
+            if not acc <= limit[d]:
+                cut = max(cut, rate)
+                break
+    return cut
 
 
 def _samples(length: float, omega: float, per_period: int) -> int:
     return int(min(MAX_GRID, max(16, np.ceil(length * omega * per_period / (2 * np.pi)) + 1)))
 
 
-def _derivative_matrix(
-    s: NDArray[np.complex128], qd: NDArray[np.int64], parent: NDArray[np.int64]
-) -> NDArray[np.complex128]:
-    """``D`` with ``coef' = D @ coef`` for the time derivative in the pair basis."""
-    K = s.size
-    D = np.diag(s).astype(complex)
-    for i in range(K):
-        j = i + 1  # the next pair of the same parent has degree + 1
-        if j < K and parent[j] == parent[i]:
-            D[i, j] = qd[j]
-    return D
+def _derivative_coupling(qd: NDArray[np.int64], parent: NDArray[np.int64]) -> Real:
+    """``up_i``: the derivative of pair i + 1 (``t**q exp(s t)``, q > 0) contributes
+    ``q t**(q-1) exp(s t)`` to pair i, the next lower degree of the same term (0 at the end)."""
+    up = np.zeros(qd.size)
+    same = parent[1:] == parent[:-1]
+    up[:-1] = np.where(same, qd[1:], 0)
+    return up
 
 
 def _prune(e: ExpSum) -> ExpSum:

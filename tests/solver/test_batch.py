@@ -83,16 +83,14 @@ def test_batch_routes_ill_conditioned_designs(monkeypatch: pytest.MonkeyPatch) -
 
 
 def test_windows_are_the_intervals_that_can_hold_the_peak() -> None:
-    # bounds of 5 coarse intervals (rows) for 3 designs (columns) against each best sample
-    upper = np.array(
-        [[1.0, 0.2, 0.9], [0.4, 0.3, 0.9], [1.2, 0.2, 0.9], [0.1, 0.5, 0.1], [1.0, 0.1, 0.9]]
-    )
-    win = batch._windows(upper, np.array([1.0, 0.5, 0.9]))
-    assert win.shape == (3, 4)  # design 2 has 4 reaching intervals, the others pad
-    assert set(win[0]) == {0, 2, 4} and list(win[0][:3]) == [0, 2, 4]
-    assert set(win[1]) == {3}
-    assert list(win[2]) == [0, 1, 2, 4]
-    # more than WINDOWS reach the best: the highest bounds; a best that is not finite: some
-    many = np.linspace(2.0, 1.0, batch.WINDOWS + 5)[:, None]
-    assert sorted(batch._windows(many, np.array([0.0]))[0]) == list(range(batch.WINDOWS))
-    assert batch._windows(upper, np.array([np.nan, 0.5, 0.9])).shape[0] == 3
+    # upper bounds of 5 coarse intervals against the best sample
+    upper = np.array([1.0, 0.4, 1.2, 0.1, 1.0])
+    assert list(batch._reaching(upper, 1.0, 24)) == [0, 2, 4]
+    assert list(batch._reaching(upper, 1.2, 24)) == [2]
+    # more than `windows` reach: the highest bounds, in time order
+    assert list(batch._reaching(upper, 0.3, 2)) in ([0, 2], [2, 4])  # 1.2 and a 1.0
+    many = np.linspace(1.0, 2.0, 30)
+    assert list(batch._reaching(many, 0.0, 24)) == list(range(6, 30))
+    # a bound that is not a number may reach anything; a best that is not: the highest bounds
+    assert list(batch._reaching(np.array([np.nan, 0.5, np.nan]), 1.0, 24)) == [0, 2]
+    assert list(batch._reaching(upper, np.nan, 1)) == [2]
