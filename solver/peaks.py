@@ -5,8 +5,9 @@ coarse grid that brackets its extrema, and a high tail whose size is bounded ter
 Only the intervals where the coarse samples plus the bounds could reach the best value found
 are sampled again, densely enough for every significant term; the local maxima there that the
 grid's error bound lets reach the best sample are refined with safeguarded Newton steps on the
-closed-form derivative. Grids are built by `solver.expsum.exp_grid`. The result is the same as
-a dense scan at a fraction of its cost.
+closed-form derivative. Grids are built by `solver.expsum.exp_grid`; the dense pass and the
+refinement are one compiled kernel (numba). The result is the same as a dense scan at a
+fraction of its cost.
 """
 
 from __future__ import annotations
@@ -14,9 +15,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Protocol
 
+import numba
 import numpy as np
+from numpy.typing import NDArray
 
-from solver.expsum import ExpSum, Real, exp_grid, re_matmul
+from solver.expsum import Complex, ExpSum, Int, Real, exp_grid
 
 #: Samples per period of the highest significant frequency on the dense grid.
 SAMPLES_PER_PERIOD = 12
@@ -37,6 +40,14 @@ CANDIDATE_RATIO = 0.9
 MAX_CANDIDATES = 12
 
 
+#: `_dense_refine`'s signature
+_DENSE_REFINE = (
+    "i8(c16[::1], i8[::1], c16[:, ::1], c16[::1], i8[::1], c16[:, ::1], c16[::1], i8[::1],"
+    " c16[:, ::1], c16[:, ::1], f8[::1], i8[::1], f8, b1[:, ::1], f8[::1], b1, f8, i8, i8, f8,"
+    " f8[::1], f8[::1], i8[::1], f8[::1], f8[::1])"
+)
+
+
 class Piece(Protocol):
     """A segment of piecewise histories (see `solver.closed_form.Segment`)."""
 
@@ -52,41 +63,6 @@ class Piece(Protocol):
 
 def _count(length: float, omega: float, per_period: int) -> int:
     return int(min(MAX_GRID, max(16, np.ceil(length * omega * per_period / (2 * np.pi)) + 1)))
-
-
-def _at(e: ExpSum, rows: np.ndarray, t: Real) -> Real:
-    """Channel ``rows[i]`` of `e` at local time ``t[i]``."""
-    return np.einsum("ik,ki->i", e.a[rows], e.basis(t)).real
-
-
-def _refine(
-    e: ExpSum, rows: np.ndarray, tc: Real, lo: Real, hi: Real, length: float
-) -> tuple[Real, Real]:
-    """Safeguarded Newton steps on ``x' = 0`` from ``tc`` within ``[lo, hi]``; |x| and times."""
-    if e.q.any():
-        d1 = e.derivative()
-        d2 = d1.derivative()
-
-        def slopes(t: Real) -> tuple[Real, Real]:
-            return _at(d1, rows, t), _at(d2, rows, t)
-
-    else:  # one basis serves both derivatives
-        a1 = e.a[rows] * e.s
-        a2 = a1 * e.s
-
-        def slopes(t: Real) -> tuple[Real, Real]:
-            b = np.exp(np.multiply.outer(t, e.s))
-            return np.einsum("ik,ik->i", a1, b).real, np.einsum("ik,ik->i", a2, b).real
-
-    for _ in range(NEWTON_STEPS):
-        g, h = slopes(tc)
-        step = np.where(h != 0, g / np.where(h != 0, h, 1.0), 0.0)
-        new = np.clip(tc - step, lo, hi)
-        done = np.abs(new - tc) <= 1e-14 * max(length, 1.0)
-        tc = new
-        if done.all():
-            break
-    return np.abs(_at(e, rows, tc)), tc
 
 
 def segment_peaks(e: ExpSum, length: float) -> tuple[Real, Real]:
@@ -148,55 +124,151 @@ def _segment(
         return values, times, none
     n_f = max(2, min(_count(h_c, fine, SAMPLES_PER_PERIOD), MAX_GRID // flagged.size + 1))
     h_f = h_c / (n_f - 1)
-    starts = h_c * flagged.astype(float)
-    xs = np.abs(_dense(e, starts, h_f, n_f)).reshape(chans, -1)
-    t = (starts[:, None] + h_f * np.arange(n_f)).ravel()  # sample times, in xs's order
-    top = xs.argmax(axis=1)
-    values, times = xs[np.arange(chans), top], t[top]
-    # local maxima in time order; a run of flagged intervals ends where the next is not flagged
-    prev = np.full(xs.shape, -np.inf)
-    nxt = np.full(xs.shape, -np.inf)
-    prev[:, 1:], nxt[:, :-1] = xs[:, :-1], xs[:, 1:]
-    gap = np.flatnonzero(np.diff(flagged) != 1)  # rows followed by a gap
-    prev[:, (gap + 1) * n_f] = -np.inf
-    nxt[:, gap * n_f + n_f - 1] = -np.inf
-    peak = (xs >= prev) & (xs > nxt) & np.repeat(maybe[:, flagged], n_f, axis=1)
     # between samples a maximum exceeds its best sample by at most h^2/8 max|x''|
     slack = (amp * rate**2).sum(axis=1) * h_f**2 / 8.0
-    cand = peak & (xs >= (values - slack)[:, None])
-    if rivals:
-        cand |= peak & (xs >= CANDIDATE_RATIO * values[:, None])
-    if cand.sum() > MAX_CANDIDATES * chans:  # keep each channel's best few
-        rank = np.argsort(np.argsort(-np.where(cand, xs, -1.0), axis=1), axis=1)
-        cand &= rank < MAX_CANDIDATES
-    rows, idx = np.nonzero(cand)
-    if not rows.size:
-        return values, times, none
-    val, tc = _refine(
-        e, rows, t[idx], np.maximum(t[idx] - h_f, 0.0), np.minimum(t[idx] + h_f, length), length
-    )
-    for r, v, tt in zip(rows, val, tc, strict=True):
-        if v > values[r]:
-            values[r], times[r] = v, tt
-    return values, times, (rows, val, tc)
+    d1 = e.derivative() if e.q.any() else e  # (without powers the kernel scales by s)
+    d2 = d1.derivative() if e.q.any() else e
+    rows = np.empty(MAX_CANDIDATES * chans, np.int64)
+    val, tc = np.empty(rows.size), np.empty(rows.size)
+    found = _dense_refine(
+        *(np.ascontiguousarray(v) for v in (e.s, e.q, e.a, d1.s, d1.q, d1.a, d2.s, d2.q, d2.a)),
+        exp_grid(e.s, h_f, n_f), h_c * flagged.astype(float), flagged, h_f,
+        np.ascontiguousarray(maybe[:, flagged]), slack, rivals, CANDIDATE_RATIO,
+        MAX_CANDIDATES, NEWTON_STEPS, length, values, times, rows, val, tc,
+    )  # fmt: skip
+    return values, times, (rows[:found], val[:found], tc[:found])
 
 
-#: Elements of one block of the dense pass (bounds memory).
-_DENSE_BLOCK = 1 << 20
+@numba.njit(cache=True)
+def _value(s: Complex, q: Int, a: Complex, c: int, t: float) -> float:  # pragma: no cover
+    """Channel c of the sum at local time t (s): ``Re sum_k a[c, k] t**q_k exp(s_k t)``."""
+    v = 0.0
+    for k in range(s.size):
+        v += (a[c, k] * np.exp(s[k] * t)).real * t ** q[k]
+    return v
 
 
-def _dense(e: ExpSum, starts: Real, step: float, n: int) -> Real:
-    """Values on ``starts[i] + j * step``, j < n, shape (C, len(starts), n)."""
-    if e.q.any():
-        t = starts[:, None] + step * np.arange(n)
-        return e(t.ravel()).reshape(e.channels, starts.size, n)
-    grid = exp_grid(e.s, step, n)
-    out = np.empty((n, starts.size, e.channels))
-    per = max(1, _DENSE_BLOCK // (e.channels * max(e.s.size, n)))
-    for i in range(0, starts.size, per):
-        c = e.a[None] * np.exp(np.multiply.outer(starts[i : i + per], e.s))[:, None, :]
-        out[:, i : i + per] = re_matmul(grid, c.reshape(-1, e.s.size)).reshape(n, -1, e.channels)
-    return out.transpose(2, 1, 0)
+@numba.njit(cache=True)
+def _slopes(s: Complex, a: Complex, c: int, t: float) -> tuple[float, float]:  # pragma: no cover
+    """First and second derivatives of channel c of a sum without powers at local time t."""
+    d = dd = 0.0
+    for k in range(s.size):
+        z = a[c, k] * s[k] * np.exp(s[k] * t)
+        d += z.real
+        dd += (z * s[k]).real
+    return d, dd
+
+
+@numba.njit(_DENSE_REFINE, cache=True)
+def _dense_refine(
+    s: Complex,
+    q: Int,
+    a: Complex,
+    s1: Complex,
+    q1: Int,
+    a1: Complex,
+    s2: Complex,
+    q2: Int,
+    a2: Complex,
+    grid: Complex,
+    starts: Real,
+    flagged: Int,
+    h_f: float,
+    maybe: NDArray[np.bool_],
+    slack: Real,
+    rivals: bool,
+    ratio: float,
+    most: int,
+    newton: int,
+    length: float,
+    values: Real,
+    times: Real,
+    rows: Int,
+    val: Real,
+    tc: Real,
+) -> int:  # pragma: no cover - compiled; run by every simulation
+    """Dense pass and refinement of one segment's channels; returns the contenders' count.
+
+    The flagged coarse intervals (index `flagged`, local start `starts`, s) are sampled on
+    step `h_f` (`grid` holds ``exp(s j h_f)``); `values`, `times` receive each channel's best
+    sample. The local maxima of channel c within `slack[c]` of its best (or, with `rivals`,
+    `ratio` of it), at most `most` per channel, are refined by safeguarded Newton steps on the
+    derivatives (``(s1, q1, a1)`` and ``(s2, q2, a2)``; with no powers, ``a s`` and ``a s**2``)
+    and written to `rows`, `val`, `tc`; a refined value above the best sample replaces it.
+    """
+    C, K = a.shape
+    F, n_f = starts.size, grid.shape[0]
+    powered = K > 0 and q.max() > 0
+    xs = np.empty((C, F * n_f))
+    if powered:  # t**q exp(s t) does not shift by a factor: one sample at a time
+        for f in range(F):
+            for j in range(n_f):
+                for c in range(C):
+                    xs[c, f * n_f + j] = abs(_value(s, q, a, c, starts[f] + j * h_f))
+    else:  # each interval's coefficients at its start, against exp(s j h_f)
+        FT = np.empty((2 * K, n_f))
+        FT[0::2], FT[1::2] = grid.real.T, -grid.imag.T
+        ZT = np.empty((F * C, 2 * K))
+        for f in range(F):
+            for k in range(K):
+                shift = np.exp(s[k] * starts[f])
+                for c in range(C):
+                    z = a[c, k] * shift
+                    ZT[f * C + c, 2 * k], ZT[f * C + c, 2 * k + 1] = z.real, z.imag
+        X = ZT @ FT
+        for f in range(F):
+            for c in range(C):
+                for j in range(n_f):
+                    xs[c, f * n_f + j] = abs(X[f * C + c, j])
+    for c in range(C):
+        m = np.argmax(xs[c])
+        values[c], times[c] = xs[c, m], starts[m // n_f] + (m % n_f) * h_f
+    found = 0
+    cand = np.empty(F * n_f, np.int64)
+    scale = 1e-14 * max(length, 1.0)
+    for c in range(C):
+        # local maxima in time order; a run of flagged intervals ends before a gap
+        got = 0
+        for m in range(F * n_f):
+            f, j = m // n_f, m % n_f
+            if not maybe[c, f]:
+                continue
+            x = xs[c, m]
+            joined_prev = j > 0 or (f > 0 and flagged[f - 1] == flagged[f] - 1)
+            joined_next = j < n_f - 1 or (f < F - 1 and flagged[f + 1] == flagged[f] + 1)
+            if joined_prev and not x >= xs[c, m - 1]:
+                continue
+            if joined_next and not x > xs[c, m + 1]:
+                continue
+            if x >= values[c] - slack[c] or (rivals and x >= ratio * values[c]):
+                cand[got] = m
+                got += 1
+        if got > most:  # keep the channel's best few, in time order
+            keep = np.sort(cand[:got][np.argsort(-xs[c][cand[:got]])[:most]])
+            cand[:most] = keep
+            got = most
+        best_v, best_t = values[c], times[c]
+        for g in range(got):
+            m = cand[g]
+            t = starts[m // n_f] + (m % n_f) * h_f
+            lo, hi = max(t - h_f, 0.0), min(t + h_f, length)
+            for _ in range(newton):
+                if powered:
+                    d, dd = _value(s1, q1, a1, c, t), _value(s2, q2, a2, c, t)
+                else:
+                    d, dd = _slopes(s, a, c, t)
+                new = min(max(t - (d / dd if dd != 0 else 0.0), lo), hi)
+                done = abs(new - t) <= scale
+                t = new
+                if done:
+                    break
+            v = abs(_value(s, q, a, c, t))
+            rows[found], val[found], tc[found] = c, v, t
+            found += 1
+            if v > best_v:
+                best_v, best_t = v, t
+        values[c], times[c] = best_v, best_t
+    return found
 
 
 def peaks(pieces: Sequence[Piece]) -> tuple[Real, Real]:
