@@ -130,8 +130,9 @@ def _segment(
     d2 = d1.derivative() if e.q.any() else e
     rows = np.empty(MAX_CANDIDATES * chans, np.int64)
     val, tc = np.empty(rows.size), np.empty(rows.size)
+    c = np.ascontiguousarray  # (the kernel takes C-ordered arrays)
     found = _dense_refine(
-        *(np.ascontiguousarray(v) for v in (e.s, e.q, e.a, d1.s, d1.q, d1.a, d2.s, d2.q, d2.a)),
+        c(e.s), c(e.q), c(e.a), c(d1.s), c(d1.q), c(d1.a), c(d2.s), c(d2.q), c(d2.a),
         exp_grid(e.s, h_f, n_f), h_c * flagged.astype(float), flagged, h_f,
         np.ascontiguousarray(maybe[:, flagged]), slack, rivals, CANDIDATE_RATIO,
         MAX_CANDIDATES, NEWTON_STEPS, length, values, times, rows, val, tc,
@@ -221,8 +222,8 @@ def _dense_refine(
                 for j in range(n_f):
                     xs[c, f * n_f + j] = abs(X[f * C + c, j])
     for c in range(C):
-        m = np.argmax(xs[c])
-        values[c], times[c] = xs[c, m], starts[m // n_f] + (m % n_f) * h_f
+        top = np.argmax(xs[c])
+        values[c], times[c] = xs[c, top], starts[top // n_f] + (top % n_f) * h_f
     found = 0
     cand = np.empty(F * n_f, np.int64)
     scale = 1e-14 * max(length, 1.0)
@@ -249,8 +250,7 @@ def _dense_refine(
             got = most
         best_v, best_t = values[c], times[c]
         for g in range(got):
-            m = cand[g]
-            t = starts[m // n_f] + (m % n_f) * h_f
+            t = starts[cand[g] // n_f] + (cand[g] % n_f) * h_f
             lo, hi = max(t - h_f, 0.0), min(t + h_f, length)
             for _ in range(newton):
                 if powered:
