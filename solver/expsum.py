@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -124,33 +125,35 @@ class ExpSum:
         )
 
 
-def exp_grid(s: Complex, step: float, n: int, *, time_last: bool = False) -> Complex:
-    """``exp(s t_j)`` on ``t_j = j * step``, j < n, for exponents `s` of any shape.
+def exp_grid(s: Complex, step: float, n: int) -> Complex:
+    """``exp(s t_j)`` on ``t_j = j * step``, j < n, for exponents `s` (K,): shape (n, K).
 
-    Shape (n, *s.shape), or (*s.shape, n) with `time_last`. Built by doubling,
-    ``exp(s t_(j + m)) = exp(s t_j) exp(s m step)`` for m = 1, 2, 4, ...: about log2(n)
-    complex exponentials per exponent instead of n (a complex exponential costs twenty
-    products), and each value carries at most log2(n) + 1 roundings.
+    Built by doubling, ``exp(s t_(j + m)) = exp(s t_j) exp(s m step)`` for m = 1, 2, 4, ...:
+    about log2(n) complex exponentials per exponent instead of n (a complex exponential costs
+    twenty products), and each value carries at most log2(n) + 1 roundings. Factors below
+    ``exp(-350)`` are flushed to 0: a product of two such factors stays a normal number
+    (subnormal operands slow floating-point arithmetic a hundredfold). Compiled (numba).
     """
-    s = np.asarray(s, complex)
-    out = np.empty((*s.shape, n) if time_last else (n, *s.shape), complex)
+    return _exp_grid(np.ascontiguousarray(s, complex), float(step), int(n))
+
+
+@numba.njit("c16[:, ::1](c16[::1], f8, i8)", cache=True)
+def _exp_grid(s: Complex, step: float, n: int) -> Complex:  # pragma: no cover - compiled
+    out = np.empty((n, s.size), np.complex128)
     if n == 0:
         return out
-    grid = np.moveaxis(out, -1, 0) if time_last else out  # a view, time first
-    grid[0] = 1.0
-    doublings = max(0, (n - 1).bit_length())
-    factors = _exp(np.multiply.outer(step * 2.0 ** np.arange(doublings), s))
-    for i in range(doublings):
-        m = 1 << i
-        w = min(m, n - m)
-        np.multiply(grid[:w], factors[i], out=grid[m : m + w])
+    out[0] = 1.0
+    factor = np.empty(s.size, np.complex128)
+    m = 1
+    while m < n:
+        for k in range(s.size):
+            z = s[k] * (step * m)
+            factor[k] = 0.0 if z.real < -350.0 else np.exp(z)
+        for j in range(min(m, n - m)):
+            for k in range(s.size):
+                out[m + j, k] = out[j, k] * factor[k]
+        m *= 2
     return out
-
-
-def _exp(z: Complex) -> Complex:
-    """``exp(z)``, flushed to 0 below ``exp(-350)``: a product of two such factors stays a
-    normal number (subnormal operands slow floating-point arithmetic a hundredfold)."""
-    return np.where(z.real < -350.0, 0.0, np.exp(np.maximum(z.real, -350.0) + 1j * z.imag))
 
 
 def re_matmul(g: Complex, a: Complex) -> Real:
@@ -249,13 +252,15 @@ def respond(eig: Eigen, u: ExpSum, z0: Real, length: float) -> ExpSum:
     wp0 = np.zeros(n, complex)  # particular solution of the modal coordinates at t = 0
 
     deg0 = u.q == 0
+    powered = not deg0.all()
+    sel = deg0 if powered else slice(None)  # (the usual case: views, not copies)
     if deg0.any():
-        c = np.where(plain[:, deg0], f[:, deg0] / safe[:, deg0], 0)
+        c = np.where(plain[:, sel], f[:, sel] / safe[:, sel], 0)
         wp0 += c.sum(axis=1)
-        s_out.append(u.s[deg0])
-        q_out.append(u.q[deg0])
+        s_out.append(u.s[sel])
+        q_out.append(u.q[sel])
         a_out.append(eig.V @ c)
-    for k in np.flatnonzero(~deg0):
+    for k in np.flatnonzero(~deg0) if powered else ():
         deg = int(u.q[k])
         ck = np.where(plain[:, k], f[:, k] / safe[:, k], 0)
         for p in range(deg, -1, -1):
@@ -265,7 +270,7 @@ def respond(eig: Eigen, u: ExpSum, z0: Real, length: float) -> ExpSum:
             q_out.append(np.array([p]))
             a_out.append((eig.V @ ck)[:, None])
         wp0 += ck
-    for j, k in zip(*np.nonzero(resonant), strict=True):
+    for j, k in zip(*np.nonzero(resonant), strict=True) if resonant.any() else ():
         deg = int(u.q[k])
         for m in range(_SERIES_TERMS):
             p = deg + m + 1

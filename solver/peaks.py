@@ -87,18 +87,10 @@ def _segment(
         return values, times, none
     rate = np.abs(e.s) + e.q / max(length, 1e-300)
     amp = np.abs(e.a) * np.power(max(length, 1.0), e.q)[None, :]
-    total = amp.sum(axis=1, keepdims=True)
-    significant = (amp >= SIGNIFICANT * total) & (amp > 0)
-    if not significant.any():
+    cut, fine = _rates(rate, np.abs(e.s.imag), amp, amp.sum(axis=1))
+    if fine < 0.0:  # no significant term
         return values, times, none
-    fine = float(np.abs(e.s.imag[significant.any(axis=0)]).max())
-
-    # coarse pass: the cut is the lowest rate whose tail holds at most TAIL of every channel
-    order = np.argsort(rate)
-    tail = np.cumsum(amp[:, order[::-1]], axis=1)[:, ::-1]  # tail[:, i]: terms order[i:]
-    ok = (tail <= TAIL * total).all(axis=0)
-    first = int(np.argmax(ok)) if ok.any() else rate.size
-    cut = float(rate[order[first - 1]]) if first > 0 else 0.0
+    # coarse pass: the low terms, below the cut
     low = rate <= cut
     n_c = _count(length, max(cut, 1e-12), COARSE_SAMPLES_PER_PERIOD)
     h_c = length / (n_c - 1)
@@ -138,6 +130,32 @@ def _segment(
         MAX_CANDIDATES, NEWTON_STEPS, length, values, times, rows, val, tc,
     )  # fmt: skip
     return values, times, (rows[:found], val[:found], tc[:found])
+
+
+@numba.njit("UniTuple(f8, 2)(f8[::1], f8[::1], f8[:, ::1], f8[::1])", cache=True)
+def _rates(
+    rate: Real, imag: Real, amp: Real, total: Real
+) -> tuple[float, float]:  # pragma: no cover - compiled; run by every simulation
+    """The coarse cut, the lowest rate (1/s) whose tail, the terms above it, holds at most
+    `TAIL` of every channel's `total`, and the fine rate, the highest `imag` (rad/s) of a term
+    significant in some channel (-1 when none is). `amp` (C, K) holds the terms' amplitudes,
+    `rate` (K,) their rates."""
+    C, K = amp.shape
+    fine = -1.0
+    for k in range(K):
+        for c in range(C):
+            if amp[c, k] > 0.0 and amp[c, k] >= SIGNIFICANT * total[c]:
+                fine = max(fine, imag[k])
+                break
+    order = np.argsort(rate)
+    tail = np.zeros(C)
+    for i in range(K - 1, -1, -1):  # from the fastest term down, until a tail is too large
+        for c in range(C):
+            tail[c] += amp[c, order[i]]
+        for c in range(C):
+            if not tail[c] <= TAIL * total[c]:
+                return rate[order[i]], fine
+    return 0.0, fine
 
 
 @numba.njit(cache=True)

@@ -40,8 +40,7 @@ def events(scn: Scenario) -> Real:
     times = [0.0, end]
     for ld in scn.loads:
         times += [ld.entry_time, ld.entry_time + scn.beam.length / ld.speed]
-    t = np.unique(np.clip(times, 0.0, end))
-    return t
+    return np.array(sorted({min(max(t, 0.0), end) for t in times}))  # (a handful: no np.unique)
 
 
 def on_beam(scn: Scenario, t: float) -> list[int]:

@@ -28,7 +28,6 @@ def test_exp_grid_matches_exp(n: int) -> None:
     assert grid.shape == (n, s.size)
     # a phase w t carries a rounding of about eps w t in either way of computing it
     assert np.abs(grid - direct).max() <= 1e-15 * (1.0 + np.abs(s).max() * step * n)
-    np.testing.assert_array_equal(exp_grid(s, step, n, time_last=True), grid.T)
 
 
 def test_exp_grid_flushes_instead_of_subnormals() -> None:
