@@ -239,6 +239,12 @@ def respond(eig: Eigen, u: ExpSum, z0: Real, length: float) -> ExpSum:
     ``t**(q+1) exp(lambda t)`` terms, the analytic limit, never a division by zero.
     """
     n = eig.lam.size
+    if not u.q.any():  # the usual case, compiled; None when an exponent meets a pole
+        a = _plain_response(eig.V, eig.Vinv, eig.lam, u.s, u.a, np.asarray(z0, float), length)
+        if a is not None:
+            keep = eig.lam.imag >= 0
+            s = np.concatenate([u.s, eig.lam[keep]])
+            return ExpSum(s, np.zeros(s.size, np.int64), a).merged()
     f = eig.Vinv @ u.a  # modal forcing, (J, K)
     delta = u.s[None, :] - eig.lam[:, None]
     small = np.abs(delta) * max(length, 1e-300) < RESONANCE
@@ -288,6 +294,33 @@ def respond(eig: Eigen, u: ExpSum, z0: Real, length: float) -> ExpSum:
     return ExpSum(
         np.concatenate(s_out), np.concatenate(q_out).astype(np.int64), np.concatenate(a_out, axis=1)
     ).merged()
+
+
+@numba.njit(cache=True)
+def _plain_response(
+    V: Complex, Vinv: Complex, lam: Complex, s: Complex, a: Complex, z0: Real, length: float
+) -> Complex | None:  # pragma: no cover - compiled; run by every closed-form segment
+    """`respond`'s coefficients for inputs without powers: the particular response of each
+    input term, then the homogeneous one of each pole with ``Im lam >= 0`` (doubled when
+    complex); None when an exponent meets a pole (the resonant series)."""
+    f = Vinv @ a  # modal forcing, (J, K)
+    J, K = f.shape
+    c = np.zeros((J, K), np.complex128)
+    for j in range(J):
+        for k in range(K):
+            if f[j, k] != 0:
+                delta = s[k] - lam[j]
+                if abs(delta) * max(length, 1e-300) < RESONANCE:
+                    return None
+                c[j, k] = f[j, k] / delta
+    h = Vinv @ (z0 - (V @ c.sum(axis=1)).real).astype(np.complex128)
+    keep = np.flatnonzero(lam.imag >= 0)
+    out = np.empty((V.shape[0], K + keep.size), np.complex128)
+    out[:, :K] = V @ c
+    for i in range(keep.size):
+        j = keep[i]
+        out[:, K + i] = V[:, j] * (h[j] * (2.0 if lam[j].imag > 0 else 1.0))
+    return out
 
 
 def _factorial(m: int) -> float:
