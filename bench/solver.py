@@ -56,14 +56,13 @@ def main() -> None:
     n = 20_000
     lo, hi = np.log([3.0, 100.0, 1.0]), np.log([30.0, 1e5, 2000.0])
     designs = np.exp(rng.uniform(lo, hi, size=(n, 3)))
+    out = batch_peaks(scn, designs)  # all six quantities, checked below
     for names, label in [
         (None, "all six quantities"),
         (["relative_displacement", "absorber_stroke"], "objective + stroke"),
     ]:
-        t = time.perf_counter()
-        out = batch_peaks(scn, designs, quantities=names)  # type: ignore[arg-type]
-        el = time.perf_counter() - t
-        print(f"batch_peaks, {label:20s} {n / el:9.0f} designs/s  (target >= 20000)")
+        el = median_time(lambda: batch_peaks(scn, designs, quantities=names), 3)  # type: ignore[arg-type]  # noqa: B023
+        print(f"batch_peaks, {label:20s} {n / el:9.0f} designs/s  (target >= 20000, median of 3)")
     check = rng.choice(n, 40, replace=False)
     err = 0.0
     sub = scn.subsystems[0]
