@@ -426,12 +426,12 @@ def _search(
         reach = _reaching(upper, best[d], windows)
         kw = reach.size
         for p in range(P):  # exp(lam j h_f), restarted from an exact one every RESTART
-            g, step = 1.0 + 0.0j, np.exp(lam[d, p] * h_f)
+            z, step = 1.0 + 0.0j, np.exp(lam[d, p] * h_f)
             for j in range(per):
                 if j % RESTART == 0:
-                    g = np.exp(lam[d, p] * (j * h_f))
-                FT[2 * (K + p), j], FT[2 * (K + p) + 1, j] = g.real, -g.imag
-                g *= step
+                    z = np.exp(lam[d, p] * (j * h_f))
+                FT[2 * (K + p), j], FT[2 * (K + p) + 1, j] = z.real, -z.imag
+                z *= step
         for w in range(kw):
             for k in range(K):
                 c = pc[d, k] * E[reach[w], k]
