@@ -2,7 +2,8 @@
 
 For a ladder of masses across the mass bounds, stiffness and damping are tuned by IPOPT
 (started from Den Hartog's tuning for that mass, from the previous mass's best design and from
-the best design of a seeded screen at that mass); the non-dominated designs form the front.
+the `SCREENED` best designs of a seeded screen at that mass); the non-dominated designs form
+the front.
 """
 
 from __future__ import annotations
@@ -19,11 +20,14 @@ from solver import Absorber
 
 #: Masses on the ladder.
 MASSES = 6
+#: Best designs of the screen at each mass that start IPOPT too.
+SCREENED = 2
 
 
 def run_pareto(ev: Evaluator, starts: list[Design]) -> Outcome:
     """IPOPT per mass with the mass fixed, from Den Hartog's tuning, from the previous mass's
-    best design (continuation along the front) and from the best of a screen at that mass;
+    best design (continuation along the front) and from the best of a screen at that mass
+    (two: from one start, which basin IPOPT ends in can turn on rounding-level differences);
     the front is what no other dominates."""
     p = ev.problem
     lo, hi = p.bounds.mass
@@ -40,8 +44,8 @@ def run_pareto(ev: Evaluator, starts: list[Design]) -> Outcome:
                 starts = [den_hartog_start(ev, float(m))]  # the mass is fixed at m
                 if previous is not None:
                     starts.append((float(m), previous.design[1], previous.design[2]))
-                # and the screen's best at this mass: another basin than the two above
-                starts += screened_starts(ev, p.seed + k, 1)
+                # and the screen's best at this mass: other basins than the two above
+                starts += screened_starts(ev, p.seed + k, SCREENED)
                 exchange = Exchange(ev, twin)
                 for s in starts:
                     solve_from(ev, twin, s, exchange)
