@@ -12,9 +12,10 @@ import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
-from solver.expsum import Eigen, ExpSum, Real, concat, respond
+from solver.expsum import Complex, Eigen, ExpSum, Real, concat, respond
 from solver.models import QUANTITIES, Coupling, LoadModel, Scenario
 from solver.system import (
     SubsystemMatrices,
@@ -110,21 +111,29 @@ def _beam_forcing(scn: Scenario, active: list[int], t0: float) -> ExpSum:
 
 def _beam_eigen(omega: Real, zeta: float, ratio: float) -> Eigen:
     """Closed-form decomposition of uncoupled modes ``(1+R) q'' + 2 zeta w q' + w^2 q``."""
+    return Eigen(*_beam_eigen_parts(np.ascontiguousarray(omega, float), zeta, ratio))
+
+
+@numba.njit(cache=True)
+def _beam_eigen_parts(
+    omega: Real, zeta: float, ratio: float
+) -> tuple[Complex, Complex, Complex]:  # pragma: no cover - compiled; run by every segment
+    """Poles, eigenvectors and their inverse, 2 x 2 blocks ``[q_m, q_m']`` per mode."""
     n = omega.size
+    lam = np.empty(2 * n, np.complex128)
+    V = np.zeros((2 * n, 2 * n), np.complex128)
+    Vinv = np.zeros((2 * n, 2 * n), np.complex128)
     root = np.sqrt(1.0 + ratio - zeta**2)
-    lp = omega * (-zeta + 1j * root) / (1.0 + ratio)
-    lm = np.conj(lp)
-    lam = np.empty(2 * n, complex)
-    lam[0::2], lam[1::2] = lp, lm
-    V = np.zeros((2 * n, 2 * n), complex)
-    Vinv = np.zeros_like(V)
-    i = np.arange(n)
-    V[2 * i, 2 * i] = V[2 * i, 2 * i + 1] = 1.0
-    V[2 * i + 1, 2 * i], V[2 * i + 1, 2 * i + 1] = lp, lm
-    d = 1.0 / (lm - lp)
-    Vinv[2 * i, 2 * i], Vinv[2 * i, 2 * i + 1] = lm * d, -d
-    Vinv[2 * i + 1, 2 * i], Vinv[2 * i + 1, 2 * i + 1] = -lp * d, d
-    return Eigen(lam, V, Vinv)
+    for i in range(n):
+        lp = omega[i] * (-zeta + 1j * root) / (1.0 + ratio)
+        lm = np.conj(lp)
+        lam[2 * i], lam[2 * i + 1] = lp, lm
+        V[2 * i, 2 * i] = V[2 * i, 2 * i + 1] = 1.0
+        V[2 * i + 1, 2 * i], V[2 * i + 1, 2 * i + 1] = lp, lm
+        d = 1.0 / (lm - lp)
+        Vinv[2 * i, 2 * i], Vinv[2 * i, 2 * i + 1] = lm * d, -d
+        Vinv[2 * i + 1, 2 * i], Vinv[2 * i + 1, 2 * i + 1] = -lp * d, d
+    return lam, V, Vinv
 
 
 def _q_rows(n: int, total: int, offset: int = 0) -> Real:

@@ -57,7 +57,7 @@ def simulate(
         method = "closed_form" if closed_form.applies(scenario) else "time_integration"
     start = time.perf_counter()
     mats = [subsystem_matrices(s) for s in scenario.subsystems]
-    t_series = np.linspace(0.0, scenario.window, samples)
+    t_series = np.linspace(0.0, scenario.window, samples) if samples else np.zeros(0)
     if method == "closed_form":
         try:
             segs = closed_form.segments(scenario, mats)
