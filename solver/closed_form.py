@@ -111,10 +111,10 @@ def _beam_forcing(scn: Scenario, active: list[int], t0: float) -> ExpSum:
 
 def _beam_eigen(omega: Real, zeta: float, ratio: float) -> Eigen:
     """Closed-form decomposition of uncoupled modes ``(1+R) q'' + 2 zeta w q' + w^2 q``."""
-    return Eigen(*_beam_eigen_parts(np.ascontiguousarray(omega, float), zeta, ratio))
+    return Eigen(*_beam_eigen_parts(np.ascontiguousarray(omega, float), float(zeta), float(ratio)))
 
 
-@numba.njit(cache=True)
+@numba.njit("Tuple((c16[::1], c16[:, ::1], c16[:, ::1]))(f8[::1], f8, f8)", cache=True)
 def _beam_eigen_parts(
     omega: Real, zeta: float, ratio: float
 ) -> tuple[Complex, Complex, Complex]:  # pragma: no cover - compiled; run by every segment

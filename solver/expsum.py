@@ -240,7 +240,11 @@ def respond(eig: Eigen, u: ExpSum, z0: Real, length: float) -> ExpSum:
     """
     n = eig.lam.size
     if not u.q.any():  # the usual case, compiled; None when an exponent meets a pole
-        a = _plain_response(eig.V, eig.Vinv, eig.lam, u.s, u.a, np.asarray(z0, float), length)
+        cont = np.ascontiguousarray  # (the kernel takes C-ordered arrays)
+        a = _plain_response(
+            cont(eig.V), cont(eig.Vinv), cont(eig.lam), cont(u.s), cont(u.a), cont(z0, float),
+            float(length),
+        )  # fmt: skip
         if a is not None:
             keep = eig.lam.imag >= 0
             s = np.concatenate([u.s, eig.lam[keep]])
@@ -258,15 +262,13 @@ def respond(eig: Eigen, u: ExpSum, z0: Real, length: float) -> ExpSum:
     wp0 = np.zeros(n, complex)  # particular solution of the modal coordinates at t = 0
 
     deg0 = u.q == 0
-    powered = not deg0.all()
-    sel = deg0 if powered else slice(None)  # (the usual case: views, not copies)
     if deg0.any():
-        c = np.where(plain[:, sel], f[:, sel] / safe[:, sel], 0)
+        c = np.where(plain[:, deg0], f[:, deg0] / safe[:, deg0], 0)
         wp0 += c.sum(axis=1)
-        s_out.append(u.s[sel])
-        q_out.append(u.q[sel])
+        s_out.append(u.s[deg0])
+        q_out.append(u.q[deg0])
         a_out.append(eig.V @ c)
-    for k in np.flatnonzero(~deg0) if powered else ():
+    for k in np.flatnonzero(~deg0):
         deg = int(u.q[k])
         ck = np.where(plain[:, k], f[:, k] / safe[:, k], 0)
         for p in range(deg, -1, -1):
@@ -276,7 +278,7 @@ def respond(eig: Eigen, u: ExpSum, z0: Real, length: float) -> ExpSum:
             q_out.append(np.array([p]))
             a_out.append((eig.V @ ck)[:, None])
         wp0 += ck
-    for j, k in zip(*np.nonzero(resonant), strict=True) if resonant.any() else ():
+    for j, k in zip(*np.nonzero(resonant), strict=True):
         deg = int(u.q[k])
         for m in range(_SERIES_TERMS):
             p = deg + m + 1
@@ -296,7 +298,10 @@ def respond(eig: Eigen, u: ExpSum, z0: Real, length: float) -> ExpSum:
     ).merged()
 
 
-@numba.njit(cache=True)
+@numba.njit(
+    "optional(c16[:, ::1])(c16[:, ::1], c16[:, ::1], c16[::1], c16[::1], c16[:, ::1], f8[::1], f8)",
+    cache=True,
+)
 def _plain_response(
     V: Complex, Vinv: Complex, lam: Complex, s: Complex, a: Complex, z0: Real, length: float
 ) -> Complex | None:  # pragma: no cover - compiled; run by every closed-form segment
