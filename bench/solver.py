@@ -22,13 +22,18 @@ from solver.batch import batch_peaks
 from solver.integrate import integrate
 
 
-def median_time(fn, repeat: int) -> float:  # type: ignore[no-untyped-def]
-    times = []
+def times(fn, repeat: int) -> list[float]:  # type: ignore[no-untyped-def]
+    """Wall times (s) of `repeat` calls of `fn`."""
+    out = []
     for _ in range(repeat):
         t = time.perf_counter()
         fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
+        out.append(time.perf_counter() - t)
+    return out
+
+
+def median_time(fn, repeat: int) -> float:  # type: ignore[no-untyped-def]
+    return statistics.median(times(fn, repeat))
 
 
 def main() -> None:
@@ -38,9 +43,15 @@ def main() -> None:
     fast = simulate(scn)
     # the reference: rtol 1e-8 and atol 1e-8 of the static midspan deflection
     ref = integrate(scn, method="DOP853", rtol=1e-8, atol_scale=1e-8)
-    t_fast = median_time(lambda: simulate(scn), 50)
-    t_ref = median_time(lambda: integrate(scn, method="DOP853", rtol=1e-8, atol_scale=1e-8), 3)
-    print(f"simulate (closed form)      median {t_fast * 1e3:9.3f} ms")
+    # the closed form's runs in bursts between the reference's: the VM's speed drifts over
+    # seconds, so both medians take their samples over the same stretch of time
+    fasts, refs = [], []
+    for _ in range(3):
+        fasts += times(lambda: simulate(scn), 100)
+        refs += times(lambda: integrate(scn, method="DOP853", rtol=1e-8, atol_scale=1e-8), 1)
+    fasts += times(lambda: simulate(scn), 100)
+    t_fast, t_ref = statistics.median(fasts), statistics.median(refs)
+    print(f"simulate (closed form)      median {t_fast * 1e3:9.3f} ms  (of {len(fasts)} runs)")
     print(f"solve_ivp DOP853 rtol 1e-8  median {t_ref * 1e3:9.1f} ms  ({ref.nfev} rhs calls)")
     print("  (atol 1e-8 x static deflection; velocities x omega_1)")
     print(f"ratio                       {t_ref / t_fast:9.0f} x   (target >= 5000 x)")
