@@ -126,7 +126,7 @@ def _segment(
     found = _dense_refine(
         c(e.s), c(e.q), c(e.a), c(d1.s), c(d1.q), c(d1.a), c(d2.s), c(d2.q), c(d2.a),
         exp_grid(e.s, h_f, n_f), h_c * flagged.astype(float), flagged, h_f,
-        np.ascontiguousarray(maybe[:, flagged]), slack, rivals, CANDIDATE_RATIO,
+        c(maybe[:, flagged]), slack, rivals, CANDIDATE_RATIO,
         MAX_CANDIDATES, NEWTON_STEPS, length, values, times, rows, val, tc,
     )  # fmt: skip
     return values, times, (rows[:found], val[:found], tc[:found])
