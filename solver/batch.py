@@ -4,11 +4,12 @@ Under one-way coupling the base motion Y(t) of a subsystem does not depend on it
 it is computed once as an exponential sum, and the response of every design follows from the
 design's 4 x 4 eigen-decomposition. On a common coarse grid the shared exponents' part of a
 whole chunk of designs is one real matrix product; compiled kernels (numba) add each design's
-poles, pick the intervals whose amplitude bound reaches the best sample, sample those finely
-and refine the best fine sample by Newton steps on the exact derivatives. Accuracy: the
-benchmark's designs agree with the full-accuracy `solver.simulate` peaks to about 1e-13; the
-tests hold them to 1e-4. The kernels compile when this module is first imported and are
-cached beside it."""
+poles and, level by level (coarse, medium when the fine step is much shorter, fine), keep the
+intervals whose bound reaches the best sample. Every local maximum of the fine samples that
+may be the peak is refined on the exact derivatives. No design's true peak is left out by a
+bound; the refinement's quadratic model leaves about 1e-9 (the benchmark's 20,000 designs
+agree with the full-accuracy `solver.simulate` peaks to 1.4e-9; the tests hold them to 1e-4).
+The kernels compile when this module is first imported and are cached beside it."""
 
 from __future__ import annotations
 
@@ -28,6 +29,10 @@ from solver.peaks import segment_peaks
 SAMPLES_PER_PERIOD = 12
 #: Samples per period of the cut rate on the coarse grid.
 COARSE_SAMPLES_PER_PERIOD = 8
+#: Fine steps per coarse interval above which a medium level prunes the intervals first.
+MEDIUM_ABOVE = 24
+#: Lattice points per fine step where the refinement evaluates the exact derivatives.
+LATTICE = 256
 #: Base-motion terms below this fraction of the total amplitude are dropped.
 PRUNE = 1e-10
 #: Terms above the coarse grid's cut rate hold at most this fraction of a design's amplitude.
@@ -35,10 +40,6 @@ TAIL = 3e-2
 #: The fine step resolves every term but a tail whose amplitudes sum to at most this fraction
 #: of the design's best coarse sample (a lower bound of its peak): the error it may cause.
 FINE_TAIL = 1e-5
-#: Coarse intervals sampled finely per design at most (those whose bound reaches the best).
-WINDOWS = 24
-#: Newton steps on the exact derivatives.
-NEWTON_STEPS = 2
 #: Largest grid, coarse or fine.
 MAX_GRID = 200_000
 #: Designs evaluated together (bounds memory).
@@ -203,15 +204,20 @@ def _chunk(
         H = V * h[:, None, :]  # homogeneous: state i, pole j
         y_pairs = np.where(qd == top, both.a[0][parent], 0.0)
         up = _derivative_coupling(qd, parent)
+        # one pole of each conjugate pair, doubled: the homogeneous part is real
+        weight = np.where(lam.imag > 0, 2.0, np.where(lam.imag == 0, 1.0, 0.0))
+        take = np.argsort(-weight, axis=1, kind="stable")[:, : int((weight > 0).sum(axis=1).max())]
+        lam_f = np.take_along_axis(lam, take, axis=1)
+        H_f = np.take_along_axis(H * weight[:, None, :], take[:, None, :], axis=2)
         grids: dict[tuple[str, float, int], Grids] = {}
         for name in names:
-            pc = np.einsum("i,nik->nk", W[name], P)
+            pc = _combine(W[name], P)
             if name == "relative_displacement":
-                pc = pc - y_pairs[None, :]
-            hist = _Histories(pc, np.einsum("i,nij->nj", W[name], H), s, qd, lam, up)
+                pc -= y_pairs[None, :]
+            hist = _Histories(pc, _combine(W[name], H_f), s, qd, lam_f, up)
             if name == "acceleration":
                 hist = hist.derivative()
-            best[name] = np.maximum(best[name], _channel_peaks(hist.folded(), length, grids))
+            best[name] = np.maximum(best[name], _channel_peaks(hist, length, grids))
         # state at the end of the segment, for the next one
         end_p = np.exp(s * length) * np.power(length, qd)
         x0 = (P @ end_p).real + np.einsum("nij,nj->ni", H, np.exp(lam * length)).real
@@ -241,16 +247,13 @@ class _Histories:
             pc[:, :-1] += self.pc[:, 1:] * self.up[:-1]
         return replace(self, pc=pc, hc=self.hc * self.lam)
 
-    def folded(self) -> _Histories:
-        """Keep one pole of each conjugate pair, doubled: the homogeneous part is real."""
-        weight = np.where(self.lam.imag > 0, 2.0, np.where(self.lam.imag == 0, 1.0, 0.0))
-        order = np.argsort(-weight, axis=1, kind="stable")
-        take = order[:, : int((weight > 0).sum(axis=1).max())]
-        return replace(
-            self,
-            hc=np.take_along_axis(self.hc * weight, take, axis=1),
-            lam=np.take_along_axis(self.lam, take, axis=1),
-        )
+
+def _combine(w: Real, A: NDArray[np.complex128]) -> NDArray[np.complex128]:
+    """``sum_i w[i] A[:, i]`` over the nonzero weights: one output of the states (n, 4, ...)."""
+    out = np.zeros_like(A[:, 0])
+    for i in np.flatnonzero(w):
+        out += w[i] * A[:, i]
+    return out
 
 
 def _channel_peaks(
@@ -260,9 +263,10 @@ def _channel_peaks(
 
     A coarse grid resolves the terms below a cut rate; the rest is bounded by the sum of its
     amplitudes. `_search` samples finely the coarse intervals whose upper bound reaches the
-    best coarse sample and refines the best fine sample by Newton steps on the exact
-    derivatives. `grids` keeps the exponential grids by (kind, step, count): the quantities of
-    one segment share exponents and poles, so each grid is built once.
+    best coarse sample (through a medium level when the fine step is much shorter) and
+    refines the best fine samples on the exact derivatives. `grids` keeps the exponential grids
+    by (kind, step, count): the quantities of one segment share exponents, so each grid is
+    built once.
     """
     pc, hc, s, qd, lam = hist.pc, hist.hc, hist.s, hist.qd, hist.lam
     rate_p = np.abs(s) + qd / length
@@ -271,8 +275,6 @@ def _channel_peaks(
     rate_h = np.abs(lam)
     total = amp_p.sum(axis=1) + amp_h.sum(axis=1)
     cut = _cut(amp_p, rate_p, amp_h, rate_h, TAIL * total)
-    low_p, low_h = rate_p <= cut, rate_h <= cut
-    tail = (amp_p * ~low_p).sum(axis=1) + (amp_h * ~low_h).sum(axis=1)
     count = _samples(length, cut, COARSE_SAMPLES_PER_PERIOD)
     h_c = length / (count - 1)
     if ("coarse", h_c, count) not in grids:
@@ -283,31 +285,65 @@ def _channel_peaks(
     ax = re_matmul(Ep, pc)  # (count, n): the shared basis' part; then |x|, with the poles
     best = np.empty(ax.shape[1])
     _add_poles_abs(ax, hc, lam, h_c, best)
-    # between two samples |x| stays below the larger one plus the chord error of the low
-    # terms, h^2/8 max|x_low''|, plus the tail's amplitude at either end
-    curv = ((amp_p * low_p) * rate_p**2).sum(axis=1) + ((amp_h * low_h) * rate_h**2).sum(axis=1)
-    margin = curv * h_c**2 / 8.0 + 2.0 * tail
-    # the fine step resolves all terms but a negligible tail
+    margin = _margin(amp_p, rate_p, amp_h, rate_h, h_c)
+    # the fine step resolves all terms but a negligible tail; many fine samples per coarse
+    # interval: through a medium level, about the square root as many per interval
     fine = _cut(amp_p, np.abs(s.imag), amp_h, np.abs(lam.imag), FINE_TAIL * best)
-    per = _samples(h_c, fine, SAMPLES_PER_PERIOD)
-    h_f = h_c / (per - 1)
-    if ("fine", h_f, per) not in grids:
-        grids["fine", h_f, per] = (exp_grid(s, h_f, per),)
-    (F,) = grids["fine", h_f, per]
+    steps = _samples(h_c, fine, SAMPLES_PER_PERIOD) - 1
+    medium = round(np.sqrt(steps)) if steps > MEDIUM_ABOVE else 1
+    per = int(np.ceil(steps / medium)) + 1
+    h_m = h_c / medium
+    h_f = h_m / (per - 1)
+    M = _grid(grids, s, h_m, medium + 1) if medium > 1 else np.empty((0, s.size), complex)
+    F = _grid(grids, s, h_f, per)
     d1 = hist.derivative()
     d2 = d1.derivative()
     out = np.empty(pc.shape[0])
+    margin_m, margin_f = (_margin(amp_p, rate_p, amp_h, rate_h, h) for h in (h_m, h_f))
+    G = _lattice(grids, s, h_f)
     _search(
-        ax, best, margin, E, F, s, qd, pc, d1.pc, d2.pc, hc, lam,
-        h_c, h_f, length, WINDOWS, NEWTON_STEPS, out,
+        ax, best, margin, margin_m, margin_f, E, M, F, G, s, qd, pc, d1.pc, d2.pc, hc, lam,
+        h_c, h_m, h_f, length, out,
     )  # fmt: skip
     return out
 
 
-#: `_search`'s signature: coarse samples and bounds, grids, basis, coefficients, steps, counts
+def _grid(
+    grids: dict[tuple[str, float, int], Grids], s: NDArray[np.complex128], h: float, count: int
+) -> NDArray[np.complex128]:
+    """``exp(s j h)`` for j < `count`, built once per chunk and segment."""
+    if ("fine", h, count) not in grids:
+        grids["fine", h, count] = (exp_grid(s, h, count),)
+    return grids["fine", h, count][0]
+
+
+def _lattice(
+    grids: dict[tuple[str, float, int], Grids], s: NDArray[np.complex128], h: float
+) -> NDArray[np.complex128]:
+    """``exp(s m h / LATTICE)`` for ``|m| <= LATTICE``: where `_refine` evaluates."""
+    if ("lattice", h, LATTICE) not in grids:
+        step = h / LATTICE
+        grids["lattice", h, LATTICE] = (exp_grid(s, step, 2 * LATTICE + 1) * np.exp(-s * h),)
+    return grids["lattice", h, LATTICE][0]
+
+
+def _margin(amp_p: Real, rate_p: Real, amp_h: Real, rate_h: Real, h: float) -> Real:
+    """Per design, how far |x| may exceed the larger of two samples `h` (s) apart.
+
+    Split x into terms it resolves, whose chord error is at most ``h**2 / 8 max|x''|``, and the
+    rest, which may add its amplitude at either sample and between: each term, of amplitude a
+    and rate r, counts with the smaller of ``a (r h)**2 / 8`` and ``2 a``.
+    """
+    cost_p = np.minimum((rate_p * h) ** 2 / 8.0, 2.0)
+    cost_h = np.minimum((rate_h * h) ** 2 / 8.0, 2.0)
+    return (amp_p * cost_p).sum(axis=1) + (amp_h * cost_h).sum(axis=1)
+
+
+#: `_search`'s signature: coarse samples and bounds, grids, basis, coefficients, steps, count
 _SEARCH = (
-    "void(f8[:, ::1], f8[::1], f8[::1], c16[:, ::1], c16[:, ::1], c16[::1], i8[::1],"
-    " c16[:, ::1], c16[:, ::1], c16[:, ::1], c16[:, ::1], c16[:, ::1], f8, f8, f8, i8, i8, f8[::1])"
+    "void(f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[::1], c16[:, ::1], c16[:, ::1], c16[:, ::1],"
+    " c16[:, ::1], c16[::1], i8[::1], c16[:, ::1], c16[:, ::1], c16[:, ::1], c16[:, ::1],"
+    " c16[:, ::1], f8, f8, f8, f8, f8[::1])"
 )
 #: Pole samples between exact exponentials in the kernels' recurrences (bounds the rounding).
 RESTART = 64
@@ -344,35 +380,144 @@ def _add_poles_abs(
                 best[d] = v
 
 
-@numba.njit("i8[::1](f8[::1], f8, i8)", cache=True)
-def _reaching(upper: Real, best: float, windows: int) -> NDArray[np.int64]:  # pragma: no cover
-    """The intervals whose upper bound `upper` reaches the `best` sample, in time order (a bound
-    or best that is not a number counts as reaching); the `windows` highest bounds when more
-    do, or none."""
-    n = upper.size
-    reach = np.empty(n, np.int64)
+@numba.njit("Tuple((i8[::1], i8[::1]))(f8[:, ::1], f8[::1], f8[::1])", cache=True)
+def _reaching(
+    ax: Real, best: Real, margin: Real
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:  # pragma: no cover - compiled
+    """Per design n, the coarse intervals ``[i, i + 1]`` whose bound
+    ``max(ax[i, n], ax[i + 1, n]) + margin[n]`` reaches ``best[n]`` (a bound that is not a
+    number reaches), in time order: ``starts[offsets[n]:offsets[n + 1]]``. Passes over the
+    samples in memory order find the reaching samples; each opens its two intervals."""
+    count, n = ax.shape
+    offsets = np.zeros(n + 1, np.int64)
+    for i in range(count):
+        row = ax[i]
+        for d in range(n):
+            if not row[d] + margin[d] < best[d]:
+                offsets[d + 1] += 1
+    offsets = np.cumsum(offsets)
+    at, samples = offsets[:-1].copy(), np.empty(offsets[-1], np.int64)
+    for i in range(count):
+        row = ax[i]
+        for d in range(n):
+            if not row[d] + margin[d] < best[d]:
+                samples[at[d]] = i
+                at[d] += 1
+    starts, out = np.empty(2 * samples.size, np.int64), np.zeros(n + 1, np.int64)
     m = 0
-    for i in range(n):
-        if not upper[i] < best:
-            reach[m] = i
-            m += 1
-    if 0 < m <= windows:
-        return reach[:m]
-    # the highest bounds, kept in descending order by insertion
-    k = min(windows, n)
-    top, at = np.empty(k), np.empty(k, np.int64)
-    m = 0
-    for i in range(n):
-        u = np.inf if np.isnan(upper[i]) else upper[i]
-        if m == k and not u > top[k - 1]:
+    for d in range(n):
+        first = m
+        for c in range(offsets[d], offsets[d + 1]):
+            for w in range(samples[c] - 1, samples[c] + 1):
+                if 0 <= w < count - 1 and (m == first or starts[m - 1] < w):
+                    starts[m] = w
+                    m += 1
+        out[d + 1] = m
+    return starts[:m], out
+
+
+@numba.njit(cache=True)
+def _refine(
+    t: float,
+    base: NDArray[np.complex128],
+    G: NDArray[np.complex128],
+    x0: float,
+    xm: float,
+    xp: float,
+    h: float,
+    length: float,
+    qd: NDArray[np.int64],
+    pc: NDArray[np.complex128],
+    d1: NDArray[np.complex128],
+    d2: NDArray[np.complex128],
+    hc: NDArray[np.complex128],
+    lam: NDArray[np.complex128],
+) -> float:  # pragma: no cover - compiled
+    """|x| at the peak near the sample `x0` at `t` (s) whose neighbours `h` (s) away are `xm`
+    and `xp` (not a number: unknown), for ``x = Re(pc . t**qd exp(s t) + hc . exp(lam t))``
+    with derivatives' coefficients `d1`, `d2`: from the vertex of the parabola through the
+    three samples (else after one Newton step), the extremum of the local quadratic model on
+    the exact derivatives. The basis is evaluated on a lattice around `t`: ``exp(s t)`` is
+    `base`, ``G[L + m] = exp(s m h / L)`` for ``|m| <= L``."""
+    L = (G.shape[0] - 1) // 2
+    delta = h / L
+    lo, hi = -min(L, int(np.floor(t / delta))), min(L, int(np.floor((length - t) / delta)))
+    m, newton = 0, 1
+    den = xm - 2.0 * x0 + xp
+    if den * x0 < 0.0 and abs(xm - xp) <= -2.0 * np.sign(x0) * den:  # a vertex within h
+        m = min(max(int(np.floor(0.5 * L * (xm - xp) / den + 0.5)), lo), hi)
+        newton = 0
+    for step in range(newton + 1):
+        v = g = gg = 0.0
+        tm = t + m * delta
+        for k in range(qd.size):
+            e = base[k] * G[L + m, k] * tm ** qd[k]
+            v += (pc[k] * e).real
+            g += (d1[k] * e).real
+            gg += (d2[k] * e).real
+        for p in range(lam.size):
+            e = hc[p] * np.exp(lam[p] * tm)
+            v += e.real
+            e *= lam[p]
+            g += e.real
+            gg += (e * lam[p]).real
+        dt = -g / gg if gg != 0.0 else np.nan
+        if step < newton and np.isfinite(dt):  # a Newton step on x' = 0, to the lattice
+            m = min(max(int(np.floor(dt / delta + 0.5)), lo), hi)
             continue
-        j = min(m, k - 1)
-        while j > 0 and top[j - 1] < u:
-            top[j], at[j] = top[j - 1], at[j - 1]
-            j -= 1
-        top[j], at[j] = u, i
-        m = min(m + 1, k)
-    return np.sort(at[:m])
+        # the extremum of the local quadratic model, when it is a maximum of |x| nearby
+        if v * gg < 0.0 and abs(dt) <= h and 0.0 <= tm + dt <= length:
+            v += 0.5 * g * dt
+        return abs(v) if np.isfinite(v) else 0.0
+    return 0.0
+
+
+@numba.njit(cache=True)
+def _pole_rows(FT: Real, K: int, lam: NDArray[np.complex128], h: float) -> None:  # pragma: no cover
+    """Rows ``2 (K + p)``, ``2 (K + p) + 1`` of `FT`: ``Re, -Im exp(lam[p] j h)`` for its
+    columns j, advanced by one product per sample and restarted every `RESTART`."""
+    for p in range(lam.size):
+        z, step = 1.0 + 0.0j, np.exp(lam[p] * h)
+        for j in range(FT.shape[1]):
+            if j % RESTART == 0:
+                z = np.exp(lam[p] * (j * h))
+            FT[2 * (K + p), j], FT[2 * (K + p) + 1, j] = z.real, -z.imag
+            z *= step
+
+
+@numba.njit(cache=True)
+def _top(X: Real) -> float:  # pragma: no cover - compiled
+    """``max |X|`` (0 for no samples)."""
+    top = 0.0
+    for w in range(X.shape[0]):
+        for j in range(X.shape[1]):
+            top = max(top, abs(X[w, j]))
+    return top
+
+
+@numba.njit(cache=True)
+def _sample(
+    Z: NDArray[np.complex128], FT: Real, qd: NDArray[np.int64], t0: NDArray[np.floating], h: float
+) -> Real:  # pragma: no cover - compiled
+    """``X[w, j] = Re(Z[w] . (t**qd) exp(. j h))``: each window w's samples from its start
+    coefficients `Z` (terms of the shared basis, then poles), `FT` as built by `_search`,
+    `t0` the windows' start times (s), for the powers ``t**qd`` of the basis."""
+    kw, R = Z.shape[0], 2 * Z.shape[1]
+    ZT = np.empty((kw, R))
+    for w in range(kw):
+        for r in range(Z.shape[1]):
+            ZT[w, 2 * r], ZT[w, 2 * r + 1] = Z[w, r].real, Z[w, r].imag
+    K = qd.size
+    if K == 0 or qd.max() == 0:
+        return ZT @ FT
+    X = np.zeros((kw, FT.shape[1]))  # t**q exp(s t) does not shift by a factor
+    for w in range(kw):
+        for j in range(FT.shape[1]):
+            t = t0[w] + j * h
+            for r in range(R):
+                q = qd[r // 2] if r < 2 * K else 0
+                X[w, j] += t**q * ZT[w, r] * FT[r, j]
+    return X
 
 
 @numba.njit(_SEARCH, cache=True)
@@ -380,8 +525,12 @@ def _search(
     ax: Real,
     best: Real,
     margin: Real,
+    medium_margin: Real,
+    fine_margin: Real,
     E: NDArray[np.complex128],
+    M: NDArray[np.complex128],
     F: NDArray[np.complex128],
+    G: NDArray[np.complex128],
     s: NDArray[np.complex128],
     qd: NDArray[np.int64],
     pc: NDArray[np.complex128],
@@ -390,91 +539,106 @@ def _search(
     hc: NDArray[np.complex128],
     lam: NDArray[np.complex128],
     h_c: float,
+    h_m: float,
     h_f: float,
     length: float,
-    windows: int,
-    newton: int,
     out: Real,
 ) -> None:  # pragma: no cover - compiled; run by every batched evaluation
     """Fine search per design: ``out[n] = max |x_n|``.
 
     Design n's history is ``Re(pc[n] . t**qd exp(s t) + hc[n] . exp(lam[n] t))``, its
     derivatives' coefficients on the shared basis are `d1`, `d2`. `ax` (count, n) holds its
-    coarse samples' magnitudes on step `h_c`, `best` their maximum and `margin` its bound on
-    how far |x| may exceed the samples between them. The intervals that may hold the peak are
-    sampled on step `h_f` (`F` holds ``exp(s j h_f)``, `E` ``exp(s i h_c)``), and the best
-    sample is refined by `newton` Newton steps.
+    coarse samples' magnitudes on step `h_c` (`E` holds ``exp(s i h_c)``), `best` their maximum
+    and `margin` its bound on how far |x| may exceed the samples between them. The intervals
+    that may hold the peak are sampled on step `h_m` (`M` holds ``exp(s j h_m)`` across one
+    coarse interval; no rows: no medium level), those of their medium intervals that may still
+    hold it (bound `medium_margin`) on step `h_f` (`F` across one medium interval). Every
+    local maximum of the fine samples within `fine_margin` of the best is refined on the exact
+    derivatives (`_refine`).
     """
-    count, n = ax.shape
-    per, K = F.shape
-    P = hc.shape[1]
+    n = ax.shape[1]
+    K, P = s.size, hc.shape[1]
     # Re(F . z) = [Re F, -Im F] . [Re z, Im z]: the shared basis' rows, then each design's
     # poles, against each window's coefficients at its start
-    FT = np.empty((2 * (K + P), per))
+    FT = np.empty((2 * (K + P), F.shape[0]))
     FT[0 : 2 * K : 2], FT[1 : 2 * K : 2] = F.real.T, -F.imag.T
-    ZT = np.empty((windows, 2 * (K + P)))
-    powered = K > 0 and qd.max() > 0
-    axt = np.ascontiguousarray(ax.T)
-    upper = np.empty(count - 1)
+    MT = np.empty((2 * (K + P), M.shape[0]))
+    MT[0 : 2 * K : 2], MT[1 : 2 * K : 2] = M.real.T, -M.imag.T
+    per, pm = F.shape[0], M.shape[0]
+    starts, offsets = _reaching(ax, best, margin)
     for d in range(n):
         if not np.isfinite(best[d]):
             out[d] = best[d]
             continue
-        a = axt[d]
-        for i in range(count - 1):
-            upper[i] = max(a[i], a[i + 1]) + margin[d]
-        reach = _reaching(upper, best[d], windows)
-        kw = reach.size
-        for p in range(P):  # exp(lam j h_f), restarted from an exact one every RESTART
-            z, step = 1.0 + 0.0j, np.exp(lam[d, p] * h_f)
-            for j in range(per):
-                if j % RESTART == 0:
-                    z = np.exp(lam[d, p] * (j * h_f))
-                FT[2 * (K + p), j], FT[2 * (K + p) + 1, j] = z.real, -z.imag
-                z *= step
-        for w in range(kw):
+        at = starts[offsets[d] : offsets[d + 1]]  # intervals on the current level's grid
+        t0 = at * h_c
+        Z = np.empty((at.size, K + P), np.complex128)
+        Ew = np.empty((at.size, K), np.complex128)  # exp(s t0) at each window's start
+        for w in range(at.size):
             for k in range(K):
-                c = pc[d, k] * E[reach[w], k]
-                ZT[w, 2 * k], ZT[w, 2 * k + 1] = c.real, c.imag
+                Ew[w, k] = E[at[w], k]
+                Z[w, k] = pc[d, k] * Ew[w, k]
             for p in range(P):
-                c = hc[d, p] * np.exp(lam[d, p] * (reach[w] * h_c))
-                ZT[w, 2 * (K + p)], ZT[w, 2 * (K + p) + 1] = c.real, c.imag
-        if powered:  # t**q exp(s t) does not shift by a factor: one sample at a time
-            X = np.zeros((kw, per))
-            for w in range(kw):
-                for j in range(per):
-                    t = reach[w] * h_c + j * h_f
-                    for r in range(2 * (K + P)):
-                        q = qd[r // 2] if r < 2 * K else 0
-                        X[w, j] += t**q * ZT[w, r] * FT[r, j]
-        else:
-            X = ZT[:kw] @ FT  # (windows, per)
-        top, t_top = -1.0, 0.0
+                Z[w, K + p] = hc[d, p] * np.exp(lam[d, p] * t0[w])
+        if pm > 0:  # the medium level: keep its intervals that may hold the peak
+            _pole_rows(MT, K, lam[d], h_m)
+            Xm = _sample(Z, MT, qd, t0, h_m)
+            top = _top(Xm)
+            keep = 0
+            for w in range(at.size):
+                for j in range(pm - 1):
+                    if not max(abs(Xm[w, j]), abs(Xm[w, j + 1])) + medium_margin[d] < top:
+                        keep += 1
+            at2, t2 = np.empty(keep, np.int64), np.empty(keep)
+            Z2 = np.empty((keep, K + P), np.complex128)
+            Ew2 = np.empty((keep, K), np.complex128)
+            keep = 0
+            for w in range(at.size):
+                for j in range(pm - 1):
+                    if not max(abs(Xm[w, j]), abs(Xm[w, j + 1])) + medium_margin[d] < top:
+                        at2[keep], t2[keep] = at[w] * (pm - 1) + j, t0[w] + j * h_m
+                        for k in range(K):
+                            Ew2[keep, k] = Ew[w, k] * M[j, k]
+                            Z2[keep, k] = Z[w, k] * M[j, k]
+                        for p in range(P):
+                            Z2[keep, K + p] = hc[d, p] * np.exp(lam[d, p] * t2[keep])
+                        keep += 1
+            at, t0, Z, Ew = at2, t2, Z2, Ew2
+        _pole_rows(FT, K, lam[d], h_f)
+        X = _sample(Z, FT, qd, t0, h_f)
+        kw = at.size
+        top = _top(X)
+        # refine every local maximum of the samples that may hold the peak: within the fine
+        # margin of the best sample
+        val = top
+        base = np.empty(K, np.complex128)
         for w in range(kw):
             for j in range(per):
-                if abs(X[w, j]) > top:
-                    top, t_top = abs(X[w, j]), reach[w] * h_c + j * h_f
-        # Newton steps on x' = 0 within the best sample's neighbours
-        t = t_top
-        lo, hi = max(t - h_f, 0.0), min(t + h_f, length)
-        for _ in range(newton):
-            g = gg = 0.0
-            for k in range(K):
-                e = np.exp(s[k] * t) * t ** qd[k]
-                g += (d1[d, k] * e).real
-                gg += (d2[d, k] * e).real
-            for p in range(P):
-                e = hc[d, p] * lam[d, p] * np.exp(lam[d, p] * t)
-                g += e.real
-                gg += (e * lam[d, p]).real
-            if gg != 0.0 and np.isfinite(g / gg):
-                t = min(max(t - g / gg, lo), hi)
-        v = 0.0
-        for k in range(K):
-            v += (pc[d, k] * np.exp(s[k] * t) * t ** qd[k]).real
-        for p in range(P):
-            v += (hc[d, p] * np.exp(lam[d, p] * t)).real
-        out[d] = max(best[d], top, abs(v)) if np.isfinite(v) else max(best[d], top)
+                x0 = X[w, j]
+                if abs(x0) + fine_margin[d] < top:
+                    continue
+                # its neighbours (adjacent windows share their end samples)
+                xm = xp = np.nan
+                if j > 0:
+                    xm = X[w, j - 1]
+                elif w > 0 and at[w - 1] == at[w] - 1:
+                    xm = X[w - 1, per - 2]
+                if j < per - 1:
+                    xp = X[w, j + 1]
+                elif w < kw - 1 and at[w + 1] == at[w] + 1:
+                    xp = X[w + 1, 1]
+                if abs(xm) > abs(x0) or abs(xp) > abs(x0):
+                    continue
+                for k in range(K):
+                    base[k] = Ew[w, k] * F[j, k]
+                t = t0[w] + j * h_f
+                val = max(
+                    val,
+                    _refine(
+                        t, base, G, x0, xm, xp, h_f, length, qd, pc[d], d1[d], d2[d], hc[d], lam[d]
+                    ),
+                )
+        out[d] = max(best[d], val)
 
 
 @numba.njit("f8(f8[:, ::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[::1])", cache=True)
@@ -489,7 +653,12 @@ def _cut(
     cut = 0.0
     own = np.empty(P, np.int64)
     for d in range(n):
-        own[:] = np.argsort(-rate_h[d])
+        for j in range(P):  # this design's poles, the fastest first (insertion)
+            own[j] = j
+            v = j
+            while v > 0 and rate_h[d, own[v - 1]] < rate_h[d, j]:
+                own[v], v = own[v - 1], v - 1
+            own[v] = j
         acc, i, j = 0.0, 0, 0
         while i < down.size or j < P:  # all terms, the fastest first, until the sum exceeds
             if j == P or (i < down.size and rate_p[down[i]] >= rate_h[d, own[j]]):
@@ -500,8 +669,10 @@ def _cut(
                 acc += amp_h[d, own[j]]
                 rate = rate_h[d, own[j]]
                 j += 1
+            if rate <= cut:  # this design cannot raise the cut
+                break
             if not acc <= limit[d]:
-                cut = max(cut, rate)
+                cut = rate
                 break
     return cut
 

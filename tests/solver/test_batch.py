@@ -82,15 +82,40 @@ def test_batch_routes_ill_conditioned_designs(monkeypatch: pytest.MonkeyPatch) -
         np.testing.assert_allclose(slow[q], fast[q], rtol=RTOL)
 
 
+def _reaching(samples: list[float], best: float, margin: float) -> list[int]:
+    a = np.array(samples)[:, None]
+    starts, offsets = batch._reaching(a, np.array([best]), np.array([margin]))
+    return list(starts[offsets[0] : offsets[1]])
+
+
 def test_windows_are_the_intervals_that_can_hold_the_peak() -> None:
-    # upper bounds of 5 coarse intervals against the best sample
-    upper = np.array([1.0, 0.4, 1.2, 0.1, 1.0])
-    assert list(batch._reaching(upper, 1.0, 24)) == [0, 2, 4]
-    assert list(batch._reaching(upper, 1.2, 24)) == [2]
-    # more than `windows` reach: the highest bounds, in time order
-    assert list(batch._reaching(upper, 0.3, 2)) in ([0, 2], [2, 4])  # 1.2 and a 1.0
-    many = np.linspace(1.0, 2.0, 30)
-    assert list(batch._reaching(many, 0.0, 24)) == list(range(6, 30))
-    # a bound that is not a number may reach anything; a best that is not: the highest bounds
-    assert list(batch._reaching(np.array([np.nan, 0.5, np.nan]), 1.0, 24)) == [0, 2]
-    assert list(batch._reaching(upper, np.nan, 1)) == [2]
+    # 6 coarse samples: interval i reaches when max(a[i], a[i + 1]) + margin >= best
+    a = [1.0, 0.3, 0.2, 1.1, 0.1, 0.0]
+    assert _reaching(a, 1.1, 0.0) == [2, 3]
+    assert _reaching(a, 1.1, 0.1) == [0, 2, 3]
+    assert _reaching(a, 1.1, 0.85) == [0, 1, 2, 3]
+    assert _reaching(a, 0.0, 0.0) == [0, 1, 2, 3, 4]  # however many reach
+    # a sample or a margin that is not a number may reach anything
+    assert _reaching([np.nan, 0.5, 0.0, 0.0, np.nan], 1.0, 0.0) == [0, 3]
+    assert _reaching(a, 1.1, np.nan) == [0, 1, 2, 3, 4]
+    # designs apart: each its own intervals
+    two = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]])
+    starts, offsets = batch._reaching(two, np.ones(2), np.zeros(2))
+    assert list(starts) == [0, 1]
+    assert list(offsets) == [0, 1, 2]
+
+
+def test_cut_is_the_rate_above_which_the_amplitudes_fit_the_limit() -> None:
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        n, k, p = rng.integers(1, 12), rng.integers(0, 8), rng.integers(1, 5)
+        amp_p, rate_p = rng.random((n, k)), rng.random(k) * 10
+        amp_h, rate_h = rng.random((n, p)), rng.random((n, p)) * 10
+        limit = rng.random(n) * 2
+        want = 0.0
+        for d in range(n):  # every term, the fastest first, until the sum exceeds the limit
+            rates, amps = np.r_[rate_p, rate_h[d]], np.r_[amp_p[d], amp_h[d]]
+            over = np.cumsum(amps[np.argsort(-rates)]) > limit[d]
+            if over.any():
+                want = max(want, np.sort(rates)[::-1][np.argmax(over)])
+        assert batch._cut(amp_p, rate_p, amp_h, rate_h, limit) == want
