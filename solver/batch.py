@@ -32,7 +32,7 @@ COARSE_SAMPLES_PER_PERIOD = 8
 #: Fine steps per coarse interval above which a medium level prunes the intervals first.
 MEDIUM_ABOVE = 24
 #: Lattice points per fine step where the refinement evaluates the exact derivatives.
-LATTICE = 256
+LATTICE = 128
 #: Base-motion terms below this fraction of the total amplitude are dropped.
 PRUNE = 1e-10
 #: Terms above the coarse grid's cut rate hold at most this fraction of a design's amplitude.
@@ -98,9 +98,9 @@ def batch_peaks(
         return out
     # designs whose state matrix is (nearly) defective take the time-integration path
     sub = scenario.subsystems[subsystem]
-    lam, V = np.linalg.eig(_matrices(sub.mass, sub.stiffness, sub.damping, d))
+    lam, V = _modes(sub.mass, sub.stiffness, sub.damping, d)
     try:
-        Vinv = np.linalg.inv(V)
+        Vinv = np.linalg.inv(V).astype(np.complex128, copy=False)
     except np.linalg.LinAlgError:  # an exactly defective one: each design on its own
         Vinv = np.array([np.linalg.pinv(v) for v in V])
     # 1-norm condition number, as `solver.expsum.Eigen.of` takes it
@@ -110,13 +110,17 @@ def batch_peaks(
         slow = _one_by_one(scenario, d[bad], subsystem, dynamic)
         for k in dynamic:
             out[k][bad] = slow[k]
-    # chunks of similar absorber frequency share grids that suit them
-    order = np.flatnonzero(~bad)[np.argsort(d[~bad, 1] / d[~bad, 0])]
+    segments = [
+        _Segment.of(y, length, sub.mass, sub.stiffness, sub.damping) for _, length, y in bases
+    ]
+    # chunks of similar absorber frequency share grids that suit them; designs with a real
+    # pole pair (one more term once conjugates are folded) apart from the others
+    good = np.flatnonzero(~bad)
+    terms = (lam[good].imag >= 0).sum(axis=1)
+    order = good[np.lexsort((d[good, 1] / d[good, 0], terms))]
     for i in range(0, order.size, CHUNK):
         rows = order[i : i + CHUNK]
-        res = _chunk(
-            sub.mass, sub.stiffness, sub.damping, lam[rows], V[rows], Vinv[rows], bases, dynamic
-        )
+        res = _chunk(lam[rows], V[rows], Vinv[rows], segments, dynamic)
         for k in dynamic:
             out[k][rows] = res[k]
     return out
@@ -136,7 +140,16 @@ def _one_by_one(scn: Scenario, d: Real, j: int, names: list[str]) -> dict[str, R
     return out
 
 
-def _matrices(m1: float, k1: float, c1: float, d: Real) -> Real:
+def _modes(
+    m1: float, k1: float, c1: float, d: Real
+) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """Poles (n, 4) and unit eigenvectors (n, 4, 4; column j for pole j) of the state matrices
+    of the subsystem (mass `m1` kg, stiffness `k1` N/m, damping `c1` N s/m) with each absorber
+    design in `d` (n, 3), state (X, X', Xa, Xa').
+
+    The poles are LAPACK's (exact conjugate pairs, exactly real ones); for a pole lam the
+    absorber's equation gives the mode ``X = ma lam**2 + ca lam + ka``, ``Xa = ca lam + ka``.
+    """
     ma, ka, ca = d[:, 0], d[:, 1], d[:, 2]
     A = np.zeros((d.shape[0], 4, 4))
     A[:, 0, 1] = A[:, 2, 3] = 1.0
@@ -148,7 +161,12 @@ def _matrices(m1: float, k1: float, c1: float, d: Real) -> Real:
     A[:, 3, 1] = ca / ma
     A[:, 3, 2] = -ka / ma
     A[:, 3, 3] = -ca / ma
-    return A
+    lam = np.linalg.eigvals(A).astype(complex)
+    x = ma[:, None] * lam**2 + ca[:, None] * lam + ka[:, None]
+    xa = ca[:, None] * lam + ka[:, None]
+    V = np.stack([x, lam * x, xa, lam * xa], axis=1)  # (n, state, pole)
+    V /= np.linalg.norm(V, axis=1, keepdims=True)
+    return lam, V
 
 
 def _pairs(g: ExpSum) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -161,67 +179,137 @@ def _pairs(g: ExpSum) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     return parent, degree
 
 
+@dataclass(frozen=True)
+class _Segment:
+    """What one segment of the base motion gives every design alike.
+
+    The particular response's basis is each input term with its degrees, ``(s, qd)``
+    (`parent`: the input term, `top`: its degree); `g` is the forcing of the subsystem's
+    ``X'`` equation per input term, `fact` and `power` the factors of the repeated exponents'
+    coefficients, `y_pairs` the base motion on the basis and `up` the derivative's coupling.
+    """
+
+    length: float
+    s_in: NDArray[np.complex128]
+    g: NDArray[np.complex128]
+    parent: NDArray[np.int64]
+    s: NDArray[np.complex128]
+    qd: NDArray[np.int64]
+    top: NDArray[np.int64]
+    power: NDArray[np.int64]
+    fact: Real
+    y_pairs: NDArray[np.complex128]
+    up: Real
+
+    @classmethod
+    def of(cls, y: ExpSum, length: float, m1: float, k1: float, c1: float) -> _Segment:
+        """Segment of duration `length` (s) with base motion `y` (displacement, m), under the
+        subsystem of mass `m1` (kg), stiffness `k1` (N/m) and damping `c1` (N s/m)."""
+        both = _prune(concat(y, y.derivative()))
+        parent, degree = _pairs(both)
+        top = both.q[parent]
+        return cls(
+            length=length,
+            s_in=both.s,
+            g=both.a[0] * (k1 / m1) + both.a[1] * (c1 / m1),
+            parent=parent,
+            s=both.s[parent],
+            qd=degree,
+            top=top,
+            power=top - degree,
+            fact=np.array([_falling(int(q), int(p)) for q, p in zip(top, degree, strict=True)]),
+            y_pairs=np.where(degree == top, both.a[0][parent], 0.0),
+            up=_derivative_coupling(degree, parent),
+        )
+
+
+#: Each quantity's weights on the state (X, X', Xa, Xa'); acceleration: the velocity's derivative.
+_OUTPUTS = {
+    "displacement": np.array([1.0, 0, 0, 0]),
+    "relative_displacement": np.array([1.0, 0, 0, 0]),
+    "velocity": np.array([0.0, 1, 0, 0]),
+    "acceleration": np.array([0.0, 1, 0, 0]),
+    "absorber_stroke": np.array([-1.0, 0, 1, 0]),
+}
+
+
 def _chunk(
-    m1: float,
-    k1: float,
-    c1: float,
     lam: NDArray[np.complex128],
     V: NDArray[np.complex128],
     Vinv: NDArray[np.complex128],
-    bases: list[tuple[float, float, ExpSum]],
+    segments: list[_Segment],
     names: list[str],
 ) -> dict[str, Real]:
     """Peaks of `names` for designs whose state matrices have poles `lam` (n, 4),
-    eigenvectors `V` (n, 4, 4) and their inverses `Vinv`, on the subsystem of mass `m1` (kg),
-    stiffness `k1` (N/m) and damping `c1` (N s/m) over the base motion's segments `bases`."""
+    eigenvectors `V` (n, 4, 4) and their inverses `Vinv`, over the base motion's `segments`."""
     n = lam.shape[0]
     x0 = np.zeros((n, 4))
     best = {k: np.zeros(n) for k in names}
-    W = {
-        "displacement": np.array([1.0, 0, 0, 0]),
-        "relative_displacement": np.array([1.0, 0, 0, 0]),
-        "velocity": np.array([0.0, 1, 0, 0]),
-        "acceleration": np.array([0.0, 1, 0, 0]),
-        "absorber_stroke": np.array([-1.0, 0, 1, 0]),
-    }
-    for _, length, y in bases:
-        both = _prune(concat(y, y.derivative()))
-        g = both.a[0] * (k1 / m1) + both.a[1] * (c1 / m1)  # forcing of the X' equation
-        parent, degree = _pairs(both)
-        s, qd = both.s[parent], degree
-        top = both.q[parent]
-        f = Vinv[:, :, 1][:, :, None] * g[None, None, :]  # (n, 4, K)
-        delta = both.s[None, None, :] - lam[:, :, None]
-        tiny = np.abs(delta) * length < RESONANCE
-        delta = np.where(tiny, RESONANCE / length, delta)  # resonance: nudged, see module
-        power = top - qd
-        fact = np.array([_falling(int(q), int(p)) for q, p in zip(top, qd, strict=True)])
-        c = f[:, :, parent] / delta[:, :, parent]
-        if power.any():  # repeated exponents: t**q exp(s t) inputs
-            c *= (-1.0) ** power * fact / delta[:, :, parent] ** power
-        P = V @ c  # particular state coefficients (n, 4, K')
+    for seg in segments:
+        length, parent, qd = seg.length, seg.parent, seg.qd
+        states = np.empty((4, n, qd.size), complex)  # particular state coefficients
+        _particular(V, Vinv, lam, seg.s_in, seg.g, parent, seg.power, seg.fact, length, states)
+        P = states.transpose(1, 0, 2)  # (n, 4, K')
         h = np.einsum("nij,nj->ni", Vinv, x0 - P[:, :, qd == 0].sum(axis=2).real)
         H = V * h[:, None, :]  # homogeneous: state i, pole j
-        y_pairs = np.where(qd == top, both.a[0][parent], 0.0)
-        up = _derivative_coupling(qd, parent)
         # one pole of each conjugate pair, doubled: the homogeneous part is real
         weight = np.where(lam.imag > 0, 2.0, np.where(lam.imag == 0, 1.0, 0.0))
         take = np.argsort(-weight, axis=1, kind="stable")[:, : int((weight > 0).sum(axis=1).max())]
         lam_f = np.take_along_axis(lam, take, axis=1)
         H_f = np.take_along_axis(H * weight[:, None, :], take[:, None, :], axis=2)
+        states_h = H_f.transpose(1, 0, 2).copy()
         grids: dict[tuple[str, float, int], Grids] = {}
         for name in names:
-            pc = _combine(W[name], P)
+            pc = _combine(_OUTPUTS[name], states)
             if name == "relative_displacement":
-                pc -= y_pairs[None, :]
-            hist = _Histories(pc, _combine(W[name], H_f), s, qd, lam_f, up)
+                pc -= seg.y_pairs[None, :]
+            hist = _Histories(pc, _combine(_OUTPUTS[name], states_h), seg.s, qd, lam_f, seg.up)
             if name == "acceleration":
                 hist = hist.derivative()
             best[name] = np.maximum(best[name], _channel_peaks(hist, length, grids))
         # state at the end of the segment, for the next one
-        end_p = np.exp(s * length) * np.power(length, qd)
+        end_p = np.exp(seg.s * length) * np.power(length, qd)
         x0 = (P @ end_p).real + np.einsum("nij,nj->ni", H, np.exp(lam * length)).real
     return best
+
+
+@numba.njit(
+    "void(c16[:, :, ::1], c16[:, :, ::1], c16[:, ::1], c16[::1], c16[::1], i8[::1], i8[::1],"
+    " f8[::1], f8, c16[:, :, ::1])",
+    cache=True,
+)
+def _particular(
+    V: NDArray[np.complex128],
+    Vinv: NDArray[np.complex128],
+    lam: NDArray[np.complex128],
+    s_in: NDArray[np.complex128],
+    g: NDArray[np.complex128],
+    parent: NDArray[np.int64],
+    power: NDArray[np.int64],
+    fact: Real,
+    length: float,
+    out: NDArray[np.complex128],
+) -> None:  # pragma: no cover - compiled
+    """Particular response's state coefficients ``out[i, n, k]`` on the basis (`parent`: input
+    term, ``power = top - degree``) for design n with eigenvectors `V`, their inverse `Vinv`
+    and poles `lam`, under the forcing `g` of the ``X'`` equation at input exponents `s_in`:
+    in modal coordinates ``g Vinv[:, 1] / (s - lam)`` (times ``(-1)**power fact /
+    (s - lam)**power`` for repeated exponents), an exponent at a pole nudged to
+    ``RESONANCE / length`` away (see the module)."""
+    n, K = lam.shape[0], parent.size
+    out[:] = 0.0
+    for d in range(n):
+        for j in range(4):
+            f = Vinv[d, j, 1]
+            for k in range(K):
+                delta = s_in[parent[k]] - lam[d, j]
+                if abs(delta) * length < RESONANCE:
+                    delta = RESONANCE / length + 0.0j
+                c = f * g[parent[k]] / delta
+                if power[k] > 0:
+                    c *= (-1.0) ** power[k] * fact[k] / delta ** power[k]
+                for i in range(4):
+                    out[i, d, k] += V[d, i, j] * c
 
 
 @dataclass(frozen=True)
@@ -248,11 +336,12 @@ class _Histories:
         return replace(self, pc=pc, hc=self.hc * self.lam)
 
 
-def _combine(w: Real, A: NDArray[np.complex128]) -> NDArray[np.complex128]:
-    """``sum_i w[i] A[:, i]`` over the nonzero weights: one output of the states (n, 4, ...)."""
-    out = np.zeros_like(A[:, 0])
-    for i in np.flatnonzero(w):
-        out += w[i] * A[:, i]
+def _combine(w: Real, states: NDArray[np.complex128]) -> NDArray[np.complex128]:
+    """``sum_i w[i] states[i]``: one output of the states (4, n, ...), a new array."""
+    (i, *rest) = np.flatnonzero(w)
+    out = states[i] * w[i] if w[i] != 1.0 else states[i].copy()
+    for j in rest:
+        out += w[j] * states[j]
     return out
 
 
