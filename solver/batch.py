@@ -33,6 +33,8 @@ COARSE_SAMPLES_PER_PERIOD = 8
 MEDIUM_ABOVE = 24
 #: Lattice points per fine step where the refinement evaluates the exact derivatives.
 LATTICE = 128
+#: Coarse samples per block whose largest sample the search reads first.
+BLOCK = 16
 #: Base-motion terms below this fraction of the total amplitude are dropped.
 PRUNE = 1e-10
 #: Terms above the coarse grid's cut rate hold at most this fraction of a design's amplitude.
@@ -297,15 +299,17 @@ def _particular(
     (s - lam)**power`` for repeated exponents), an exponent at a pole nudged to
     ``RESONANCE / length`` away (see the module)."""
     n, K = lam.shape[0], parent.size
+    near = (RESONANCE / length) ** 2
     out[:] = 0.0
     for d in range(n):
         for j in range(4):
             f = Vinv[d, j, 1]
             for k in range(K):
                 delta = s_in[parent[k]] - lam[d, j]
-                if abs(delta) * length < RESONANCE:
-                    delta = RESONANCE / length + 0.0j
-                c = f * g[parent[k]] / delta
+                size = delta.real**2 + delta.imag**2
+                if size < near:
+                    delta, size = RESONANCE / length + 0.0j, near
+                c = f * g[parent[k]] * (delta.conjugate() / size)  # 1 / delta: one division
                 if power[k] > 0:
                     c *= (-1.0) ** power[k] * fact[k] / delta ** power[k]
                 for i in range(4):
@@ -373,7 +377,8 @@ def _channel_peaks(
     E, Ep = grids["coarse", h_c, count]  # (count, K): exp(s t) and t**qd exp(s t)
     ax = re_matmul(Ep, pc)  # (count, n): the shared basis' part; then |x|, with the poles
     best = np.empty(ax.shape[1])
-    _add_poles_abs(ax, hc, lam, h_c, best)
+    blocks = np.empty((-(-count // BLOCK), ax.shape[1]))
+    _add_poles_abs(ax, hc, lam, h_c, blocks, best)
     margin = _margin(amp_p, rate_p, amp_h, rate_h, h_c)
     # the fine step resolves all terms but a negligible tail; many fine samples per coarse
     # interval: through a medium level, about the square root as many per interval
@@ -391,7 +396,7 @@ def _channel_peaks(
     margin_m, margin_f = (_margin(amp_p, rate_p, amp_h, rate_h, h) for h in (h_m, h_f))
     G = _lattice(grids, s, h_f)
     _search(
-        ax, best, margin, margin_m, margin_f, E, M, F, G, s, qd, pc, d1.pc, d2.pc, hc, lam,
+        ax, blocks, best, margin, margin_m, margin_f, E, M, F, G, s, qd, pc, d1.pc, d2.pc, hc, lam,
         h_c, h_m, h_f, length, out,
     )  # fmt: skip
     return out
@@ -430,27 +435,32 @@ def _margin(amp_p: Real, rate_p: Real, amp_h: Real, rate_h: Real, h: float) -> R
 
 #: `_search`'s signature: coarse samples and bounds, grids, basis, coefficients, steps, count
 _SEARCH = (
-    "void(f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[::1], c16[:, ::1], c16[:, ::1], c16[:, ::1],"
-    " c16[:, ::1], c16[::1], i8[::1], c16[:, ::1], c16[:, ::1], c16[:, ::1], c16[:, ::1],"
-    " c16[:, ::1], f8, f8, f8, f8, f8[::1])"
+    "void(f8[:, ::1], f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[::1], c16[:, ::1], c16[:, ::1],"
+    " c16[:, ::1], c16[:, ::1], c16[::1], i8[::1], c16[:, ::1], c16[:, ::1], c16[:, ::1],"
+    " c16[:, ::1], c16[:, ::1], f8, f8, f8, f8, f8[::1])"
 )
 #: Pole samples between exact exponentials in the kernels' recurrences (bounds the rounding).
 RESTART = 64
 
 
-@numba.njit("void(f8[:, ::1], c16[:, ::1], c16[:, ::1], f8, f8[::1])", cache=True)
+@numba.njit("void(f8[:, ::1], c16[:, ::1], c16[:, ::1], f8, f8[:, ::1], f8[::1])", cache=True)
 def _add_poles_abs(
-    x: Real, hc: NDArray[np.complex128], lam: NDArray[np.complex128], h: float, best: Real
+    x: Real,
+    hc: NDArray[np.complex128],
+    lam: NDArray[np.complex128],
+    h: float,
+    blocks: Real,
+    best: Real,
 ) -> None:  # pragma: no cover - compiled
-    """``x[i, n] = |x[i, n] + Re(hc[n] . exp(lam[n] i h))|`` in place, and ``best[n]`` the
-    largest over i. The exponentials advance by one product per sample, restarting from an
-    exact one every `RESTART` samples."""
+    """``x[i, n] = |x[i, n] + Re(hc[n] . exp(lam[n] i h))|`` in place; ``blocks[b, n]`` the
+    largest over each `BLOCK` samples, ``best[n]`` over all (a NaN sticks). The exponentials
+    advance by one product per sample, restarting from an exact one every `RESTART`
+    samples."""
     count, n = x.shape
     P = hc.shape[1]
     zr, zi = np.empty((P, n)), np.empty((P, n))  # hc exp(lam t), pole-major
     step = np.exp(lam * h).T.copy()
     sr, si = step.real.copy(), step.imag.copy()
-    best[:] = 0.0
     for i in range(count):
         if i % RESTART == 0:
             z = (hc * np.exp(lam * (i * h))).T
@@ -462,36 +472,48 @@ def _add_poles_abs(
                 r = zr[p, d] * sr[p, d] - zi[p, d] * si[p, d]
                 zi[p, d] = zr[p, d] * si[p, d] + zi[p, d] * sr[p, d]
                 zr[p, d] = r
+        top = blocks[i // BLOCK]
+        if i % BLOCK == 0:
+            top[:] = 0.0
         for d in range(n):
             v = abs(row[d])
             row[d] = v
-            if v > best[d] or v != v:  # (a NaN sticks)
+            if v > top[d] or v != v:
+                top[d] = v
+    best[:] = 0.0
+    for b in range(blocks.shape[0]):
+        for d in range(n):
+            v = blocks[b, d]
+            if v > best[d] or v != v:
                 best[d] = v
 
 
-@numba.njit("Tuple((i8[::1], i8[::1]))(f8[:, ::1], f8[::1], f8[::1])", cache=True)
+@numba.njit("Tuple((i8[::1], i8[::1]))(f8[:, ::1], f8[:, ::1], f8[::1], f8[::1])", cache=True)
 def _reaching(
-    ax: Real, best: Real, margin: Real
+    ax: Real, blocks: Real, best: Real, margin: Real
 ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:  # pragma: no cover - compiled
     """Per design n, the coarse intervals ``[i, i + 1]`` whose bound
     ``max(ax[i, n], ax[i + 1, n]) + margin[n]`` reaches ``best[n]`` (a bound that is not a
-    number reaches), in time order: ``starts[offsets[n]:offsets[n + 1]]``. Passes over the
-    samples in memory order find the reaching samples; each opens its two intervals."""
+    number reaches), in time order: ``starts[offsets[n]:offsets[n + 1]]``. `blocks` holds the
+    largest sample of each `BLOCK`: only the blocks that reach are read sample by sample. Each
+    reaching sample opens its two intervals."""
     count, n = ax.shape
     offsets = np.zeros(n + 1, np.int64)
-    for i in range(count):
-        row = ax[i]
+    for b in range(blocks.shape[0]):
         for d in range(n):
-            if not row[d] + margin[d] < best[d]:
-                offsets[d + 1] += 1
+            if not blocks[b, d] + margin[d] < best[d]:
+                for i in range(b * BLOCK, min((b + 1) * BLOCK, count)):
+                    if not ax[i, d] + margin[d] < best[d]:
+                        offsets[d + 1] += 1
     offsets = np.cumsum(offsets)
     at, samples = offsets[:-1].copy(), np.empty(offsets[-1], np.int64)
-    for i in range(count):
-        row = ax[i]
+    for b in range(blocks.shape[0]):
         for d in range(n):
-            if not row[d] + margin[d] < best[d]:
-                samples[at[d]] = i
-                at[d] += 1
+            if not blocks[b, d] + margin[d] < best[d]:
+                for i in range(b * BLOCK, min((b + 1) * BLOCK, count)):
+                    if not ax[i, d] + margin[d] < best[d]:
+                        samples[at[d]] = i
+                        at[d] += 1
     starts, out = np.empty(2 * samples.size, np.int64), np.zeros(n + 1, np.int64)
     m = 0
     for d in range(n):
@@ -612,6 +634,7 @@ def _sample(
 @numba.njit(_SEARCH, cache=True)
 def _search(
     ax: Real,
+    blocks: Real,
     best: Real,
     margin: Real,
     medium_margin: Real,
@@ -637,8 +660,9 @@ def _search(
 
     Design n's history is ``Re(pc[n] . t**qd exp(s t) + hc[n] . exp(lam[n] t))``, its
     derivatives' coefficients on the shared basis are `d1`, `d2`. `ax` (count, n) holds its
-    coarse samples' magnitudes on step `h_c` (`E` holds ``exp(s i h_c)``), `best` their maximum
-    and `margin` its bound on how far |x| may exceed the samples between them. The intervals
+    coarse samples' magnitudes on step `h_c` (`E` holds ``exp(s i h_c)``), `blocks` and `best`
+    their maxima by `BLOCK` and over all, `margin` the bound on how far |x| may exceed the
+    samples between them. The intervals
     that may hold the peak are sampled on step `h_m` (`M` holds ``exp(s j h_m)`` across one
     coarse interval; no rows: no medium level), those of their medium intervals that may still
     hold it (bound `medium_margin`) on step `h_f` (`F` across one medium interval). Every
@@ -654,7 +678,7 @@ def _search(
     MT = np.empty((2 * (K + P), M.shape[0]))
     MT[0 : 2 * K : 2], MT[1 : 2 * K : 2] = M.real.T, -M.imag.T
     per, pm = F.shape[0], M.shape[0]
-    starts, offsets = _reaching(ax, best, margin)
+    starts, offsets = _reaching(ax, blocks, best, margin)
     for d in range(n):
         if not np.isfinite(best[d]):
             out[d] = best[d]

@@ -82,9 +82,15 @@ def test_batch_routes_ill_conditioned_designs(monkeypatch: pytest.MonkeyPatch) -
         np.testing.assert_allclose(slow[q], fast[q], rtol=RTOL)
 
 
+def _blocks(a: np.ndarray) -> np.ndarray:
+    """The largest sample of each `batch.BLOCK`, as `_add_poles_abs` leaves them."""
+    pad = np.full((-len(a) % batch.BLOCK, a.shape[1]), -np.inf)
+    return np.vstack([a, pad]).reshape(-1, batch.BLOCK, a.shape[1]).max(axis=1)
+
+
 def _reaching(samples: list[float], best: float, margin: float) -> list[int]:
     a = np.array(samples)[:, None]
-    starts, offsets = batch._reaching(a, np.array([best]), np.array([margin]))
+    starts, offsets = batch._reaching(a, _blocks(a), np.array([best]), np.array([margin]))
     return list(starts[offsets[0] : offsets[1]])
 
 
@@ -100,9 +106,13 @@ def test_windows_are_the_intervals_that_can_hold_the_peak() -> None:
     assert _reaching(a, 1.1, np.nan) == [0, 1, 2, 3, 4]
     # designs apart: each its own intervals
     two = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]])
-    starts, offsets = batch._reaching(two, np.ones(2), np.zeros(2))
+    starts, offsets = batch._reaching(two, _blocks(two), np.ones(2), np.zeros(2))
     assert list(starts) == [0, 1]
     assert list(offsets) == [0, 1, 2]
+    # across blocks: only the second block of 40 samples reaches
+    long = np.zeros((40, 1))
+    long[20] = 1.0
+    assert _reaching(list(long[:, 0]), 1.0, 0.0) == [19, 20]
 
 
 def test_cut_is_the_rate_above_which_the_amplitudes_fit_the_limit() -> None:
