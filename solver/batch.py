@@ -608,27 +608,33 @@ def _top(X: Real) -> float:  # pragma: no cover - compiled
 
 @numba.njit(cache=True)
 def _sample(
-    Z: NDArray[np.complex128], FT: Real, qd: NDArray[np.int64], t0: NDArray[np.floating], h: float
-) -> Real:  # pragma: no cover - compiled
-    """``X[w, j] = Re(Z[w] . (t**qd) exp(. j h))``: each window w's samples from its start
-    coefficients `Z` (terms of the shared basis, then poles), `FT` as built by `_search`,
-    `t0` the windows' start times (s), for the powers ``t**qd`` of the basis."""
+    Z: NDArray[np.complex128],
+    FT: Real,
+    qd: NDArray[np.int64],
+    t0: NDArray[np.floating],
+    h: float,
+    ZT: Real,
+    X: Real,
+) -> None:  # pragma: no cover - compiled
+    """``X[w, j] = Re(Z[w] . (t**qd) exp(. j h))`` for the rows w of `Z`: each window's
+    samples from its start coefficients `Z` (terms of the shared basis, then poles), `FT` as
+    built by `_search`, `t0` the windows' start times (s), for the powers ``t**qd`` of the
+    basis. `ZT` is work space; both have at least as many rows as `Z`."""
     kw, R = Z.shape[0], 2 * Z.shape[1]
-    ZT = np.empty((kw, R))
     for w in range(kw):
         for r in range(Z.shape[1]):
             ZT[w, 2 * r], ZT[w, 2 * r + 1] = Z[w, r].real, Z[w, r].imag
     K = qd.size
     if K == 0 or qd.max() == 0:
-        return ZT @ FT
-    X = np.zeros((kw, FT.shape[1]))  # t**q exp(s t) does not shift by a factor
+        np.dot(ZT[:kw], FT, X[:kw])
+        return
+    X[:kw] = 0.0  # t**q exp(s t) does not shift by a factor
     for w in range(kw):
         for j in range(FT.shape[1]):
             t = t0[w] + j * h
             for r in range(R):
                 q = qd[r // 2] if r < 2 * K else 0
                 X[w, j] += t**q * ZT[w, r] * FT[r, j]
-    return X
 
 
 @numba.njit(_SEARCH, cache=True)
@@ -679,15 +685,35 @@ def _search(
     MT[0 : 2 * K : 2], MT[1 : 2 * K : 2] = M.real.T, -M.imag.T
     per, pm = F.shape[0], M.shape[0]
     starts, offsets = _reaching(ax, blocks, best, margin)
+    # work space, for the most windows of any design: coarse ones (a), medium ones (b)
+    ca = max(1, np.diff(offsets).max())
+    cb = ca * max(pm - 1, 1)
+    Za, Ewa, t0a = (
+        np.empty((ca, K + P), np.complex128),
+        np.empty((ca, K), np.complex128),
+        np.empty(ca),
+    )
+    Zb, Ewb, t0b = (
+        np.empty((cb, K + P), np.complex128),
+        np.empty((cb, K), np.complex128),
+        np.empty(cb),
+    )
+    atb = np.empty(cb, np.int64)
+    ZT, Xm, X = (
+        np.empty((max(ca, cb), 2 * (K + P))),
+        np.empty((ca, pm)),
+        np.empty((max(ca, cb), per)),
+    )
+    base = np.empty(K, np.complex128)
     for d in range(n):
         if not np.isfinite(best[d]):
             out[d] = best[d]
             continue
         at = starts[offsets[d] : offsets[d + 1]]  # intervals on the current level's grid
-        t0 = at * h_c
-        Z = np.empty((at.size, K + P), np.complex128)
-        Ew = np.empty((at.size, K), np.complex128)  # exp(s t0) at each window's start
-        for w in range(at.size):
+        kw = at.size
+        Z, Ew, t0 = Za[:kw], Ewa[:kw], t0a[:kw]  # exp(s t0) at each window's start t0
+        for w in range(kw):
+            t0[w] = at[w] * h_c
             for k in range(K):
                 Ew[w, k] = E[at[w], k]
                 Z[w, k] = pc[d, k] * Ew[w, k]
@@ -695,36 +721,27 @@ def _search(
                 Z[w, K + p] = hc[d, p] * np.exp(lam[d, p] * t0[w])
         if pm > 0:  # the medium level: keep its intervals that may hold the peak
             _pole_rows(MT, K, lam[d], h_m)
-            Xm = _sample(Z, MT, qd, t0, h_m)
-            top = _top(Xm)
+            _sample(Z, MT, qd, t0, h_m, ZT, Xm)
+            top = _top(Xm[:kw])
             keep = 0
-            for w in range(at.size):
+            for w in range(kw):
                 for j in range(pm - 1):
                     if not max(abs(Xm[w, j]), abs(Xm[w, j + 1])) + medium_margin[d] < top:
-                        keep += 1
-            at2, t2 = np.empty(keep, np.int64), np.empty(keep)
-            Z2 = np.empty((keep, K + P), np.complex128)
-            Ew2 = np.empty((keep, K), np.complex128)
-            keep = 0
-            for w in range(at.size):
-                for j in range(pm - 1):
-                    if not max(abs(Xm[w, j]), abs(Xm[w, j + 1])) + medium_margin[d] < top:
-                        at2[keep], t2[keep] = at[w] * (pm - 1) + j, t0[w] + j * h_m
+                        atb[keep], t0b[keep] = at[w] * (pm - 1) + j, t0[w] + j * h_m
                         for k in range(K):
-                            Ew2[keep, k] = Ew[w, k] * M[j, k]
-                            Z2[keep, k] = Z[w, k] * M[j, k]
+                            Ewb[keep, k] = Ew[w, k] * M[j, k]
+                            Zb[keep, k] = Z[w, k] * M[j, k]
                         for p in range(P):
-                            Z2[keep, K + p] = hc[d, p] * np.exp(lam[d, p] * t2[keep])
+                            Zb[keep, K + p] = hc[d, p] * np.exp(lam[d, p] * t0b[keep])
                         keep += 1
-            at, t0, Z, Ew = at2, t2, Z2, Ew2
+            kw = keep
+            at, t0, Z, Ew = atb[:kw], t0b[:kw], Zb[:kw], Ewb[:kw]
         _pole_rows(FT, K, lam[d], h_f)
-        X = _sample(Z, FT, qd, t0, h_f)
-        kw = at.size
-        top = _top(X)
+        _sample(Z, FT, qd, t0, h_f, ZT, X)
+        top = _top(X[:kw])
         # refine every local maximum of the samples that may hold the peak: within the fine
         # margin of the best sample
         val = top
-        base = np.empty(K, np.complex128)
         for w in range(kw):
             for j in range(per):
                 x0 = X[w, j]
