@@ -370,19 +370,25 @@ def _channel_peaks(
     cut = _cut(amp_p, rate_p, amp_h, rate_h, TAIL * total)
     count = _samples(length, cut, COARSE_SAMPLES_PER_PERIOD)
     h_c = length / (count - 1)
+    # the coarse samples leave out the shared terms that `_margin` bounds by their amplitude
+    # (rate h >= 4): |x| differs from the samples' by at most their sum, `drop`
+    low = rate_p * h_c < 4.0
     if ("coarse", h_c, count) not in grids:
         E = exp_grid(s, h_c, count)
         powered = E * np.power.outer(h_c * np.arange(count), qd) if qd.any() else E
-        grids["coarse", h_c, count] = E, powered
-    E, Ep = grids["coarse", h_c, count]  # (count, K): exp(s t) and t**qd exp(s t)
-    ax = re_matmul(Ep, pc)  # (count, n): the shared basis' part; then |x|, with the poles
+        grids["coarse", h_c, count] = E, powered[:, low]
+    E, Ep = grids["coarse", h_c, count]  # (count, K): exp(s t); t**qd exp(s t) of the low terms
+    ax = re_matmul(Ep, pc[:, low])  # (count, n): the shared basis' part; then |x|, with poles
     best = np.empty(ax.shape[1])
     blocks = np.empty((-(-count // BLOCK), ax.shape[1]))
     _add_poles_abs(ax, hc, lam, h_c, blocks, best)
-    margin = _margin(amp_p, rate_p, amp_h, rate_h, h_c)
-    # the fine step resolves all terms but a negligible tail; many fine samples per coarse
-    # interval: through a medium level, about the square root as many per interval
-    fine = _cut(amp_p, np.abs(s.imag), amp_h, np.abs(lam.imag), FINE_TAIL * best)
+    margin = _margin(amp_p, rate_p, amp_h, rate_h, h_c)  # counts `drop` twice
+    drop = (amp_p * ~low).sum(axis=1)
+    # the fine step resolves all terms but a negligible tail (against a lower bound of the
+    # peak); many fine samples per coarse interval: through a medium level, about the square
+    # root as many per interval
+    floor = np.maximum(best - drop, 0.0)
+    fine = _cut(amp_p, np.abs(s.imag), amp_h, np.abs(lam.imag), FINE_TAIL * floor)
     steps = _samples(h_c, fine, SAMPLES_PER_PERIOD) - 1
     medium = round(np.sqrt(steps)) if steps > MEDIUM_ABOVE else 1
     per = int(np.ceil(steps / medium)) + 1
@@ -665,15 +671,15 @@ def _search(
     """Fine search per design: ``out[n] = max |x_n|``.
 
     Design n's history is ``Re(pc[n] . t**qd exp(s t) + hc[n] . exp(lam[n] t))``, its
-    derivatives' coefficients on the shared basis are `d1`, `d2`. `ax` (count, n) holds its
-    coarse samples' magnitudes on step `h_c` (`E` holds ``exp(s i h_c)``), `blocks` and `best`
-    their maxima by `BLOCK` and over all, `margin` the bound on how far |x| may exceed the
-    samples between them. The intervals
-    that may hold the peak are sampled on step `h_m` (`M` holds ``exp(s j h_m)`` across one
-    coarse interval; no rows: no medium level), those of their medium intervals that may still
-    hold it (bound `medium_margin`) on step `h_f` (`F` across one medium interval). Every
-    local maximum of the fine samples within `fine_margin` of the best is refined on the exact
-    derivatives (`_refine`).
+    derivatives' coefficients on the shared basis are `d1`, `d2`. `ax` (count, n) holds the
+    magnitudes of coarse samples on step `h_c` (`E` holds ``exp(s i h_c)``) of the terms they
+    resolve, `blocks` and `best` their maxima by `BLOCK` and over all; an interval whose larger
+    end sample plus `margin` stays below `best` cannot hold the peak (`_margin` counts the
+    unsampled terms twice). The others are sampled on step `h_m` (`M` holds ``exp(s j h_m)``
+    across one coarse interval; no rows: no medium level), those of their medium intervals
+    that may still hold it (bound `medium_margin`) on step `h_f` (`F` across one medium
+    interval), all terms. Every local maximum of the fine samples within `fine_margin` of the
+    best is refined on the exact derivatives (`_refine`).
     """
     n = ax.shape[1]
     K, P = s.size, hc.shape[1]
@@ -768,7 +774,7 @@ def _search(
                         t, base, G, x0, xm, xp, h_f, length, qd, pc[d], d1[d], d2[d], hc[d], lam[d]
                     ),
                 )
-        out[d] = max(best[d], val)
+        out[d] = val
 
 
 @numba.njit("f8(f8[:, ::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[::1])", cache=True)
