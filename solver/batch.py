@@ -370,7 +370,7 @@ def _channel_peaks(
     cut = _cut(amp_p, rate_p, amp_h, rate_h, TAIL * total)
     count = _samples(length, cut, COARSE_SAMPLES_PER_PERIOD)
     h_c = length / (count - 1)
-    # the coarse samples leave out the shared terms that `_margin` bounds by their amplitude
+    # the coarse samples leave out the shared terms that `_margins` bounds by their amplitude
     # (rate h >= 4): |x| differs from the samples' by at most their sum, `drop`
     low = rate_p * h_c < 4.0
     if ("coarse", h_c, count) not in grids:
@@ -382,7 +382,6 @@ def _channel_peaks(
     best = np.empty(ax.shape[1])
     blocks = np.empty((-(-count // BLOCK), ax.shape[1]))
     _add_poles_abs(ax, hc, lam, h_c, blocks, best)
-    margin = _margin(amp_p, rate_p, amp_h, rate_h, h_c)  # counts `drop` twice
     drop = (amp_p * ~low).sum(axis=1)
     # the fine step resolves all terms but a negligible tail (against a lower bound of the
     # peak); many fine samples per coarse interval: through a medium level, about the square
@@ -399,7 +398,7 @@ def _channel_peaks(
     d1 = hist.derivative()
     d2 = d1.derivative()
     out = np.empty(pc.shape[0])
-    margin_m, margin_f = (_margin(amp_p, rate_p, amp_h, rate_h, h) for h in (h_m, h_f))
+    margin, margin_m, margin_f = _margins(amp_p, rate_p, amp_h, rate_h, np.array([h_c, h_m, h_f]))
     G = _lattice(grids, s, h_f)
     _search(
         ax, blocks, best, margin, margin_m, margin_f, E, M, F, G, s, qd, pc, d1.pc, d2.pc, hc, lam,
@@ -427,16 +426,31 @@ def _lattice(
     return grids["lattice", h, LATTICE][0]
 
 
-def _margin(amp_p: Real, rate_p: Real, amp_h: Real, rate_h: Real, h: float) -> Real:
-    """Per design, how far |x| may exceed the larger of two samples `h` (s) apart.
+@numba.njit("f8[:, ::1](f8[:, ::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[::1])", cache=True)
+def _margins(
+    amp_p: Real, rate_p: Real, amp_h: Real, rate_h: Real, steps: Real
+) -> Real:  # pragma: no cover - compiled
+    """Per step h of `steps` (s) and design, how far |x| may exceed the larger of two samples
+    h apart: (len(steps), n).
 
     Split x into terms it resolves, whose chord error is at most ``h**2 / 8 max|x''|``, and the
     rest, which may add its amplitude at either sample and between: each term, of amplitude a
-    and rate r, counts with the smaller of ``a (r h)**2 / 8`` and ``2 a``.
+    and rate r (shared `amp_p` (n, K) at `rate_p`, each design's own `amp_h` at `rate_h`),
+    counts with the smaller of ``a (r h)**2 / 8`` and ``2 a``.
     """
-    cost_p = np.minimum((rate_p * h) ** 2 / 8.0, 2.0)
-    cost_h = np.minimum((rate_h * h) ** 2 / 8.0, 2.0)
-    return (amp_p * cost_p).sum(axis=1) + (amp_h * cost_h).sum(axis=1)
+    n, K = amp_p.shape
+    out = np.zeros((steps.size, n))
+    for i in range(steps.size):
+        h = steps[i]
+        cost = np.minimum((rate_p * h) ** 2 / 8.0, 2.0)
+        for d in range(n):
+            acc = 0.0
+            for k in range(K):
+                acc += amp_p[d, k] * cost[k]
+            for p in range(amp_h.shape[1]):
+                acc += amp_h[d, p] * min((rate_h[d, p] * h) ** 2 / 8.0, 2.0)
+            out[i, d] = acc
+    return out
 
 
 #: `_search`'s signature: coarse samples and bounds, grids, basis, coefficients, steps, count
@@ -674,7 +688,7 @@ def _search(
     derivatives' coefficients on the shared basis are `d1`, `d2`. `ax` (count, n) holds the
     magnitudes of coarse samples on step `h_c` (`E` holds ``exp(s i h_c)``) of the terms they
     resolve, `blocks` and `best` their maxima by `BLOCK` and over all; an interval whose larger
-    end sample plus `margin` stays below `best` cannot hold the peak (`_margin` counts the
+    end sample plus `margin` stays below `best` cannot hold the peak (`_margins` counts the
     unsampled terms twice). The others are sampled on step `h_m` (`M` holds ``exp(s j h_m)``
     across one coarse interval; no rows: no medium level), those of their medium intervals
     that may still hold it (bound `medium_margin`) on step `h_f` (`F` across one medium
