@@ -29,6 +29,8 @@ COARSE_SAMPLES_PER_PERIOD = 16
 SIGNIFICANT = 1e-9
 #: The tail above the cut frequency holds at most this fraction of a channel's amplitude.
 TAIL = 3e-2
+#: Coarse samples over which the tail's bound takes its value at the first (it decays).
+DECAY_BLOCK = 16
 #: Largest number of samples on one segment, coarse or dense (time bound).
 MAX_GRID = 400_000
 #: Newton iterations at most; they stop earlier at convergence.
@@ -100,9 +102,9 @@ def _segment(
     # so the best sample less its bound is a value some time of the segment reaches
     if low.all():
         bound = np.zeros((chans, n_c))
-    else:
-        decay = np.exp(np.multiply.outer(np.minimum(e.s[~low].real, 0.0), t_c))
-        bound = amp[:, ~low] @ decay
+    else:  # the decay at the start of each block of samples bounds it over the block
+        decay = np.exp(np.multiply.outer(np.minimum(e.s[~low].real, 0.0), t_c[::DECAY_BLOCK]))
+        bound = np.repeat(amp[:, ~low] @ decay, DECAY_BLOCK, axis=1)[:, :n_c]
     best = (np.abs(x_lo) - bound).max(axis=1)
     # |x| <= |x_lo| + bound on each interval: x_lo deviates from its chord by at most
     # h^2/8 max|x_lo''|, and the tail is bounded from the interval's left end
