@@ -21,6 +21,9 @@ from solver import QUANTITIES, Absorber, simulate
 from solver.batch import batch_peaks
 from solver.integrate import integrate
 
+#: Designs of the batch checked against `simulate`, all six quantities.
+CHECKED = 2000
+
 
 def times(fn, repeat: int) -> list[float]:  # type: ignore[no-untyped-def]
     """Wall times (s) of `repeat` calls of `fn`."""
@@ -74,7 +77,7 @@ def main() -> None:
     ]:
         el = median_time(lambda: batch_peaks(scn, designs, quantities=names), 3)  # type: ignore[arg-type]  # noqa: B023
         print(f"batch_peaks, {label:20s} {n / el:9.0f} designs/s  (target >= 20000, median of 3)")
-    check = rng.choice(n, 40, replace=False)
+    check = rng.choice(n, CHECKED, replace=False)
     err = 0.0
     sub = scn.subsystems[0]
     for i in check:
@@ -89,7 +92,10 @@ def main() -> None:
         p = simulate(s2).subsystems[0].peaks
         for q in out:
             err = max(err, abs(out[q][i] / getattr(p, q).value - 1))
-    print(f"batch worst relative difference vs simulate on 40 designs: {err:.2e} (target <= 1e-4)")
+    print(
+        f"batch worst relative difference vs simulate on {CHECKED} designs: {err:.2e}"
+        " (target <= 1e-4)"
+    )
 
 
 if __name__ == "__main__":

@@ -100,7 +100,8 @@ def test_windows_are_the_intervals_that_can_hold_the_peak() -> None:
     assert _reaching(a, 1.1, 0.0) == [2, 3]
     assert _reaching(a, 1.1, 0.1) == [0, 2, 3]
     assert _reaching(a, 1.1, 0.85) == [0, 1, 2, 3]
-    assert _reaching(a, 0.0, 0.0) == [0, 1, 2, 3, 4]  # however many reach
+    assert _reaching(a, 0.0, 0.0) == [0, 1, 2, 3, 4]
+    assert _reaching([1.0] * 40, 1.0, 0.0) == list(range(39))  # however many reach
     # a sample or a margin that is not a number may reach anything
     assert _reaching([np.nan, 0.5, 0.0, 0.0, np.nan], 1.0, 0.0) == [0, 3]
     assert _reaching(a, 1.1, np.nan) == [0, 1, 2, 3, 4]
