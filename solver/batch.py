@@ -518,22 +518,23 @@ def _reaching(
     largest sample of each `BLOCK`: only the blocks that reach are read sample by sample. Each
     reaching sample opens its two intervals."""
     count, n = ax.shape
-    offsets = np.zeros(n + 1, np.int64)
-    for b in range(blocks.shape[0]):
-        for d in range(n):
-            if not blocks[b, d] + margin[d] < best[d]:
-                for i in range(b * BLOCK, min((b + 1) * BLOCK, count)):
-                    if not ax[i, d] + margin[d] < best[d]:
-                        offsets[d + 1] += 1
-    offsets = np.cumsum(offsets)
-    at, samples = offsets[:-1].copy(), np.empty(offsets[-1], np.int64)
-    for b in range(blocks.shape[0]):
-        for d in range(n):
-            if not blocks[b, d] + margin[d] < best[d]:
-                for i in range(b * BLOCK, min((b + 1) * BLOCK, count)):
-                    if not ax[i, d] + margin[d] < best[d]:
-                        samples[at[d]] = i
-                        at[d] += 1
+    offsets, at = np.zeros(n + 1, np.int64), np.zeros(n, np.int64)
+    samples = np.empty(0, np.int64)
+    for fill in (False, True):  # count each design's reaching samples, then list them
+        for b in range(blocks.shape[0]):
+            for d in range(n):
+                if not blocks[b, d] + margin[d] < best[d]:
+                    for i in range(b * BLOCK, min((b + 1) * BLOCK, count)):
+                        if ax[i, d] + margin[d] < best[d]:
+                            continue
+                        if fill:
+                            samples[at[d]] = i
+                            at[d] += 1
+                        else:
+                            offsets[d + 1] += 1
+        if not fill:
+            offsets = np.cumsum(offsets)
+            at, samples = offsets[:-1].copy(), np.empty(offsets[-1], np.int64)
     starts, out = np.empty(2 * samples.size, np.int64), np.zeros(n + 1, np.int64)
     m = 0
     for d in range(n):
