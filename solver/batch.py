@@ -8,7 +8,7 @@ poles and, level by level (coarse, medium when the fine step is much shorter, fi
 intervals whose bound reaches the best sample. Every local maximum of the fine samples that
 may be the peak is refined on the exact derivatives. No design's true peak is left out by a
 bound; the refinement's quadratic model leaves about 1e-9 (the benchmark's 20,000 designs
-agree with the full-accuracy `solver.simulate` peaks to 1.4e-9; the tests hold them to 1e-4).
+agree with the full-accuracy `solver.simulate` peaks to 1.2e-9; the tests hold them to 1e-4).
 The kernels compile when this module is first imported and are cached beside it."""
 
 from __future__ import annotations
@@ -40,7 +40,8 @@ PRUNE = 1e-10
 #: Terms above the coarse grid's cut rate hold at most this fraction of a design's amplitude.
 TAIL = 3e-2
 #: The fine step resolves every term but a tail whose amplitudes sum to at most this fraction
-#: of the design's best coarse sample (a lower bound of its peak): the error it may cause.
+#: of a lower bound of the design's peak (its best coarse sample less the terms the coarse
+#: samples leave out): the refinement may settle that much below the peak.
 FINE_TAIL = 1e-5
 #: Largest grid, coarse or fine.
 MAX_GRID = 200_000
