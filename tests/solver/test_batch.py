@@ -130,3 +130,24 @@ def test_cut_is_the_rate_above_which_the_amplitudes_fit_the_limit() -> None:
             if over.any():
                 want = max(want, np.sort(rates)[::-1][np.argmax(over)])
         assert batch._cut(amp_p, rate_p, amp_h, rate_h, limit) == want
+
+
+def test_modes_are_the_state_matrices_eigenpairs() -> None:
+    """Bairstow's poles and the analytic modes against the state matrices, from ordinary to
+    extreme absorbers (1e-4 to 1e6 N s/m, none; 0.01 to 1e4 kg; 1 to 1e8 N/m)."""
+    rng = np.random.default_rng(2)
+    d = np.exp(rng.uniform(np.log([0.01, 1.0, 1e-4]), np.log([1e4, 1e8, 1e6]), size=(4000, 3)))
+    d[:40, 2] = 0.0
+    for m1, k1, c1 in [(300.0, 54675.0, 40.5), (300.0, 54675.0, 0.0)]:
+        lam, V, Vinv, cond = batch._modes(m1, k1, c1, d)
+        A = batch._matrices(m1, k1, c1, d)
+        residual = np.abs(A @ V - V * lam[:, None, :]).max(axis=(1, 2))
+        assert (residual / np.abs(A).max(axis=(1, 2))).max() < 1e-12
+        assert np.abs(Vinv @ V - np.eye(4)).max() < 1e-10
+        assert (cond < batch.MAX_CONDITION).all()
+        # the same poles as LAPACK's, in exact conjugate pairs (the folding relies on it)
+        want = np.linalg.eigvals(A)
+        gap = np.abs(lam[:, :, None] - want[:, None, :]).min(axis=2).max(axis=1)
+        assert (gap / np.abs(want).max(axis=1)).max() < 1e-12
+        im = np.sort(lam.imag, axis=1)
+        assert (im + im[:, ::-1] == 0.0).all()
