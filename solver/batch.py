@@ -308,9 +308,10 @@ class _Segment:
     """What one segment of the base motion gives every design alike.
 
     The particular response's basis is each input term with its degrees, ``(s, qd)``
-    (`parent`: the input term, `top`: its degree); `g` is the forcing of the subsystem's
-    ``X'`` equation per input term, `fact` and `power` the factors of the repeated exponents'
-    coefficients, `y_pairs` the base motion on the basis and `up` the derivative's coupling.
+    (`parent`: the input term); `g` is the forcing of the subsystem's ``X'`` equation per
+    input term, `fact` and `power` (the input term's degree less the basis') the factors of
+    the repeated exponents' coefficients, `y_pairs` the base motion on the basis and `up` the
+    derivative's coupling.
     """
 
     length: float
@@ -319,7 +320,6 @@ class _Segment:
     parent: NDArray[np.int64]
     s: NDArray[np.complex128]
     qd: NDArray[np.int64]
-    top: NDArray[np.int64]
     power: NDArray[np.int64]
     fact: Real
     y_pairs: NDArray[np.complex128]
@@ -339,7 +339,6 @@ class _Segment:
             parent=parent,
             s=both.s[parent],
             qd=degree,
-            top=top,
             power=top - degree,
             fact=np.array([_falling(int(q), int(p)) for q, p in zip(top, degree, strict=True)]),
             y_pairs=np.where(degree == top, both.a[0][parent], 0.0),
