@@ -45,6 +45,10 @@ class SharedStudy:
             raise ValueError(f"`shard` must be in [0, {self.shards}), got {self.shard}")
 
 
+#: Relative accuracy of a batched screen against the full-accuracy value (`batch_peaks`):
+#: a screened design this close to the best verified one is verified too.
+SCREEN_ACCURACY = 1e-6
+
 #: Progress callback: ``(evaluations, best objective so far)``; returning True asks to stop.
 Progress = Callable[[int, float], bool | None]
 
@@ -107,6 +111,7 @@ class Evaluator:
         self.lo, self.hi, self.free = np.array(lo), np.array(hi), np.array(free)
         self.fixed = np.exp(self.lo)  # value of fixed variables (lo == hi)
         self._cache: dict[tuple[float, float, float], Verified] = {}
+        self._least: float | None = None  # least stroke screened while none is feasible, m
         self._share: tuple[int | None, float] | None = None  # (evaluations end, deadline)
 
     # --- coordinates -------------------------------------------------------------------
@@ -197,11 +202,16 @@ class Evaluator:
             raise ShareSpent("share of the budget spent")
         raise Stop("budget exhausted")
 
-    def _count(self, n: int, best: float) -> None:
+    def _count(self, n: int, best: Verified | None = None) -> None:
+        """Count `n` evaluations; `best`, a verified design, joins the history if it is the
+        best feasible one so far. Raises `Stop` at the budget's end or on request."""
         self.evaluations += n
-        if best < self.best:
-            self.best = best
-            self.history.append(HistoryPoint(evaluations=self.evaluations, objective=best))
+        if best is not None and best.feasible(self.problem.max_absorber_stroke):
+            if best.objective < self.best:
+                self.best = best.objective
+                self.history.append(
+                    HistoryPoint(evaluations=self.evaluations, objective=best.objective)
+                )
         if self.progress is not None and self.progress(self.evaluations, self.best):
             raise Stop("stopped on request")
         cap = self.problem.max_evaluations
@@ -210,9 +220,9 @@ class Evaluator:
         if self._share is not None and (self.left() == 0 or self.seconds_left() <= 0.0):
             raise ShareSpent("share of the budget spent")
 
-    def count(self, n: int, best: float = float("inf")) -> None:
+    def count(self, n: int) -> None:
         """Count `n` evaluations made elsewhere (the casadi twin); may raise `Stop`."""
-        self._count(n, best)
+        self._count(n)
 
     # --- evaluation --------------------------------------------------------------------
     def screen(self, designs: NDArray[np.floating]) -> tuple[Real, Real]:
@@ -239,8 +249,35 @@ class Evaluator:
         if d.shape[0] < full.shape[0]:
             pad = np.full(full.shape[0] - d.shape[0], np.inf)
             obj, stroke, ok = np.r_[obj, pad], np.r_[stroke, pad], np.r_[ok, pad < 0]
-        self._count(d.shape[0], float(np.min(obj[ok], initial=np.inf)))
+        self._count(d.shape[0], self._screened_best(d, obj[: d.shape[0]], stroke[: d.shape[0]]))
         return obj, stroke
+
+    def _screened_best(self, d: Real, obj: Real, stroke: Real) -> Verified | None:
+        """The screen's best design verified at full accuracy, when it may beat the history's
+        best (or, while nothing is feasible, violate the stroke limit least); None otherwise.
+
+        Every value in the history is then a verified design's, and every way a search ends
+        can report the best design it saw: the screened designs stay in `verified`. The
+        verification is the design's own evaluation, not counted again; it keeps the call's
+        deadline, not the search budget's, which the screen itself may have spent.
+        """
+        limit = self.problem.max_absorber_stroke
+        ok = self.feasible_mask(stroke) & np.isfinite(obj)
+        if ok.any():
+            i = int(np.argmin(np.where(ok, obj, np.inf)))
+            if not obj[i] < self.best * (1 + SCREEN_ACCURACY):
+                return None
+        elif limit is not None and not np.isfinite(self.best) and np.isfinite(stroke).any():
+            i = int(np.nanargmin(np.where(np.isfinite(stroke), stroke, np.nan)))
+            if self._least is not None and self._least <= stroke[i]:
+                return None
+            self._least = float(stroke[i])
+        else:
+            return None
+        try:
+            return self._full(d[i])
+        except TimeLimitError:  # beyond the call's deadline: the search goes on without it
+            return None
 
     def feasible_mask(self, stroke: Real) -> NDArray[np.bool_]:
         """Which strokes respect the problem's limit."""
@@ -258,16 +295,25 @@ class Evaluator:
 
     def verify(self, design: NDArray[np.floating] | tuple[float, float, float]) -> Verified:
         """Full-accuracy objective of one design (`solver.simulate` on every scenario)."""
-        key = tuple(float(x) for x in np.asarray(design, float).ravel())
-        assert len(key) == 3
+        key = _key(design)
         if key in self._cache:
             return self._cache[key]
         with self._bounded():
-            res = evaluate(self.problem, (key[0], key[1], key[2]))
-        self._cache[key] = res
-        best = res.objective if res.feasible(self.problem.max_absorber_stroke) else np.inf
-        self._count(1, float(best))
+            res = self._full(key)
+        self._count(1, res)
         return res
+
+    def _full(self, design: NDArray[np.floating] | tuple[float, float, float]) -> Verified:
+        """`evaluate` of one design, kept in `verified` (not counted: see `verify`)."""
+        key = _key(design)
+        if key not in self._cache:
+            self._cache[key] = evaluate(self.problem, key)
+        return self._cache[key]
+
+
+def _key(design: NDArray[np.floating] | tuple[float, float, float]) -> tuple[float, float, float]:
+    m, k, c = (float(x) for x in np.asarray(design, float).ravel())
+    return (m, k, c)
 
 
 def evaluate(problem: DesignProblem, design: tuple[float, float, float] | None) -> Verified:

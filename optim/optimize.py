@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from optim import verdict
 from optim.baselines import den_hartog
 from optim.evaluate import Evaluator, Progress, SharedStudy, Stop, Verified, evaluate
 from optim.methods import METHODS
@@ -75,7 +76,7 @@ def _optimize(
         message = "every variable is fixed by its bounds; the design was evaluated"
     except Stop as stop:
         status, message = Status.budget_exhausted, str(stop)
-    except (ValueError, RuntimeError) as exc:  # numerical trouble: report, do not raise
+    except (ValueError, RuntimeError, ArithmeticError) as exc:  # numerical trouble: report it
         status, message = Status.failed, f"{type(exc).__name__}: {exc}"
     best = _best(ev, candidates, starts[0])
     limit = problem.max_absorber_stroke
@@ -87,6 +88,16 @@ def _optimize(
             f"{best.stroke:.6g} m. {message}"
         )
     bare = evaluate(problem, None)
+    if (
+        feasible
+        and status is not Status.failed
+        and not verdict.benefits(best.objective, bare.objective)
+    ):
+        why = verdict.explain(problem, best.objective, bare.objective, best.design[0])
+        if status is Status.budget_exhausted:  # the search did not end: no verdict yet
+            message = f"{message}; so far {why}"
+        else:
+            status, message = Status.no_benefit, f"{why} {message}"
     dh = den_hartog(problem.scenarios[0].subsystems[problem.subsystem], best.design[0])
     dh_val = evaluate(problem, (dh.mass, dh.stiffness, dh.damping))
     return DesignResult(

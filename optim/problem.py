@@ -46,7 +46,7 @@ class Bounds(_Model):
             raise ValueError(f"lower bound {lo} exceeds upper bound {hi}")
         if info.field_name in ("mass", "stiffness") and lo < TINY:
             raise ValueError(f"lower bound must be at least {TINY:g}, got {lo}")
-        if hi < TINY:
+        if hi < TINY and not (info.field_name == "damping" and hi == 0.0):
             raise ValueError(f"upper bound must be at least {TINY:g}, got {hi}")
         return v
 
@@ -100,6 +100,8 @@ class Status(StrEnum):
     infeasible = "infeasible"
     #: numerical trouble (reported in `message`, never raised)
     failed = "failed"
+    #: no design within the bounds beats the bare subsystem; `message` says why, physically
+    no_benefit = "no_benefit"
 
 
 class ScenarioValue(_Model):
@@ -154,10 +156,16 @@ def log_box(problem: DesignProblem) -> tuple[list[float], list[float], list[bool
     """Log-scale box ``(lo, hi, free)`` per variable; a zero damping bound maps to a tiny one.
 
     Zero lies at minus infinity in log scale: a damping lower bound of 0 is searched from
-    ``1e-6 * hi`` (a damping ratio of about a millionth of the upper one).
+    ``1e-6 * hi`` (a damping ratio of about a millionth of the upper one); damping bounds
+    ``[0, 0]`` fix it at exactly 0 (log -inf).
     """
     lo, hi, free = [], [], []
     for a, b in problem.bounds.as_rows():
+        if b == 0.0:  # damping fixed at zero: minus infinity in log scale, exp gives 0
+            lo.append(-math.inf)
+            hi.append(-math.inf)
+            free.append(False)
+            continue
         a_eff = a if a > 0 else b * 1e-6
         lo.append(math.log(a_eff))
         hi.append(math.log(b))

@@ -378,17 +378,26 @@ def _norm_bound(m1: float, k1: float, c1: float, lo: Real, hi: Real) -> float:
 
 
 def _levels(A: ca.SX, quantum: float, norm: float) -> list[ca.SX]:
-    """``expm(A 2^k quantum) - I`` for ``k <= LEVELS``: a Taylor series at the quantum, then
-    doublings ``X -> 2X + X^2`` (exact for ``expm - I``, without cancellation)."""
-    S = A * quantum
+    """``expm(A 2^k quantum) - I`` for ``k <= LEVELS``: a Taylor series at a step of at most
+    half the quantum's inverse norm, then doublings ``X -> 2X + X^2`` (exact for ``expm - I``,
+    without cancellation) up to the quantum and on through the levels.
+
+    `norm` bounds ``|A|`` (1/s) over the search box: the series converges in a dozen terms
+    however stiff the absorber (a stiff, light one has ``norm * quantum`` in the hundreds).
+    """
+    extra = max(0, math.ceil(math.log2(2.0 * norm * quantum)))
+    step = quantum / 2**extra
+    S = A * step
     eye = ca.SX.eye(4)
     order = 1
-    while (norm * quantum) ** (order + 1) / math.factorial(order + 1) > 1e-17 * norm * quantum:
+    while (norm * step) ** (order + 1) / math.factorial(order + 1) > 1e-17 * norm * step:
         order += 1
     E = eye
     for k in range(order, 1, -1):  # Horner: S (I + S/2 (I + S/3 (...)))
         E = eye + ca.mtimes(S, E) / k
     X = ca.mtimes(S, E)
+    for _ in range(extra):
+        X = 2 * X + ca.mtimes(X, X)
     out = [X]
     for _ in range(LEVELS):
         X = 2 * X + ca.mtimes(X, X)

@@ -231,11 +231,16 @@ def test_invalid_problem_names_field(
 
 def test_all_fixed_is_evaluated() -> None:
     p = crane_cab(
-        bounds={"mass": [10.0, 10.0], "stiffness": [3000.0, 3000.0], "damping": [20.0, 20.0]}
+        bounds={"mass": [30.0, 30.0], "stiffness": [4270.86, 4270.86], "damping": [8.4575, 8.4575]}
     )
     res = optimize(p)
     assert res.status is Status.converged and "fixed" in res.message
-    assert res.objective == pytest.approx(evaluate(p, (10.0, 3000.0, 20.0)).objective, rel=1e-12)
+    assert res.objective == pytest.approx(evaluate(p, (30.0, 4270.86, 8.4575)).objective, rel=1e-12)
+    # a fixed design worse than none is said to be so
+    worse = crane_cab(
+        bounds={"mass": [10.0, 10.0], "stiffness": [3000.0, 3000.0], "damping": [20.0, 20.0]}
+    )
+    assert optimize(worse).status is Status.no_benefit
 
 
 def test_pareto_under_a_budget_reaches_every_mass() -> None:
