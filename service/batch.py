@@ -5,9 +5,11 @@ JSONL file of ``{"name": ..., "problem": {...}}`` lines. Every problem becomes a
 service's job store (`service.store`), so ``dvatune batch`` and the HTTP service share one
 history:
 
-- a problem whose canonical input hash already has a succeeded job (from any earlier batch or
-  HTTP job) is not run again: its stored result is reused;
-- any other problem is run under the job keyed ``batch:<hash>`` (made on first sight), which
+- a problem whose reuse key (its canonical input hash with dvatune's version and the solver's
+  accuracy settings) already has a succeeded job (from any earlier batch or HTTP job) is not
+  run again: its stored result is reused; an upgrade or a changed tolerance solves again,
+  and so does ``force``;
+- any other problem is run under the job keyed ``batch:<key>`` (made on first sight), which
   a failed or killed run left failed or running and the next run takes over: a batch killed
   half-way and run again ends with every problem done exactly once;
 - with ``shards > 1``, a problem whose method has a global search (``optuna``, ``auto``) is
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 import sys
 import threading
 import time
@@ -38,7 +41,7 @@ from pydantic import BaseModel, ValidationError
 
 from optim import DesignProblem, DesignResult, SharedStudy, optimize
 from service.errors import describe
-from service.store import Job, JobStore, canonical_hash
+from service.store import Job, JobStore, canonical_hash, reuse_key
 from service.worker import settle
 
 #: Relative worsening of an objective against the previous run that the report flags.
@@ -56,13 +59,16 @@ class Entry:
     """One named problem of a catalogue.
 
     `body` is the validated problem's JSON (defaults filled in), None when it is invalid;
-    `digest` its canonical hash; `error` says what is wrong with an invalid one.
+    `digest` its canonical hash, `key` its `service.store.reuse_key` (the hash with dvatune's
+    version and the solver's accuracy settings); `error` says what is wrong with an invalid
+    one.
     """
 
     name: str
     body: dict[str, Any] | None
     digest: str
     error: str | None = None
+    key: str = ""
 
 
 def _entry(name: str, raw: Any) -> Entry:
@@ -71,7 +77,7 @@ def _entry(name: str, raw: Any) -> Entry:
     except ValidationError as exc:
         return Entry(name, None, "", f"invalid design problem\n{describe(exc)}")
     body = problem.model_dump(mode="json")
-    return Entry(name, body, canonical_hash(body))
+    return Entry(name, body, canonical_hash(body), key=reuse_key(body))
 
 
 def load_catalogue(path: Path) -> list[Entry]:
@@ -193,6 +199,12 @@ def change(now: Record, before: Record | None) -> float | None:
     return now.result.objective / before.result.objective - 1.0
 
 
+def worsened(now: Record, before: Record | None) -> bool:
+    """Whether `now`'s objective got worse than `before`'s by more than `WORSE`."""
+    d = change(now, before)
+    return d is not None and d > WORSE
+
+
 # --- executors -------------------------------------------------------------------------
 def _init_worker(parent: int) -> None:
     """Worker initializer: one BLAS thread, and exit when the batch process is gone."""
@@ -264,6 +276,7 @@ def run(
     shards: int = 1,
     echo: Echo | None = None,
     lease: float = 30.0,
+    force: bool = False,
 ) -> list[Record]:
     """Run every entry not already solved; one record per entry, in catalogue order.
 
@@ -276,6 +289,8 @@ def run(
     echo : called as ``echo(done, total, record)`` after each problem.
     lease : job lease, s (the service's ``job_lease``): the run renews the lease of every job
         it has under way, so that a server sharing the store does not run them too.
+    force : solve every problem again, even one with a reusable result in the store (which
+        stays there: the new results are new jobs).
     """
     records: dict[str, Record] = {}
     total = len(entries)
@@ -285,10 +300,10 @@ def run(
         if echo is not None:
             echo(len(records), total, rec)
 
-    running: dict[str, _Running] = {}  # by digest
+    running: dict[str, _Running] = {}  # by reuse key
     futures: dict[Future[dict[str, Any]], str] = {}
     with _leases(store, running, lease):
-        _run(entries, executor, store, shards, running, futures, finish)
+        _run(entries, executor, store, shards, running, futures, finish, force)
     return [records[e.name] for e in entries]
 
 
@@ -319,35 +334,38 @@ def _run(
     running: dict[str, _Running],
     futures: dict[Future[dict[str, Any]], str],
     finish: Callable[[Record], None],
+    force: bool,
 ) -> None:
     """Submit every unsolved entry to `executor`, then store and `finish` each as it ends."""
     twins: dict[str, list[Entry]] = {}  # same problem under other names
+    # a forced run's jobs are its own: keyed by the run, they leave the stored results alone
+    suffix = f":forced-{secrets.token_hex(6)}" if force else ""
     for e in entries:
         if e.body is None:
             finish(Record(name=e.name, state="failed", error=e.error))
             continue
-        if e.digest in running:
-            twins.setdefault(e.digest, []).append(e)
+        if e.key in running:
+            twins.setdefault(e.key, []).append(e)
             continue
-        done = store.finished(e.digest)
+        done = None if force else store.finished(e.key)
         if done is not None:
             finish(_succeeded(e, done.id, done.result or {}, reused=True, wall_time=0.0))
             continue
-        job = store.take(store.submit(e.body, idempotency_key=f"batch:{e.digest}").id)
+        job = store.take(store.submit(e.body, idempotency_key=f"batch:{e.key}{suffix}").id)
         k = shards if shards > 1 and e.body["method"] in SHARDABLE else 1
-        running[e.digest] = _Running(e, job, time.perf_counter(), k, [])
+        running[e.key] = _Running(e, job, time.perf_counter(), k, [])
         for study in _studies(store.url, job, k):
-            futures[executor.submit(solve, e.body, study)] = e.digest
+            futures[executor.submit(solve, e.body, study)] = e.key
     for fut in as_completed(futures):
         r = running.get(futures[fut])
         if r is None:
             continue  # its job failed already on another shard
         exc = fut.exception()
         if exc is not None:
-            del running[r.entry.digest]
+            del running[r.entry.key]
             error = f"{type(exc).__name__}: {exc}"
             store.fail(r.job.id, error)
-            for e in [r.entry, *twins.get(r.entry.digest, [])]:
+            for e in [r.entry, *twins.get(r.entry.key, [])]:
                 finish(
                     Record(
                         name=e.name,
@@ -362,10 +380,10 @@ def _run(
         r.results.append(fut.result())
         if len(r.results) < r.shards:
             continue
-        del running[r.entry.digest]
+        del running[r.entry.key]
         result = r.results[0] if r.shards == 1 else merge(r.results)
         store.succeed(r.job.id, result)
-        for e in [r.entry, *twins.get(r.entry.digest, [])]:
+        for e in [r.entry, *twins.get(r.entry.key, [])]:
             finish(_succeeded(e, r.job.id, result, False, time.perf_counter() - r.started))
 
 

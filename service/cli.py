@@ -21,6 +21,10 @@ from solver import QUANTITIES, Scenario, SimulationResult, simulate
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
 
+#: Exit statuses of ``dvatune batch``: a problem failed; an objective regressed.
+EXIT_FAILED, EXIT_REGRESSION = 1, 3
+
+
 class UsageError(Exception):
     """Bad input: reported on stderr with exit status 2."""
 
@@ -183,7 +187,13 @@ def _batch(args: argparse.Namespace) -> int:
         with executor as ex:
             with batch.progress(len(entries)) as echo:
                 records = batch.run(
-                    entries, ex, store, shards=args.shards, echo=echo, lease=settings.job_lease
+                    entries,
+                    ex,
+                    store,
+                    shards=args.shards,
+                    echo=echo,
+                    lease=settings.job_lease,
+                    force=args.force,
                 )
             images = batch.draw(entries, records, ex)
     finally:
@@ -191,12 +201,22 @@ def _batch(args: argparse.Namespace) -> int:
     report.write(out, records, previous, images)
     print(report.summary_table(records, previous))
     failed = sum(r.state == "failed" for r in records)
+    worse = [r.name for r in records if batch.worsened(r, previous.get(r.name))]
     print(
         f"{len(records) - failed} of {len(records)} problems succeeded; "
         f"results.jsonl, summary.csv and report.html written to {out}/",
         file=sys.stderr,
     )
-    return 1 if failed else 0
+    if failed:
+        return EXIT_FAILED
+    if worse:
+        print(
+            f"dvatune: {len(worse)} objectives got worse than the previous run by more than "
+            f"{100 * batch.WORSE:g} %: {', '.join(worse)}",
+            file=sys.stderr,
+        )
+        return EXIT_REGRESSION
+    return 0
 
 
 def _paper(args: argparse.Namespace) -> int:
@@ -242,6 +262,11 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser(
         "batch",
         help="re-tune a catalogue of design problems (resumable; results in the job store)",
+        description=(
+            "Re-tune a catalogue of design problems. Exit status: 0 when every problem "
+            f"succeeded, {EXIT_FAILED} when one failed, {EXIT_REGRESSION} when none failed but "
+            "an objective got worse than the previous run in --out (cron and CI see both)."
+        ),
     )
     b.add_argument("input", help="directory of DesignProblem JSON files, or a JSONL file")
     b.add_argument("--out", required=True, help="directory for results, summary and report")
@@ -249,6 +274,11 @@ def build_parser() -> argparse.ArgumentParser:
     where.add_argument("--workers", type=_positive, default=None, help="local worker processes")
     where.add_argument("--scheduler", default=None, help="address of a Dask scheduler")
     b.add_argument("--storage", default=None, help="job store URL (default: DVATUNE_DATABASE_URL)")
+    b.add_argument(
+        "--force",
+        action="store_true",
+        help="solve every problem again, even those with a reusable result in the store",
+    )
     b.add_argument(
         "--shards",
         type=_positive,

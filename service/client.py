@@ -4,18 +4,24 @@ Exceptions::
 
     DvatuneError                 base class
     ├── TransportError           no answer (connection refused, timeout) after the retries
+    ├── JobError                 `Client.wait`: the job ended without success; `.job` holds
+    │   │                        it, with the best design found in `.job.result` when any
+    │   ├── JobFailedError       state failed (`.job.error` says why)
+    │   └── JobCancelledError    state cancelled
     └── APIError                 the service answered with a problem document
         ├── InvalidRequestError  422: `.errors` lists every bad field as {loc, msg}
         ├── UnauthorizedError    401
         └── ServerError          5xx
 
-Every `APIError` carries the `request`, the `response` and the parsed `problem`.
+Every `APIError` carries the `request`, the `response` and the parsed `problem`. The bearer
+token defaults to the environment's ``DVATUNE_API_TOKEN``, as the service reads it.
 Idempotent calls (simulate, optimize, the job reads, cancel, and submit with an idempotency
 key) are retried on connection errors and 503 with exponential backoff.
 """
 
 from __future__ import annotations
 
+import os
 import time
 from typing import Any, TypeVar
 
@@ -24,7 +30,7 @@ from pydantic import BaseModel
 
 from optim import DesignProblem, DesignResult
 from service.app import JobPage, JobView
-from service.store import FINAL
+from service.store import JobState
 from solver import Scenario, SimulationResult
 
 M = TypeVar("M", bound=BaseModel)
@@ -36,6 +42,23 @@ class DvatuneError(Exception):
 
 class TransportError(DvatuneError):
     """The service could not be reached."""
+
+
+class JobError(DvatuneError):
+    """A job ended without success; `job` is its last view (partial result included)."""
+
+    def __init__(self, job: JobView) -> None:
+        self.job = job
+        why = f": {job.error}" if job.error else ""
+        super().__init__(f"job {job.id} {job.state.value}{why}")
+
+
+class JobFailedError(JobError):
+    """The job failed."""
+
+
+class JobCancelledError(JobError):
+    """The job was cancelled; `job.result` holds the best design found before, if any."""
 
 
 class APIError(DvatuneError):
@@ -85,7 +108,8 @@ class Client:
     Parameters
     ----------
     base_url : the service root, e.g. ``http://127.0.0.1:8000``.
-    token : bearer token when the service sets ``DVATUNE_API_TOKEN``.
+    token : bearer token when the service requires one (default: the environment's
+        ``DVATUNE_API_TOKEN``; pass ``""`` for none).
     timeout : per-request timeout, s.
     retries : extra attempts of idempotent calls on connection errors and 503.
     http_client : an ``httpx.Client`` to use instead of a new one (tests pass the app's).
@@ -100,10 +124,11 @@ class Client:
         retries: int = 3,
         http_client: httpx.Client | None = None,
     ) -> None:
-        headers = {"authorization": f"Bearer {token}"} if token else {}
+        if token is None:
+            token = os.environ.get("DVATUNE_API_TOKEN")
+        self._auth = {"authorization": f"Bearer {token}"} if token else {}
         self._own = http_client is None
         self._http = http_client or httpx.Client(base_url=base_url, timeout=timeout)
-        self._http.headers.update(headers)
         self._retries = retries
 
     def __enter__(self) -> Client:
@@ -163,12 +188,24 @@ class Client:
         return JobView.model_validate(self._call("DELETE", f"/v1/jobs/{job_id}", None, {}).json())
 
     def wait(self, job_id: str, *, timeout: float = 600.0, poll: float = 0.2) -> JobView:
-        """Poll the job with growing intervals (at most 5 s) until it ends or `timeout` (s)."""
+        """Poll the job with growing intervals (at most 5 s) until it succeeds.
+
+        Raises
+        ------
+        JobFailedError, JobCancelledError
+            The job ended otherwise; the error's `job` carries its partial result.
+        TimeoutError
+            The job is still queued or running after `timeout` seconds.
+        """
         deadline = time.monotonic() + timeout
         while True:
             job = self.job(job_id)
-            if job.state in FINAL:
+            if job.state is JobState.succeeded:
                 return job
+            if job.state is JobState.failed:
+                raise JobFailedError(job)
+            if job.state is JobState.cancelled:
+                raise JobCancelledError(job)
             if time.monotonic() >= deadline:
                 raise TimeoutError(f"job {job_id} still {job.state.value} after {timeout} s")
             time.sleep(min(poll, max(0.0, deadline - time.monotonic())))
@@ -189,7 +226,13 @@ class Client:
         for attempt in range(attempts):
             last = attempt == attempts - 1
             try:
-                r = self._http.request(method, path, json=body, params=params, headers=headers)
+                r = self._http.request(
+                    method,
+                    path,
+                    json=body,
+                    params=params,
+                    headers={**self._auth, **(headers or {})},
+                )
             except httpx.TransportError as exc:
                 if last:
                     raise TransportError(f"{method} {path}: {exc}") from exc

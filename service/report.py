@@ -18,7 +18,7 @@ from pathlib import Path
 import jinja2
 
 from service import text
-from service.batch import WORSE, Record, change
+from service.batch import WORSE, Record, change, worsened
 
 COLUMNS = [
     "name",
@@ -132,7 +132,7 @@ def _view(rec: Record, before: Record | None, images: dict[str, bytes]) -> dict[
     view: dict[str, object] = {
         "name": rec.name,
         "state": rec.state + (" (reused)" if rec.reused else ""),
-        "css": "failed" if rec.state == "failed" else ("worse" if d and d > WORSE else ""),
+        "css": "failed" if rec.state == "failed" else ("worse" if worsened(rec, before) else ""),
         "previous": ""
         if before is None or before.result is None
         else f"{before.result.objective:.6g}",
@@ -190,9 +190,7 @@ def write(
             w.writerow(row(r, previous.get(r.name)))
     os.replace(tmp, out / "summary.csv")
     views = [_view(r, previous.get(r.name), images.get(r.name, {})) for r in records]
-    worse = [
-        r.name for r in records if (d := change(r, previous.get(r.name))) is not None and d > WORSE
-    ]
+    worse = [r.name for r in records if worsened(r, previous.get(r.name))]
     html = _TEMPLATE.render(
         when=datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
         records=records,

@@ -7,10 +7,12 @@ Contract (the same for every backend, tested by one suite):
 - `claim` moves the oldest queued job to running atomically: two workers never get one job.
 - `progress`, `succeed`, `fail` act only on running jobs; `cancel` ends a queued job at once
   and asks a running one to stop (`cancel_requested`), which its worker then ends as
-  cancelled. A cancelled job never carries a result.
+  cancelled, keeping as its result the best design found before the cancel. A job cancelled
+  while queued has no result.
 - `recover` puts jobs whose lease expired (their worker died) back in the queue: nothing
   submitted is lost, and several servers can share one store.
-- `finished` finds a succeeded job by the canonical hash of its request, and `take` moves any
+- `finished` finds a succeeded job by its `reuse_key` (the canonical hash of its request,
+  dvatune's version and the solver's accuracy settings), and `take` moves any
   unfinished job straight to running: together they let a batch run (``dvatune batch``) share
   the service's history and resume where a killed run stopped.
 - What leaves the store is a frozen `Job` snapshot; listing is cursor-paginated in
@@ -44,9 +46,6 @@ class JobState(StrEnum):
     cancelled = "cancelled"
 
 
-FINAL = {JobState.succeeded, JobState.failed, JobState.cancelled}
-
-
 class IdempotencyConflict(Exception):  # noqa: N818 (the contract's word)
     """The idempotency key was used before with another request body."""
 
@@ -78,6 +77,9 @@ _jobs = sa.Table(
     sa.Column("state", sa.String(16), nullable=False, index=True),
     sa.Column("request", sa.Text, nullable=False),
     sa.Column("body_hash", sa.String(64), nullable=False, index=True),
+    # the body, dvatune's version and the solver's accuracy settings: what makes a stored
+    # result reusable (`finished`); null on rows from before it existed, never reused
+    sa.Column("reuse_key", sa.String(64), index=True),
     sa.Column("idempotency_key", sa.String(200), unique=True),
     sa.Column("evaluations", sa.Integer, nullable=False, default=0),
     sa.Column("best", sa.Float),
@@ -96,6 +98,17 @@ def canonical_hash(body: dict[str, Any]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def reuse_key(body: dict[str, Any]) -> str:
+    """What a stored result of `body` may be reused for: the canonical hash of the body with
+    dvatune's version and the solver's accuracy settings, so that an upgrade, or a changed
+    tolerance, solves every problem again."""
+    import solver  # (here: the client imports this module for its enums, not the solver)
+
+    return canonical_hash(
+        {"request": body, "dvatune": solver.__version__, "accuracy": solver.accuracy()}
+    )
+
+
 def _now() -> datetime:
     return datetime.now(UTC)
 
@@ -111,6 +124,7 @@ class JobStore:
         connect: dict[str, Any] = {"timeout": 30} if url.startswith("sqlite") else {}
         self.engine = sa.create_engine(url, connect_args=connect)
         _meta.create_all(self.engine)
+        _migrate(self.engine)
 
     def close(self) -> None:
         """Release the connection pool."""
@@ -131,6 +145,7 @@ class JobStore:
             "state": JobState.queued.value,
             "request": json.dumps(request, allow_nan=False),
             "body_hash": digest,
+            "reuse_key": reuse_key(request),
             "idempotency_key": idempotency_key,
             "evaluations": 0,
             "cancel_requested": False,
@@ -204,7 +219,8 @@ class JobStore:
         return not asked
 
     def succeed(self, job_id: str, result: dict[str, Any]) -> Job:
-        """End a running job with its result; a job whose cancel was asked ends cancelled."""
+        """End a running job with its result; a job whose cancel was asked ends cancelled,
+        with the result (the best design found before the cancel)."""
         return self._end(job_id, JobState.succeeded, result=json.dumps(result, allow_nan=False))
 
     def fail(self, job_id: str, error: str) -> Job:
@@ -220,7 +236,7 @@ class JobStore:
                     _jobs.c.state == JobState.running.value,
                     _jobs.c.cancel_requested.is_(True),
                 )
-                .values(state=JobState.cancelled.value, updated_at=_now())
+                .values(state=JobState.cancelled.value, updated_at=_now(), **values)
             )
             c.execute(
                 _jobs.update()
@@ -315,13 +331,13 @@ class JobStore:
         """Snapshot of one job, or None."""
         return self._by("id", job_id)
 
-    def finished(self, digest: str) -> Job | None:
-        """The latest succeeded job whose request has the canonical hash `digest`, or None."""
+    def finished(self, key: str) -> Job | None:
+        """The latest succeeded job whose request has the `reuse_key` `key`, or None."""
         with self.engine.connect() as c:
             row = (
                 c.execute(
                     sa.select(_jobs)
-                    .where(_jobs.c.body_hash == digest, _jobs.c.state == JobState.succeeded.value)
+                    .where(_jobs.c.reuse_key == key, _jobs.c.state == JobState.succeeded.value)
                     .order_by(_jobs.c.seq.desc())
                     .limit(1)
                 )
@@ -350,6 +366,22 @@ class JobStore:
         page = rows[:limit]
         more = len(rows) > limit
         return [_snapshot(r) for r in page], (_encode(page[-1]["seq"]) if more else None)
+
+
+def _migrate(engine: sa.Engine) -> None:
+    """Add the columns later versions gave the jobs table to a table made before them."""
+    have = {c["name"] for c in sa.inspect(engine).get_columns(_jobs.name)}
+    if "reuse_key" not in have:
+        try:
+            with engine.begin() as c:
+                c.execute(sa.text(f"ALTER TABLE {_jobs.name} ADD COLUMN reuse_key VARCHAR(64)"))
+                c.execute(
+                    sa.text(f"CREATE INDEX ix_{_jobs.name}_reuse_key ON {_jobs.name} (reuse_key)")
+                )
+        except sa.exc.DBAPIError:  # another process sharing the store added it first
+            have = {c["name"] for c in sa.inspect(engine).get_columns(_jobs.name)}
+            if "reuse_key" not in have:
+                raise
 
 
 def _encode(seq: int) -> str:

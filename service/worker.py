@@ -10,7 +10,7 @@ import traceback
 from collections.abc import Callable
 from multiprocessing.synchronize import Event
 
-from optim import DesignProblem, optimize
+from optim import DesignProblem, DesignResult, Status, optimize
 from service.store import JobStore
 
 #: Seconds between polls of an empty queue.
@@ -78,6 +78,8 @@ def run_one(
     try:
         problem = DesignProblem.model_validate(job.request)
         result = optimize(problem, progress=progress)
+        if stop.is_set():  # cancelled: the best design found so far is the job's result
+            result = cancelled(result)
         store.succeed(job.id, result.model_dump(mode="json"))
     except Exception as exc:  # a job's failure must not take the worker down
         store.fail(job.id, f"{type(exc).__name__}: {exc}")
@@ -86,6 +88,17 @@ def run_one(
         done.set()
         beating.join()
     return True
+
+
+def cancelled(result: DesignResult) -> DesignResult:
+    """`result` of a search stopped by a cancel: status budget_exhausted, message "cancelled"."""
+    status = result.status
+    if status in (Status.converged, Status.not_converged, Status.no_benefit):
+        status = Status.budget_exhausted
+    message = result.message.removeprefix("stopped on request").lstrip("; ")
+    return result.model_copy(
+        update={"status": status, "message": "cancelled" + (f"; {message}" if message else "")}
+    )
 
 
 def work(url: str, stop: Event, parent: int, lease: float) -> None:

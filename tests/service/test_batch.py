@@ -120,7 +120,7 @@ def test_rerun_reuses_results_and_flags_worsening(tmp_path: Path) -> None:
         doctored.model_dump_json() + "\n" + first["b"].model_dump_json() + "\n"
     )
 
-    assert main(args) == 0
+    assert main(args) == 3  # a flagged regression: cron and CI see it
     second = batch.read_records(out / "results.jsonl")
     assert all(r.reused for r in second.values())
     assert {n: r.job_id for n, r in second.items()} == {n: r.job_id for n, r in first.items()}
@@ -132,6 +132,35 @@ def test_rerun_reuses_results_and_flags_worsening(tmp_path: Path) -> None:
     assert rows["b"]["worse"] == "False" and float(rows["b"]["change"]) == 0.0
     html = (out / "report.html").read_text()
     assert "Worse than the previous run: a" in " ".join(parse(html).text)
+
+    # --force solves again (new jobs), and the stored results stay
+    assert main([*args, "--force"]) == 0
+    forced = batch.read_records(out / "results.jsonl")
+    assert not any(r.reused for r in forced.values())
+    assert {r.job_id for r in forced.values()}.isdisjoint(r.job_id for r in first.values())
+    store = JobStore(url)
+    assert all(store.get(r.job_id).state is JobState.succeeded for r in first.values())  # type: ignore[union-attr]
+    store.close()
+
+
+def test_an_upgrade_solves_again(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The reuse key holds dvatune's version and the solver's accuracy settings."""
+    inp = catalogue_dir(tmp_path / "catalogue", {"a": cab(10_000.0, 2.0, evaluations=64)})
+    out = tmp_path / "out"
+    url = f"sqlite:///{tmp_path / 'jobs.db'}"
+    args = ["batch", str(inp), "--out", str(out), "--workers", "1", "--storage", url]
+    assert main(args) == 0
+    assert main(args) == 0
+    assert batch.read_records(out / "results.jsonl")["a"].reused
+    import solver
+    from solver import peaks
+
+    monkeypatch.setattr(peaks, "SAMPLES_PER_PERIOD", peaks.SAMPLES_PER_PERIOD + 1)
+    assert main(args) == 0  # a changed tolerance
+    assert not batch.read_records(out / "results.jsonl")["a"].reused
+    monkeypatch.setattr(solver, "__version__", "99.0")
+    assert main(args) == 0  # an upgrade
+    assert not batch.read_records(out / "results.jsonl")["a"].reused
 
 
 def test_catalogue_errors_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -231,7 +260,8 @@ def _share(k: int, body: dict[str, Any], name: str, queue: Any) -> None:
 
 
 def test_two_processes_share_one_study_on_postgresql() -> None:
-    body = cab(15_000.0, 3.0, "optuna", 256)
+    # a time limit no loaded machine reaches: each share runs its whole part of the trials
+    body = dict(cab(15_000.0, 3.0, "optuna", 256), time_limit=3600.0)
     name = f"dvatune-test-{os.getpid()}-{time.time_ns()}"
     optuna.create_study(storage=POSTGRES, study_name=name, direction="minimize")
     ctx = mp.get_context("spawn")

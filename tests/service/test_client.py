@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -11,7 +12,13 @@ from fastapi.testclient import TestClient
 
 from optim import DesignProblem
 from service.app import create_app
-from service.client import Client, InvalidRequestError, TransportError, UnauthorizedError
+from service.client import (
+    Client,
+    InvalidRequestError,
+    JobCancelledError,
+    TransportError,
+    UnauthorizedError,
+)
 from service.local import free_port, start_server
 from service.settings import Settings
 from solver import Scenario, simulate
@@ -84,3 +91,31 @@ def test_jobs_through_the_client(tmp_path: Path) -> None:
         assert done.result.objective < done.result.baselines.no_absorber
         assert [j.id for j in client.jobs().jobs] == [job.id]
         assert client.cancel(job.id).state.value == "succeeded"  # finished jobs stay as they are
+
+
+def test_wait_raises_for_a_cancelled_job_with_its_partial_result(tmp_path: Path) -> None:
+    cfg = Settings(workers=1, job_workers=1, database_url=f"sqlite:///{tmp_path / 'w.db'}")
+    body = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
+    long = DesignProblem.model_validate(
+        dict(body, method="optuna", max_evaluations=1_000_000, time_limit=600.0)
+    )
+    with TestClient(create_app(cfg)) as http:
+        client = Client("http://testserver", http_client=http)
+        job = client.submit(long)
+        deadline = time.monotonic() + 120
+        while client.job(job.id).progress.best is None:  # running, with a best design
+            assert time.monotonic() < deadline
+            time.sleep(0.1)
+        client.cancel(job.id)
+        with pytest.raises(JobCancelledError) as info:
+            client.wait(job.id, timeout=120)
+        assert info.value.job.result is not None
+        assert info.value.job.result.message.startswith("cancelled")
+
+
+def test_token_comes_from_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    with TestClient(create_app(Settings(workers=1, job_workers=0, api_token="env-t"))) as http:
+        monkeypatch.setenv("DVATUNE_API_TOKEN", "env-t")
+        assert Client("http://testserver", http_client=http).simulate(SCENARIO).subsystems
+        with pytest.raises(UnauthorizedError):
+            Client("http://testserver", token="", http_client=http).simulate(SCENARIO)

@@ -60,15 +60,27 @@ def test_idempotency_key(client: TestClient) -> None:
     _wait(client, a.json()["id"])
 
 
-def test_cancel_never_reports_a_result(client: TestClient) -> None:
-    long = dict(BODY, method="auto", time_limit=600.0)
+def test_cancel_keeps_the_best_design_found(client: TestClient) -> None:
+    """A running job cancelled keeps its best design (budget_exhausted, "cancelled"); a
+    queued one ends without a result. The first job runs until cancelled (a budget of
+    10^6 evaluations over 600 s), so the second is still queued behind the only worker."""
+    long = dict(BODY, method="optuna", max_evaluations=1_000_000, time_limit=600.0)
     jobs = [client.post("/v1/jobs", json=dict(long, seed=s)).json()["id"] for s in range(2)]
-    time.sleep(1.0)  # the first is running, the second queued
+    deadline = time.monotonic() + 120
+    while True:  # until the first has reported a best design
+        first = client.get(f"/v1/jobs/{jobs[0]}").json()
+        if first["state"] == "running" and first["progress"]["best"] is not None:
+            break
+        assert time.monotonic() < deadline, first
+        time.sleep(0.1)
     for j in jobs:
         assert client.delete(f"/v1/jobs/{j}").status_code == 200
-    for j in jobs:
-        end = _wait(client, j)
-        assert end["state"] == "cancelled" and end["result"] is None
+    ran, queued = (_wait(client, j) for j in jobs)
+    assert ran["state"] == "cancelled" and ran["result"] is not None
+    res = DesignResult.model_validate(ran["result"])
+    assert res.status.value == "budget_exhausted" and res.message.startswith("cancelled")
+    assert res.objective <= first["progress"]["best"] < res.baselines.no_absorber
+    assert queued["state"] == "cancelled" and queued["result"] is None
 
 
 def test_unknown_job_and_invalid_body(client: TestClient) -> None:

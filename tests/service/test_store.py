@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import sqlalchemy as sa
 
-from service.store import IdempotencyConflict, JobState, JobStore, canonical_hash
+from service.store import IdempotencyConflict, JobState, JobStore, canonical_hash, reuse_key
 
 POSTGRES = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
 BODY = {"scenarios": [], "method": "optuna", "seed": 1}
@@ -92,7 +92,9 @@ def test_cancel_queued_and_running(store: JobStore) -> None:
     assert store.cancel(running.id).cancel_requested  # type: ignore[union-attr]
     assert store.progress(running.id, 10, 1.0) is False  # the worker is told to stop
     end = store.succeed(running.id, {"objective": 1.0})
-    assert end.state is JobState.cancelled and end.result is None
+    # the best design found before the cancel stays; a job cancelled while queued has none
+    assert end.state is JobState.cancelled and end.result == {"objective": 1.0}
+    assert store.get(queued.id).result is None  # type: ignore[union-attr]
     assert store.claim() is None
 
 
@@ -123,7 +125,8 @@ def test_recover_leaves_jobs_with_live_leases(store: JobStore) -> None:
 
 
 def test_take_and_finished_let_a_batch_resume(store: JobStore) -> None:
-    digest = canonical_hash(BODY)
+    digest = reuse_key(BODY)
+    assert digest != canonical_hash(BODY)  # the version and accuracy settings are in it
     job = store.submit(BODY, idempotency_key=f"batch:{digest}")
     assert store.finished(digest) is None
     taken = store.take(job.id)
