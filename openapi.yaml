@@ -18,41 +18,6 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Health'
-        '401':
-          description: Missing or wrong bearer token.
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '409':
-          description: Idempotency key reused with another body.
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '413':
-          description: Request body too large.
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '422':
-          description: 'Invalid request: `errors` names every bad field.'
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '500':
-          description: Unexpected server error (no internals disclosed).
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
   /v1/simulate:
     post:
       tags:
@@ -61,6 +26,8 @@ paths:
       description: 'Simulate a scenario: peaks (value, time) of every quantity, histories
         if asked.'
       operationId: simulate
+      security:
+      - HTTPBearer: []
       parameters:
       - name: samples
         in: query
@@ -87,40 +54,29 @@ paths:
               schema:
                 $ref: '#/components/schemas/SimulationResult'
         '401':
+          description: Missing or wrong bearer token (when the service has one).
           content:
-            application/problem+json: {}
-            application/json:
+            application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
-          description: Missing or wrong bearer token.
-        '409':
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-          description: Idempotency key reused with another body.
-        '413':
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-          description: Request body too large.
-        '422':
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-          description: 'Invalid request: `errors` names every bad field.'
         '500':
+          description: Unexpected server error (no internals disclosed).
           content:
-            application/problem+json: {}
-            application/json:
+            application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
-          description: Unexpected server error (no internals disclosed).
+        '413':
+          description: Request body too large.
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: 'Invalid request: `errors` names every bad field as {loc, msg}.'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
   /v1/optimize:
     post:
       tags:
@@ -143,40 +99,31 @@ paths:
               schema:
                 $ref: '#/components/schemas/DesignResult'
         '401':
-          description: Missing or wrong bearer token.
+          description: Missing or wrong bearer token (when the service has one).
           content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '409':
-          description: Idempotency key reused with another body.
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '413':
-          description: Request body too large.
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '422':
-          description: 'Invalid request: `errors` names every bad field.'
-          content:
-            application/problem+json: {}
-            application/json:
+            application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
         '500':
           description: Unexpected server error (no internals disclosed).
           content:
-            application/problem+json: {}
-            application/json:
+            application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '413':
+          description: Request body too large.
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: 'Invalid request: `errors` names every bad field as {loc, msg}.'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - HTTPBearer: []
   /v1/jobs:
     post:
       tags:
@@ -184,6 +131,8 @@ paths:
       summary: Submit Job
       description: Queue an optimisation; `Location` points to the job.
       operationId: submit_job
+      security:
+      - HTTPBearer: []
       parameters:
       - name: idempotency-key
         in: header
@@ -204,46 +153,46 @@ paths:
               $ref: '#/components/schemas/DesignProblem'
       responses:
         '202':
-          description: Successful Response
+          description: Queued (or the job of the same idempotency key and body).
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/JobView'
+          headers:
+            Location:
+              description: The job's URL, `/v1/jobs/{id}`.
+              schema:
+                type: string
         '401':
+          description: Missing or wrong bearer token (when the service has one).
           content:
-            application/problem+json: {}
-            application/json:
+            application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
-          description: Missing or wrong bearer token.
-        '409':
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-          description: Idempotency key reused with another body.
-        '413':
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-          description: Request body too large.
-        '422':
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-          description: 'Invalid request: `errors` names every bad field.'
         '500':
+          description: Unexpected server error (no internals disclosed).
           content:
-            application/problem+json: {}
-            application/json:
+            application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
-          description: Unexpected server error (no internals disclosed).
+        '409':
+          description: Idempotency key reused with another body.
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '413':
+          description: Request body too large.
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: 'Invalid request: `errors` names every bad field as {loc, msg}.'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
     get:
       tags:
       - jobs
@@ -251,6 +200,8 @@ paths:
       description: Jobs in submission order, optionally of one state, a page at a
         time.
       operationId: list_jobs
+      security:
+      - HTTPBearer: []
       parameters:
       - name: state
         in: query
@@ -285,40 +236,23 @@ paths:
               schema:
                 $ref: '#/components/schemas/JobPage'
         '401':
+          description: Missing or wrong bearer token (when the service has one).
           content:
-            application/problem+json: {}
-            application/json:
+            application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
-          description: Missing or wrong bearer token.
-        '409':
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-          description: Idempotency key reused with another body.
-        '413':
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-          description: Request body too large.
-        '422':
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-          description: 'Invalid request: `errors` names every bad field.'
         '500':
+          description: Unexpected server error (no internals disclosed).
           content:
-            application/problem+json: {}
-            application/json:
+            application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
-          description: Unexpected server error (no internals disclosed).
+        '422':
+          description: 'Invalid request: `errors` names every bad field as {loc, msg}.'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
   /v1/jobs/{job_id}:
     get:
       tags:
@@ -327,6 +261,8 @@ paths:
       description: 'A job: state, progress (evaluations, best objective), result or
         error.'
       operationId: get_job
+      security:
+      - HTTPBearer: []
       parameters:
       - name: job_id
         in: path
@@ -342,53 +278,31 @@ paths:
               schema:
                 $ref: '#/components/schemas/JobView'
         '401':
+          description: Missing or wrong bearer token (when the service has one).
           content:
-            application/problem+json: {}
-            application/json:
+            application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
-          description: Missing or wrong bearer token.
-        '409':
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-          description: Idempotency key reused with another body.
-        '413':
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-          description: Request body too large.
-        '422':
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-          description: 'Invalid request: `errors` names every bad field.'
         '500':
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
           description: Unexpected server error (no internals disclosed).
-        '404':
           content:
-            application/problem+json: {}
-            application/json:
+            application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '404':
           description: No job with this id.
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
     delete:
       tags:
       - jobs
       summary: Cancel Job
       description: Cancel a queued or running job; a finished job is left as it is.
       operationId: cancel_job
+      security:
+      - HTTPBearer: []
       parameters:
       - name: job_id
         in: path
@@ -404,47 +318,23 @@ paths:
               schema:
                 $ref: '#/components/schemas/JobView'
         '401':
+          description: Missing or wrong bearer token (when the service has one).
           content:
-            application/problem+json: {}
-            application/json:
+            application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
-          description: Missing or wrong bearer token.
-        '409':
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-          description: Idempotency key reused with another body.
-        '413':
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-          description: Request body too large.
-        '422':
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-          description: 'Invalid request: `errors` names every bad field.'
         '500':
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
           description: Unexpected server error (no internals disclosed).
-        '404':
           content:
-            application/problem+json: {}
-            application/json:
+            application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '404':
           description: No job with this id.
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
 components:
   schemas:
     Absorber:
@@ -952,43 +842,6 @@ components:
       - time
       title: Peak
       description: Largest absolute value of a history and the time it occurs.
-    Problem:
-      properties:
-        type:
-          type: string
-          title: Type
-          description: URI identifying the problem type.
-          default: about:blank
-        title:
-          type: string
-          title: Title
-        status:
-          type: integer
-          title: Status
-        detail:
-          type: string
-          title: Detail
-        instance:
-          type: string
-          title: Instance
-          description: The request path.
-        errors:
-          anyOf:
-          - items:
-              additionalProperties: true
-              type: object
-            type: array
-          - type: 'null'
-          title: Errors
-          description: 'For 422: every bad field as {loc, msg}.'
-      type: object
-      required:
-      - title
-      - status
-      - detail
-      - instance
-      title: Problem
-      description: An RFC 9457 problem document.
     Scenario:
       properties:
         beam:
@@ -1147,6 +1000,7 @@ components:
       - budget_exhausted
       - infeasible
       - failed
+      - no_benefit
       title: Status
       description: How an optimisation ended.
     Subsystem:
@@ -1294,3 +1148,46 @@ components:
       - beam_deflection
       title: SubsystemSeries
       description: Sampled histories of one subsystem.
+    Problem:
+      description: An RFC 9457 problem document.
+      properties:
+        type:
+          default: about:blank
+          description: URI identifying the problem type.
+          title: Type
+          type: string
+        title:
+          title: Title
+          type: string
+        status:
+          title: Status
+          type: integer
+        detail:
+          title: Detail
+          type: string
+        instance:
+          description: The request path.
+          title: Instance
+          type: string
+        errors:
+          anyOf:
+          - items:
+              additionalProperties: true
+              type: object
+            type: array
+          - type: 'null'
+          default: null
+          description: 'For 422: every bad field as {loc, msg}.'
+          title: Errors
+      required:
+      - title
+      - status
+      - detail
+      - instance
+      title: Problem
+      type: object
+  securitySchemes:
+    HTTPBearer:
+      type: http
+      description: '`Authorization: Bearer <token>`, when the service sets DVATUNE_API_TOKEN.'
+      scheme: bearer

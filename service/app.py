@@ -9,6 +9,7 @@ from __future__ import annotations
 import asyncio
 import gc
 import logging
+import re
 import secrets
 from collections.abc import AsyncIterator, Awaitable, Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -18,7 +19,10 @@ from typing import Annotated, Any, TypeVar
 
 from fastapi import APIRouter, Depends, FastAPI, Header, Query, Request, Response
 from fastapi.exceptions import RequestValidationError
+from fastapi.openapi.utils import get_openapi
 from fastapi.responses import JSONResponse
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from fastapi_offline import FastAPIOffline
 from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -104,23 +108,51 @@ def problem(
     return JSONResponse(body.model_dump(exclude_none=True), status_code=status, media_type=PROBLEM)
 
 
-def _problem_response(text: str) -> dict[str, Any]:
-    return {"model": Problem, "content": {PROBLEM: {}}, "description": text}
-
-
-#: Error responses of a job id that does not exist.
-NO_JOB: dict[int | str, dict[str, Any]] = {404: _problem_response("No job with this id.")}
-
-ERRORS: dict[int | str, dict[str, Any]] = {
-    code: _problem_response(text)
-    for code, text in [
-        (401, "Missing or wrong bearer token."),
-        (409, "Idempotency key reused with another body."),
-        (413, "Request body too large."),
-        (422, "Invalid request: `errors` names every bad field."),
-        (500, "Unexpected server error (no internals disclosed)."),
-    ]
+#: What each error status means, as the OpenAPI document says it.
+ERROR_TEXT = {
+    401: "Missing or wrong bearer token (when the service has one).",
+    404: "No job with this id.",
+    409: "Idempotency key reused with another body.",
+    413: "Request body too large.",
+    422: "Invalid request: `errors` names every bad field as {loc, msg}.",
+    500: "Unexpected server error (no internals disclosed).",
 }
+
+
+def errors(*codes: int) -> dict[int | str, dict[str, Any]]:
+    """The error responses a route can return: problem+json documents of `Problem`."""
+    ref = {"$ref": f"#/components/schemas/{Problem.__name__}"}
+    return {c: {"description": ERROR_TEXT[c], "content": {PROBLEM: {"schema": ref}}} for c in codes}
+
+
+def document(app: FastAPI) -> dict[str, Any]:
+    """The app's OpenAPI document as it should read: the `Problem` schema among the
+    components, and no error response but those each route declares (FastAPI adds a 422 of
+    its own shape to every route with parameters; ours are problem+json)."""
+    if app.openapi_schema is not None:
+        return app.openapi_schema
+    spec = get_openapi(
+        title=app.title,
+        version=app.version,
+        summary=app.summary,
+        routes=app.routes,
+    )
+    auto = {"$ref": "#/components/schemas/HTTPValidationError"}
+    for ops in spec["paths"].values():
+        for op in ops.values():
+            op["responses"] = {
+                code: r
+                for code, r in op["responses"].items()
+                if r.get("content", {}).get("application/json", {}).get("schema") != auto
+            }
+    schemas = spec.setdefault("components", {}).setdefault("schemas", {})
+    for unused in ("HTTPValidationError", "ValidationError"):
+        schemas.pop(unused, None)
+    schemas[Problem.__name__] = Problem.model_json_schema(
+        ref_template="#/components/schemas/{model}"
+    )
+    app.openapi_schema = spec
+    return spec
 
 
 class BodyLimit:
@@ -191,6 +223,44 @@ def simulate_json(scenario: Scenario, samples: int, time_limit: float) -> bytes:
     return simulate(scenario, samples=samples, time_limit=time_limit).model_dump_json().encode()
 
 
+def unprocessable(request: Request, found: list[FieldError]) -> JSONResponse:
+    """A 422 problem whose `errors` lists every bad field, its detail saying them in a line."""
+    detail = "; ".join(".".join(map(str, e["loc"])) + ": " + e["msg"] for e in found)
+    return problem(request, 422, "Unprocessable Content", detail, found)
+
+
+def _field_error(err: Any, body: bytes) -> FieldError:
+    """One of FastAPI's validation errors as ``{loc, msg}``; a body that is not JSON says
+    where, by line and column, as a JSON parser does."""
+    if err.get("type") == "json_invalid" and len(err["loc"]) == 2:
+        pos = int(err["loc"][1])
+        line = body.count(b"\n", 0, pos) + 1
+        column = pos - (body.rfind(b"\n", 0, pos) + 1) + 1
+        why = (err.get("ctx") or {}).get("error", "not valid JSON")
+        return {"loc": ["body"], "msg": f"invalid JSON: {why}: line {line} column {column}"}
+    return {"loc": list(err["loc"]), "msg": str(err["msg"]).removeprefix("Value error, ")}
+
+
+#: The bearer token's scheme (RFC 6750; its name case-insensitive, RFC 7235), for every /v1
+#: route when the service has a token.
+BEARER = HTTPBearer(
+    auto_error=False,
+    description="`Authorization: Bearer <token>`, when the service sets DVATUNE_API_TOKEN.",
+)
+#: The 202 of a submitted job points to it.
+LOCATION: dict[int | str, dict[str, Any]] = {
+    202: {
+        "description": "Queued (or the job of the same idempotency key and body).",
+        "headers": {
+            "Location": {
+                "description": "The job's URL, `/v1/jobs/{id}`.",
+                "schema": {"type": "string"},
+            }
+        },
+    }
+}
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the API with `settings` (default: from the environment)."""
     cfg = settings or Settings()
@@ -223,20 +293,24 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             workers.shutdown()
             store.close()
 
-    app = FastAPI(
+    # Swagger UI and ReDoc from the installed package: /docs works offline
+    app = FastAPIOffline(
         title="dvatune",
         version="1",
         summary="Tune vibration absorbers on beams crossed by moving loads.",
         lifespan=lifespan,
-        responses=ERRORS,
+        favicon_url=None,
     )
+    app.openapi = lambda: document(app)  # type: ignore[method-assign]
     app.add_middleware(BodyLimit, limit=cfg.max_body_bytes)
 
-    async def authorised(request: Request) -> None:
+    async def authorised(
+        credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(BEARER)],
+    ) -> None:
         if cfg.api_token is None:
             return
-        given = request.headers.get("authorization", "")
-        if not secrets.compare_digest(given.encode(), f"Bearer {cfg.api_token}".encode()):
+        given = "" if credentials is None else credentials.credentials
+        if not secrets.compare_digest(given.encode(), cfg.api_token.encode()):
             raise StarletteHTTPException(401, "a valid `Authorization: Bearer` token is needed")
 
     async def run(request: Request, fn: Callable[..., T], *args: Any) -> T:
@@ -244,14 +318,20 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         fut: Awaitable[T] = loop.run_in_executor(request.app.state.pool, fn, *args)
         return await fut
 
-    v1 = APIRouter(prefix="/v1", dependencies=[Depends(authorised)])
+    v1 = APIRouter(prefix="/v1", dependencies=[Depends(authorised)], responses=errors(401, 500))
 
     @app.get("/health", operation_id="health", tags=["service"])
     async def health() -> Health:
         """Liveness: answers at once, whatever the workers are doing."""
         return Health()
 
-    @v1.post("/simulate", operation_id="simulate", tags=["solver"], response_model=SimulationResult)
+    @v1.post(
+        "/simulate",
+        operation_id="simulate",
+        tags=["solver"],
+        response_model=SimulationResult,
+        responses=errors(413, 422),
+    )
     async def simulate_endpoint(
         request: Request,
         scenario: Scenario,
@@ -263,7 +343,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         body = await run(request, simulate_json, scenario, samples, cfg.max_simulate_time)
         return Response(body, media_type="application/json")
 
-    @v1.post("/optimize", operation_id="optimize", tags=["optimiser"])
+    @v1.post("/optimize", operation_id="optimize", tags=["optimiser"], responses=errors(413, 422))
     async def optimize_endpoint(request: Request, body: DesignProblem) -> DesignResult:
         """Tune the absorber synchronously; `time_limit` (s) is capped, longer runs are jobs."""
         if body.time_limit > cfg.max_sync_time_limit:
@@ -279,7 +359,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             )
         return await run(request, optimize, body)
 
-    @v1.post("/jobs", operation_id="submit_job", tags=["jobs"], status_code=202)
+    @v1.post(
+        "/jobs",
+        operation_id="submit_job",
+        tags=["jobs"],
+        status_code=202,
+        responses={**LOCATION, **errors(409, 413, 422)},
+    )
     def submit_job(
         body: DesignProblem,
         store: Store,
@@ -297,17 +383,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         response.headers["Location"] = f"/v1/jobs/{job.id}"
         return JobView.of(job)
 
-    @v1.get("/jobs/{job_id}", operation_id="get_job", tags=["jobs"], responses=NO_JOB)
+    @v1.get("/jobs/{job_id}", operation_id="get_job", tags=["jobs"], responses=errors(404))
     def get_job(job_id: str, store: Store) -> JobView:
         """A job: state, progress (evaluations, best objective), result or error."""
         return _found(store.get(job_id), job_id)
 
-    @v1.delete("/jobs/{job_id}", operation_id="cancel_job", tags=["jobs"], responses=NO_JOB)
+    @v1.delete("/jobs/{job_id}", operation_id="cancel_job", tags=["jobs"], responses=errors(404))
     def cancel_job(job_id: str, store: Store) -> JobView:
         """Cancel a queued or running job; a finished job is left as it is."""
         return _found(store.cancel(job_id), job_id)
 
-    @v1.get("/jobs", operation_id="list_jobs", tags=["jobs"])
+    @v1.get("/jobs", operation_id="list_jobs", tags=["jobs"], responses=errors(422))
     def list_jobs(
         store: Store,
         state: JobState | None = None,
@@ -322,15 +408,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @app.exception_handler(RequestValidationError)
     async def invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
-        errors: list[FieldError] = [
-            {
-                "loc": list(e["loc"]),
-                "msg": str(e["msg"]).removeprefix("Value error, "),
-            }
-            for e in exc.errors()
-        ]
-        detail = "; ".join(".".join(map(str, e["loc"])) + ": " + e["msg"] for e in errors)
-        return problem(request, 422, "Unprocessable Content", detail, errors)
+        body = await request.body()
+        found = [_field_error(e, body) for e in exc.errors()]
+        return unprocessable(request, found)
 
     @app.exception_handler(StarletteHTTPException)
     async def http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
@@ -350,14 +430,23 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             409: "Conflict",
         }.get(exc.status_code, "Error")
         response = problem(request, exc.status_code, title, str(exc.detail))
+        response.headers.update(exc.headers or {})  # 405: Allow
         if exc.status_code == 401:
             response.headers["WWW-Authenticate"] = "Bearer"
         return response
 
     @app.exception_handler(ValueError)
     async def bad_value(request: Request, exc: ValueError) -> JSONResponse:
-        # the solver refuses work beyond its bounds with a ValueError naming the argument
-        return problem(request, 422, "Unprocessable Content", str(exc), None)
+        # the solver refuses work beyond its bounds with a ValueError whose message starts
+        # with the argument it names, in backticks
+        msg = str(exc)
+        named = re.match(r"`(\w+)`", msg)
+        if named is None:
+            loc: list[str | int] = ["body"]
+        else:
+            where = "query" if named.group(1) in request.query_params else "body"
+            loc = [where, named.group(1)]
+        return unprocessable(request, [{"loc": loc, "msg": msg}])
 
     @app.exception_handler(Exception)
     async def unexpected(request: Request, exc: Exception) -> JSONResponse:

@@ -88,7 +88,9 @@ def test_long_time_integration_is_cut_short_with_a_422() -> None:
     settings = Settings(workers=1, job_workers=0, max_simulate_time=0.5)
     with TestClient(create_app(settings)) as http:
         detail = _problem(http.post("/v1/simulate", json=body), 422)["detail"]
-        assert detail.startswith("`modes`") and "longer than the 0.5 s allowed" in detail
+        assert (
+            detail.startswith("body.modes: `modes`") and "longer than the 0.5 s allowed" in detail
+        )
         assert http.get("/health").status_code == 200  # the pool's worker is free again
         ok = http.post("/v1/simulate", json=SCENARIO)
         assert ok.status_code == 200
@@ -143,3 +145,79 @@ def test_openapi_file_matches_the_app() -> None:
         "cancel_job",
         "list_jobs",
     }
+
+
+def test_openapi_tells_the_truth() -> None:
+    spec = create_app(Settings()).openapi()
+    assert spec["components"]["securitySchemes"]["HTTPBearer"]["scheme"] == "bearer"
+    ops = {(p, m): op for p, path in spec["paths"].items() for m, op in path.items()}
+    assert set(ops["/health", "get"]["responses"]) == {"200"}
+    assert "security" not in ops["/health", "get"]
+    assert set(ops["/v1/jobs/{job_id}", "get"]["responses"]) == {"200", "401", "404", "500"}
+    assert set(ops["/v1/jobs", "post"]["responses"]) == {"202", "401", "409", "413", "422", "500"}
+    located = ops["/v1/jobs", "post"]["responses"]["202"]["headers"]
+    assert located["Location"]["schema"] == {"type": "string"}
+    for (path, _), op in ops.items():
+        for code, r in op["responses"].items():
+            if code[0] in "45":
+                assert r["content"] == {
+                    "application/problem+json": {"schema": {"$ref": "#/components/schemas/Problem"}}
+                }, (path, code)
+    assert "HTTPValidationError" not in spec["components"]["schemas"]
+
+
+def test_docs_work_offline(client: TestClient) -> None:
+    """Every asset /docs and /redoc reference is served by the app itself: no CDN."""
+    import re
+
+    for page in ("/docs", "/redoc"):
+        html = client.get(page)
+        assert html.status_code == 200
+        refs = re.findall(r"""(?:src|href)=["']([^"']+)["']""", html.text)
+        refs += re.findall(r"""url: ?["']([^"']+)["']""", html.text)
+        assert refs, html.text
+        for ref in refs:
+            assert not ref.startswith(("http:", "https:", "//")), ref
+            assert client.get(ref).status_code == 200, ref
+
+
+def test_small_http_promises(client: TestClient) -> None:
+    wrong = client.get("/v1/simulate")
+    assert wrong.status_code == 405 and wrong.headers["allow"] == "POST"
+    text = json.dumps(SCENARIO, indent=1)
+    broken = text[: text.rindex("}")] + ",\n}"  # a trailing comma on the last line
+    r = client.post("/v1/simulate", content=broken, headers={"content-type": "application/json"})
+    p = _problem(r, 422)
+    line = broken.count("\n") + 1
+    assert p["errors"][0]["loc"] == ["body"]
+    assert f"line {line} column 1" in p["errors"][0]["msg"], p
+
+
+def test_a_time_integration_cut_names_its_field() -> None:
+    body = json.loads(json.dumps(SCENARIO))
+    body.update(load_model="moving_mass", modes=20)
+    settings = Settings(workers=1, job_workers=0, max_simulate_time=0.2)
+    with TestClient(create_app(settings)) as http:
+        p = _problem(http.post("/v1/simulate", json=body), 422)
+        assert [e["loc"] for e in p["errors"]] == [["body", "modes"]]
+
+
+def test_lower_case_bearer_is_accepted() -> None:
+    with TestClient(create_app(Settings(workers=1, job_workers=0, api_token="s3cret"))) as c:
+        r = c.post("/v1/simulate", json=SCENARIO, headers={"authorization": "bearer s3cret"})
+        assert r.status_code == 200, r.text
+
+
+def test_extreme_bounds_over_http_are_no_500(client: TestClient) -> None:
+    body = dict(
+        PROBLEM_BODY,
+        bounds={"mass": [0.01, 0.02], "stiffness": [1e6, 1e7], "damping": [0.0, 2000.0]},
+        time_limit=5.0,
+        max_evaluations=40,
+    )
+    for method in ("auto", "ipopt", "slp", "optuna", "pareto"):
+        r = client.post("/v1/optimize", json=dict(body, method=method))
+        assert r.status_code == 200, r.text
+        res = DesignResult.model_validate(r.json())
+        assert res.status.value in ("no_benefit", "budget_exhausted"), res.message
+        assert "Den Hartog's tuning for" in res.message
