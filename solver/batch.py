@@ -127,7 +127,7 @@ def batch_peaks(
 
 def _one_by_one(scn: Scenario, d: Real, j: int, names: list[str]) -> dict[str, Real]:
     """Fallback for two-way coupling and time integration: one simulation per design."""
-    from solver.simulate import simulate
+    from solver.front import simulate
 
     out = {k: np.zeros(d.shape[0]) for k in names}
     for r, (m, k, c) in enumerate(d):

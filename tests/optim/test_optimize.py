@@ -12,8 +12,8 @@ from pydantic import ValidationError
 
 from optim import DesignProblem, Status, den_hartog, optimize
 from optim.evaluate import Evaluator, evaluate
+from optim.front import dh_start
 from optim.methods._ipopt import solve_from
-from optim.optimize import dh_start
 from optim.twin import Twin
 from service.errors import field_errors
 from tests.conftest import ROOT

@@ -1,4 +1,4 @@
-"""`optimize`: the front door of the optimisers."""
+"""`optimize`: the front door of the optimisers (the package exports it as `optim.optimize`)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""`simulate`: the front door of the solver."""
+"""`simulate`: the front door of the solver (the package exports it as `solver.simulate`)."""
 
 from __future__ import annotations
 
