@@ -46,6 +46,8 @@ from service.worker import settle
 
 #: Relative worsening of an objective against the previous run that the report flags.
 WORSE = 1e-3
+#: Seconds to reach a Dask scheduler.
+CONNECT = 10.0
 #: Methods with a global search that shards can share.
 SHARDABLE = ("optuna", "auto")
 
@@ -173,6 +175,7 @@ class Record(BaseModel):
     reused: bool = False  # the result was already in the store (not run again)
     digest: str = ""
     job_id: str | None = None
+    quantity: str = ""  # the objective: the peak of this subsystem quantity
     result: DesignResult | None = None
     error: str | None = None
     wall_time: float = 0.0  # s spent on it in this run
@@ -235,10 +238,11 @@ def local_executor(workers: int) -> Iterator[Executor]:
 
 @contextmanager
 def dask_executor(address: str) -> Iterator[Executor]:
-    """The Dask distributed cluster whose scheduler is at `address`."""
+    """The Dask distributed cluster whose scheduler is at `address` (`OSError` when none
+    answers within `CONNECT` seconds)."""
     from distributed import Client
 
-    with Client(address) as client:
+    with Client(address, timeout=CONNECT) as client:
         yield client.get_executor()
 
 
@@ -395,6 +399,7 @@ def _succeeded(
         state="succeeded",
         reused=reused,
         digest=e.digest,
+        quantity=(e.body or {}).get("objective", ""),
         job_id=job_id,
         result=DesignResult.model_validate(result),
         wall_time=wall_time,

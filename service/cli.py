@@ -4,19 +4,28 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
-from collections.abc import Sequence
+import textwrap
+import time
+from collections.abc import Callable, Sequence
+from contextlib import ExitStack
 from pathlib import Path
+from typing import TYPE_CHECKING, get_args
 
 from pydantic import ValidationError
 
-from optim import DesignProblem, DesignResult, optimize
-from optim.problem import Method
-from service import plots, text
+from optim.problem import DesignProblem, DesignResult, Method
+from service import text
 from service.errors import describe
-from service.plots import unit
-from solver import QUANTITIES, Scenario, SimulationResult, simulate
+from solver.models import QUANTITIES, Scenario, SimulationResult
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+# the solver, the optimisers and matplotlib load in the commands that use them: `--help`
+# and bad input answer at once
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
@@ -41,10 +50,29 @@ def _positive(arg: str) -> int:
 
 
 def _read(path: str) -> str:
+    """The text of `path`; ``-`` reads standard input."""
+    if path == "-":
+        return sys.stdin.read()
     try:
         return Path(path).read_text()
     except OSError as exc:
         raise UsageError(f"{path}: {exc.strerror}") from exc
+
+
+def _stem(path: str) -> str:
+    return "stdin" if path == "-" else Path(path).stem
+
+
+def _save(fig: Figure, path: str) -> None:
+    """Write a plot, making its folder; a path that cannot be written is bad input."""
+    from service import plots
+
+    try:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        plots.save(fig, path)
+    except OSError as exc:
+        raise UsageError(f"--plot {path}: {exc.strerror or exc}") from exc
+    print(f"plot written to {path}", file=sys.stderr)
 
 
 def _load_scenario(path: str) -> Scenario:
@@ -54,11 +82,13 @@ def _load_scenario(path: str) -> Scenario:
         raise UsageError(f"{path}: invalid scenario\n{describe(exc)}") from exc
 
 
-def _load_problem(path: str, method: str | None) -> DesignProblem:
+def _load_problem(path: str, **update: object) -> DesignProblem:
+    """The design problem in `path`, with the options given on the command line applied."""
     try:
         problem = DesignProblem.model_validate_json(_read(path))
-        if method is not None:
-            problem = DesignProblem.model_validate({**problem.model_dump(), "method": method})
+        given = {k: v for k, v in update.items() if v is not None}
+        if given:
+            problem = DesignProblem.model_validate({**problem.model_dump(), **given})
         return problem
     except ValidationError as exc:
         raise UsageError(f"{path}: invalid design problem\n{describe(exc)}") from exc
@@ -73,7 +103,7 @@ def peak_table(results: dict[str, SimulationResult]) -> str:
         + [f"{r.beam.midspan_deflection.value:.6g}" for r in results.values()]
     )
     for name in QUANTITIES:
-        row = [name, unit(name)]
+        row = [name, text.unit(name)]
         for r in results.values():
             pk = getattr(r.subsystems[0].peaks, name)
             row.append("-" if pk is None else f"{pk.value:.6g} @ {pk.time:.3f} s")
@@ -86,6 +116,9 @@ def peak_table(results: dict[str, SimulationResult]) -> str:
 
 
 def _simulate(args: argparse.Namespace) -> int:
+    from service import plots
+    from solver import simulate
+
     scn = _load_scenario(args.scenario)
     samples = args.samples if args.samples is not None else (plots.SAMPLES if args.plot else 0)
     try:
@@ -95,24 +128,24 @@ def _simulate(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(res.model_dump(mode="json")))
     else:
-        print(peak_table({Path(args.scenario).stem: res}))
+        print(peak_table({_stem(args.scenario): res}))
     if args.plot:
-        name = Path(args.scenario).stem
-        plots.save(plots.histories({name: res}, name), args.plot)
-        print(f"plot written to {args.plot}", file=sys.stderr)
+        name = _stem(args.scenario)
+        _save(plots.histories({name: res}, name), args.plot)
     return 0
 
 
-def design_table(res: DesignResult) -> str:
-    """A text summary of a design result."""
+def design_table(res: DesignResult, quantity: str) -> str:
+    """A text summary of a design result whose objective is the peak of `quantity`."""
     ab = res.absorber
+    u = text.unit(quantity)
     rows = [
         ("absorber mass", f"{ab.mass:.6g} kg"),
         ("absorber stiffness", f"{ab.stiffness:.6g} N/m"),
         ("absorber damping", f"{ab.damping:.6g} N s/m"),
-        ("objective", f"{res.objective:.6g}"),
-        ("no absorber", f"{res.baselines.no_absorber:.6g}"),
-        ("Den Hartog (same mass)", f"{res.baselines.den_hartog:.6g}"),
+        (f"peak {quantity.replace('_', ' ')}", f"{res.objective:.6g} {u}"),
+        ("no absorber", f"{res.baselines.no_absorber:.6g} {u}"),
+        ("Den Hartog (same mass)", f"{res.baselines.den_hartog:.6g} {u}"),
         ("reduction vs no absorber", f"{100 * res.reduction:.2f} %"),
         (
             "reduction vs Den Hartog",
@@ -124,23 +157,60 @@ def design_table(res: DesignResult) -> str:
         ("evaluations, wall time", f"{res.evaluations}, {res.wall_time:.2f} s"),
     ]
     width = max(len(k) for k, _ in rows)
-    return "\n".join(f"{k.ljust(width)}  {v}" for k, v in rows)
+    out = "\n".join(f"{k.ljust(width)}  {v}" for k, v in rows)
+    lines = textwrap.wrap(res.message, 100 - width - 2)
+    return out + "".join(
+        f"\n{('message' if i == 0 else '').ljust(width)}  {line}" for i, line in enumerate(lines)
+    )
 
 
 def _optimize(args: argparse.Namespace) -> int:
-    problem = _load_problem(args.problem, args.method)
-    res = optimize(problem)
+    from optim import optimize
+    from service import plots
+
+    problem = _load_problem(
+        args.problem,
+        method=args.method,
+        time_limit=args.time_limit,
+        max_evaluations=args.max_evaluations,
+        seed=args.seed,
+    )
+    res = optimize(problem, progress=None if args.quiet else _progress(problem.time_limit))
     if args.json:
         print(json.dumps(res.model_dump(mode="json")))
     else:
-        print(design_table(res))
+        print(design_table(res, problem.objective))
     if args.plot:
-        plots.save(plots.design(problem, res, Path(args.problem).stem), args.plot)
-        print(f"plot written to {args.plot}", file=sys.stderr)
+        _save(plots.design(problem, res, _stem(args.problem)), args.plot)
     return 0
 
 
+def _progress(limit: float) -> Callable[[int, float], bool]:
+    """A progress callback printing evaluations, best objective and time to stderr: at the
+    first call, then at most twice a second (on one line, redrawn, on a terminal)."""
+    start, last = time.monotonic(), -math.inf  # the first call shows at once
+    tty = sys.stderr.isatty()
+
+    def show(evaluations: int, best: float) -> bool:
+        nonlocal last
+        now = time.monotonic()
+        if now - last >= 0.5:
+            last = now
+            line = (
+                f"evaluations {evaluations}, best {best:.6g}, "
+                f"{now - start:.1f} of at most {limit:g} s"
+            )
+            print(f"\r{line}\033[K" if tty else line, end="" if tty else "\n", file=sys.stderr)
+        return False
+
+    return show
+
+
 def _main_job(args: argparse.Namespace) -> int:
+    from optim import optimize
+    from service import plots
+    from solver import simulate
+
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     scn = _load_scenario(str(EXAMPLES / "parametric_10m.json"))
@@ -155,10 +225,10 @@ def _main_job(args: argparse.Namespace) -> int:
     print(peak_table(results))
     plots.save(plots.histories(results, "Paper parametric case, 10 m"), str(out / "paper_case.png"))
     for name in ("parametric_problem", "crane_cab"):
-        problem = _load_problem(str(EXAMPLES / f"{name}.json"), None)
+        problem = _load_problem(str(EXAMPLES / f"{name}.json"))
         res = optimize(problem)
         print(f"\nOptimised absorber: examples/{name}.json ({problem.objective}, {res.method})")
-        print(design_table(res))
+        print(design_table(res, problem.objective))
         plots.save(plots.design(problem, res, name), str(out / f"{name}.png"))
     print(f"\nplots written to {out}/")
     return 0
@@ -184,7 +254,11 @@ def _batch(args: argparse.Namespace) -> int:
         else batch.local_executor(args.workers or os.cpu_count() or 1)
     )
     try:
-        with executor as ex:
+        with ExitStack() as stack:
+            try:
+                ex = stack.enter_context(executor)
+            except (OSError, TimeoutError) as exc:  # nothing answers at --scheduler
+                raise UsageError(f"--scheduler {args.scheduler}: {exc}") from exc
             with batch.progress(len(entries)) as echo:
                 records = batch.run(
                     entries,
@@ -219,6 +293,15 @@ def _batch(args: argparse.Namespace) -> int:
     return 0
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("dvatune")
+    except PackageNotFoundError:
+        return "0+unknown"
+
+
 def _paper(args: argparse.Namespace) -> int:
     from service import paper
 
@@ -241,16 +324,21 @@ def _serve(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``dvatune``."""
     p = argparse.ArgumentParser(prog="dvatune", description=__doc__)
+    p.add_argument("--version", action="version", version=f"dvatune {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("simulate", help="simulate a Scenario JSON file")
-    s.add_argument("scenario", help="path to a Scenario JSON file")
+    s.add_argument("scenario", help="path to a Scenario JSON file (- reads standard input)")
     s.add_argument("--samples", type=int, default=None, help="series samples over the window")
     s.add_argument("--plot", default=None, help="write a PNG of the histories here")
     s.add_argument("--json", action="store_true", help="print the SimulationResult as JSON")
     s.set_defaults(func=_simulate)
     o = sub.add_parser("optimize", help="tune the absorber of a DesignProblem JSON file")
-    o.add_argument("problem", help="path to a DesignProblem JSON file")
-    o.add_argument("--method", choices=list(Method.__args__), default=None)  # type: ignore[attr-defined]
+    o.add_argument("problem", help="path to a DesignProblem JSON file (- reads standard input)")
+    o.add_argument("--method", choices=list(get_args(Method)), default=None)
+    o.add_argument("--time-limit", type=float, default=None, help="wall-time budget, s")
+    o.add_argument("--max-evaluations", type=_positive, default=None, help="evaluation budget")
+    o.add_argument("--seed", type=int, default=None, help="seed of every random choice")
+    o.add_argument("--quiet", action="store_true", help="no progress on standard error")
     o.add_argument("--plot", default=None, help="write a PNG of the histories here")
     o.add_argument("--json", action="store_true", help="print the DesignResult as JSON")
     o.set_defaults(func=_optimize)
@@ -303,6 +391,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         print(f"dvatune: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader (`| head`) left: nothing more to say
+        sys.stdout = open(os.devnull, "w")  # (closed by the interpreter at exit)
+        return 0
 
 
 if __name__ == "__main__":

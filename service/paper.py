@@ -135,35 +135,43 @@ def reproduce(out: Path) -> list[Value]:
         )
     )
 
-    # Figs. 7 and 8: subsystem displacement with and without the Table 4 absorber
-    fig8 = Figure(figsize=(8, 6))
-    axes = fig8.subplots(2, 1, sharex=True)
-    for ax8, pos in zip(axes, (5, 10), strict=True):
+    # Figs. 7 and 8: subsystem displacement with and without the Table 4 absorber (as the
+    # paper plots it), beside the relative displacement X - Y, the quantity the absorber
+    # changes (the displacement follows the beam: the absorber changes it invisibly)
+    fig8 = Figure(figsize=(11, 6))
+    grid = fig8.subplots(2, 2, sharex=True)
+    for row, pos in zip(grid, (5, 10), strict=True):
         scn = example(f"parametric_{pos}m")
         for label, s in (("no absorber", bare(scn)), ("Table 4 absorber", scn)):
             res = simulate(s, samples=SAMPLES)
             assert res.series is not None
-            peak = res.subsystems[0].peaks.displacement.value
-            ax8.plot(
-                res.series.time,
-                res.series.subsystems[0].displacement,
-                label=f"{label} (max {peak:.5g} m)",
-            )
-            values.append(
-                Value(
-                    f"Fig. 7/8, max subsystem displacement at {pos} m, {label}",
-                    peak,
-                    None,
-                    "m",
-                    f"{src}, Figs. 7-8 (plotted)",
+            for ax8, q in zip(row, ("displacement", "relative_displacement"), strict=True):
+                peak = getattr(res.subsystems[0].peaks, q).value
+                ax8.plot(
+                    res.series.time,
+                    getattr(res.series.subsystems[0], q),
+                    label=f"{label} (max {peak:.5g} m)",
                 )
-            )
-        ax8.invert_yaxis()
-        ax8.set_ylabel(f"X at {pos} m (m)")
-        ax8.grid(True, alpha=0.3)
-        ax8.legend()
-    axes[0].set_title("Figs. 7-8: subsystem displacement with and without absorber")
-    axes[1].set_xlabel("time (s)")
+                values.append(
+                    Value(
+                        f"Fig. 7/8, max subsystem {q.replace('_', ' ')} at {pos} m, {label}",
+                        peak,
+                        None,
+                        "m",
+                        f"{src}, Figs. 7-8 (plotted)"
+                        if q == "displacement"
+                        else "beyond the paper (the quantity the absorber changes)",
+                    )
+                )
+        for ax8, name in zip(row, ("X", "X - Y"), strict=True):
+            ax8.invert_yaxis()
+            ax8.set_ylabel(f"{name} at {pos} m (m)")
+            ax8.grid(True, alpha=0.3)
+            ax8.legend()
+    grid[0][0].set_title("Figs. 7-8: subsystem displacement X")
+    grid[0][1].set_title("relative displacement X - Y (what the absorber changes)")
+    for ax8 in grid[1]:
+        ax8.set_xlabel("time (s)")
     fig8.tight_layout()
     fig8.savefig(out / "fig7_8_subsystem_absorber.png", dpi=110)
 
@@ -215,7 +223,7 @@ def reproduce(out: Path) -> list[Value]:
                 )
             )
         ax.invert_yaxis()
-        title = f"{fig_no}: load {field}s"
+        title = f"{fig_no}: load {'masses' if field == 'mass' else 'speeds'}"
         _finish(fig, ax, title, "load position (m)", "midspan deflection (m)", out / f"{name}.png")
 
     # Beyond the paper: load models, then coupling

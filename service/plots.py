@@ -9,6 +9,7 @@ its bytes, for reports that inline their images.
 from __future__ import annotations
 
 import io
+import textwrap
 from collections.abc import Mapping
 
 from matplotlib.figure import Figure
@@ -16,15 +17,11 @@ from matplotlib.figure import Figure
 from optim import DesignProblem, DesignResult
 from optim.baselines import den_hartog
 from optim.evaluate import with_absorber
+from service.text import unit
 from solver import SimulationResult, simulate
 
 #: Series samples drawn in history plots.
 SAMPLES = 4000
-
-
-def unit(quantity: str) -> str:
-    """SI unit of a reported quantity."""
-    return {"velocity": "m/s", "acceleration": "m/s^2"}.get(quantity, "m")
 
 
 def save(fig: Figure, path: str) -> None:
@@ -40,16 +37,20 @@ def png(fig: Figure) -> bytes:
 
 
 def histories(results: Mapping[str, SimulationResult], title: str) -> Figure:
-    """Subsystem 0's displacement and the midspan deflection, one line per labelled result."""
-    fig = Figure(figsize=(9, 6))
-    axes = fig.subplots(2, 1, sharex=True)
+    """Subsystem 0's relative displacement X - Y (what an absorber changes), its displacement
+    X and the midspan deflection, one line per labelled result."""
+    fig = Figure(figsize=(9, 8))
+    axes = fig.subplots(3, 1, sharex=True)
     for label, r in results.items():
         assert r.series is not None
-        axes[0].plot(r.series.time, r.series.subsystems[0].displacement, label=label)
-        axes[1].plot(r.series.time, r.series.midspan_deflection, label=label)
-    axes[0].set_ylabel("subsystem displacement X (m)")
-    axes[1].set_ylabel("midspan deflection (m)")
-    axes[1].set_xlabel("time (s)")
+        sub = r.series.subsystems[0]
+        axes[0].plot(r.series.time, sub.relative_displacement, label=label)
+        axes[1].plot(r.series.time, sub.displacement, label=label)
+        axes[2].plot(r.series.time, r.series.midspan_deflection, label=label)
+    axes[0].set_ylabel("relative displacement X - Y (m)")
+    axes[1].set_ylabel("subsystem displacement X (m)")
+    axes[2].set_ylabel("midspan deflection (m)")
+    axes[2].set_xlabel("time (s)")
     for ax in axes:
         ax.invert_yaxis()  # deflections are positive downward
         ax.grid(True, alpha=0.3)
@@ -78,10 +79,19 @@ def design(problem: DesignProblem, res: DesignResult, title: str) -> Figure:
         ax.plot(r.series.time, getattr(r.series.subsystems[j], problem.objective), label=label)
     ax.set_xlabel("time (s)")
     ax.set_ylabel(f"{problem.objective.replace('_', ' ')} ({unit(problem.objective)})")
+    caption = None
+    if res.status.value == "no_benefit":  # the reason, below the axes
+        title += ": no absorber within the bounds helps"
+        caption = "\n".join(textwrap.wrap(res.message.split(" Den Hartog's")[0], 150))
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend()
-    fig.tight_layout()
+    if caption is not None:
+        fig.set_figheight(5.5)
+        fig.text(0.01, 0.01, caption, fontsize=7, va="bottom")
+        fig.tight_layout(rect=(0.0, 0.14, 1.0, 1.0))
+    else:
+        fig.tight_layout()
     return fig
 
 

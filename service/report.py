@@ -88,6 +88,7 @@ table { border-collapse: collapse; margin: 1em 0; }
 th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: right; }
 th:first-child, td:first-child { text-align: left; }
 .failed { background: #fdd; } .worse { background: #fec; font-weight: bold; }
+.no_benefit { background: #eef; }
 pre { background: #f6f6f6; padding: 0.5em; white-space: pre-wrap; }
 img { max-width: 100%; }
 </style></head><body>
@@ -99,11 +100,13 @@ got worse by more than {{ "%.1f"|format(threshold * 100) }} %.{% else %}No previ
 this directory to compare with.{% endif %}</p>
 {% if worse %}<p class="worse">Worse than the previous run: {{ worse|join(", ") }}</p>{% endif %}
 <table id="summary">
-<tr><th>problem</th><th>state</th><th>objective</th><th>no absorber</th><th>Den Hartog</th>
-<th>reduction</th><th>previous</th><th>change</th><th>status</th></tr>
+<tr><th>problem</th><th>state</th><th>objective: peak of</th><th>optimum</th>
+<th>no absorber</th><th>Den Hartog</th><th>reduction (%)</th><th>previous</th>
+<th>change (%)</th><th>status</th></tr>
 {% for r in rows %}<tr class="{{ r.css }}">
 <td><a href="#p-{{ loop.index }}">{{ r.name }}</a></td><td>{{ r.state }}</td>
-<td>{{ r.objective }}</td><td>{{ r.no_absorber }}</td><td>{{ r.den_hartog }}</td>
+<td>{{ r.quantity }}</td><td>{{ r.objective }}</td><td>{{ r.no_absorber }}</td>
+<td>{{ r.den_hartog }}</td>
 <td>{{ r.reduction }}</td><td>{{ r.previous }}</td><td>{{ r.change }}</td><td>{{ r.status }}</td>
 </tr>{% endfor %}
 </table>
@@ -128,15 +131,23 @@ _CAPTIONS = {
 
 def _view(rec: Record, before: Record | None, images: dict[str, bytes]) -> dict[str, object]:
     d = change(rec, before)
+    u = text.unit(rec.quantity) if rec.quantity else ""
     res = rec.result
     view: dict[str, object] = {
         "name": rec.name,
         "state": rec.state + (" (reused)" if rec.reused else ""),
-        "css": "failed" if rec.state == "failed" else ("worse" if worsened(rec, before) else ""),
+        "css": "failed"
+        if rec.state == "failed"
+        else "worse"
+        if worsened(rec, before)
+        else "no_benefit"
+        if res is not None and res.status.value == "no_benefit"
+        else "",
+        "quantity": rec.quantity.replace("_", " "),
         "previous": ""
         if before is None or before.result is None
-        else f"{before.result.objective:.6g}",
-        "change": "" if d is None else f"{d:+.2%}",
+        else f"{before.result.objective:.6g} {u}",
+        "change": "" if d is None else f"{100 * d:+.2f}",
         "error": rec.error,
         "objective": "",
         "no_absorber": "",
@@ -153,10 +164,10 @@ def _view(rec: Record, before: Record | None, images: dict[str, bytes]) -> dict[
     if res is not None:
         ab = res.absorber
         view.update(
-            objective=f"{res.objective:.6g}",
-            no_absorber=f"{res.baselines.no_absorber:.6g}",
-            den_hartog=f"{res.baselines.den_hartog:.6g}",
-            reduction=f"{res.reduction:.1%}",
+            objective=f"{res.objective:.6g} {u}",
+            no_absorber=f"{res.baselines.no_absorber:.6g} {u}",
+            den_hartog=f"{res.baselines.den_hartog:.6g} {u}",
+            reduction=f"{100 * res.reduction:.1f}",
             status=res.status.value,
             message=res.message,
             design=[

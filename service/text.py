@@ -9,3 +9,8 @@ def table(rows: Sequence[Sequence[str]]) -> str:
     """`rows` (the first one a header) as left-aligned columns two spaces apart."""
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows)
+
+
+def unit(quantity: str) -> str:
+    """SI unit of a reported quantity."""
+    return {"velocity": "m/s", "acceleration": "m/s^2"}.get(quantity, "m")

@@ -88,3 +88,80 @@ def test_invalid_field_named(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     path.write_text(json.dumps(body))
     assert main(["simulate", str(path)]) == 2
     assert "loads.0.speed: Input should be greater than 0" in capsys.readouterr().err
+
+
+def test_help_and_version_load_no_solver() -> None:
+    """`dvatune --help` answers without compiling kernels or loading the optimisers."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from service.cli import main\n"
+        "try: main(['--version'])\n"
+        "except SystemExit: pass\n"
+        "print(sorted(m for m in ('numba', 'casadi', 'cvxpy', 'optuna', 'matplotlib', 'fastapi')"
+        " if m in sys.modules))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout
+    assert out.splitlines() == ["dvatune 0.2.0", "[]"], out
+
+
+def test_simulate_reads_stdin(monkeypatch: pytest.MonkeyPatch, capsys) -> None:  # type: ignore[no-untyped-def]
+    import io
+
+    text = (ROOT / "examples" / "parametric_5m.json").read_text()
+    monkeypatch.setattr("sys.stdin", io.StringIO(text))
+    assert main(["simulate", "-", "--json"]) == 0
+    assert SimulationResult.model_validate_json(capsys.readouterr().out).subsystems
+
+
+def test_plot_into_a_new_folder_and_an_unwritable_one(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    png = tmp_path / "a" / "b" / "out.png"
+    assert (
+        main(["simulate", str(ROOT / "examples" / "parametric_5m.json"), "--plot", str(png)]) == 0
+    )
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    (tmp_path / "file").write_text("")
+    bad = tmp_path / "file" / "out.png"  # a folder that is a file
+    assert (
+        main(["simulate", str(ROOT / "examples" / "parametric_5m.json"), "--plot", str(bad)]) == 2
+    )
+    assert "--plot" in capsys.readouterr().err
+
+
+def test_optimize_options_and_progress(capsys) -> None:  # type: ignore[no-untyped-def]
+    args = ["optimize", str(ROOT / "examples" / "crane_cab.json"), "--method", "optuna"]
+    assert main([*args, "--max-evaluations", "150", "--seed", "4", "--json"]) == 0
+    captured = capsys.readouterr()
+    res = DesignResult.model_validate_json(captured.out)
+    assert res.seed == 4 and res.evaluations <= 150
+    assert "evaluations" in captured.err  # progress, on standard error
+    assert main([*args, "--time-limit", "0", "--quiet"]) == 2  # validated like the file
+    assert "time_limit" in capsys.readouterr().err
+
+
+def test_no_benefit_is_shown(capsys) -> None:  # type: ignore[no-untyped-def]
+    assert main(["optimize", str(ROOT / "examples" / "parametric_problem.json"), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "no_benefit" in out and "quasi-static" in out
+    assert "peak relative displacement" in out and " m\n" in out  # values carry their unit
+
+
+def test_unreachable_scheduler_is_bad_input(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from service.local import free_port
+
+    code = main(
+        [
+            "batch",
+            str(ROOT / "examples"),
+            "--out",
+            str(tmp_path / "out"),
+            "--scheduler",
+            f"tcp://127.0.0.1:{free_port()}",
+            "--storage",
+            f"sqlite:///{tmp_path / 'j.db'}",
+        ]
+    )
+    assert code == 2 and "--scheduler" in capsys.readouterr().err

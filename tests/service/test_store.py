@@ -167,3 +167,37 @@ def test_survives_reopening(store: JobStore) -> None:
         assert reopened.get(job.id) == job
     finally:
         reopened.close()
+
+
+def test_a_store_made_before_reuse_keys_is_migrated(tmp_path: Path) -> None:
+    """A jobs table without `reuse_key` (dvatune 0.1) gains it; its rows are never reused."""
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    engine = sa.create_engine(url)
+    with engine.begin() as c:
+        c.execute(
+            sa.text(
+                "CREATE TABLE dvatune_jobs (seq INTEGER PRIMARY KEY AUTOINCREMENT, id VARCHAR(32) "
+                "NOT NULL UNIQUE, state VARCHAR(16) NOT NULL, request TEXT NOT NULL, body_hash "
+                "VARCHAR(64) NOT NULL, idempotency_key VARCHAR(200) UNIQUE, evaluations INTEGER "
+                "NOT NULL, best FLOAT, result TEXT, error TEXT, cancel_requested BOOLEAN NOT NULL, "
+                "attempts INTEGER NOT NULL, created_at DATETIME NOT NULL, updated_at DATETIME "
+                "NOT NULL)"
+            )
+        )
+        c.execute(
+            sa.text(
+                "INSERT INTO dvatune_jobs (id, state, request, body_hash, evaluations, result, "
+                "cancel_requested, attempts, created_at, updated_at) VALUES ('old', 'succeeded', "
+                "'{}', :h, 1, '{}', 0, 1, '2026-01-01', '2026-01-01')"
+            ),
+            {"h": canonical_hash(BODY)},
+        )
+    engine.dispose()
+    store = JobStore(url)
+    assert store.get("old") is not None  # nothing stored is lost
+    assert store.finished(reuse_key(BODY)) is None  # an old result is solved again
+    job = store.submit(BODY)
+    store.claim()
+    store.succeed(job.id, {"objective": 1.0})
+    assert store.finished(reuse_key(BODY)).id == job.id  # type: ignore[union-attr]
+    store.close()
