@@ -38,3 +38,17 @@ def test_ci_runs_the_readme_test_command() -> None:
 
 def test_python_version() -> None:
     assert sys.version_info >= (3, 11)
+
+
+def test_readme_points_only_to_files_in_the_repository() -> None:
+    import re
+
+    readme = (ROOT / "README.md").read_text()
+    paths = set(
+        re.findall(r"`((?:docs|examples|bench|tests|solver|optim|service)/[\w./-]+)`", readme)
+    )
+    paths |= set(re.findall(r"((?:examples|bench|docs)/[\w-]+\.(?:json|py|md))", readme))
+    assert paths and "docs/physics.md" in paths
+    missing = sorted(p for p in paths if not (ROOT / p).exists())
+    assert not missing, missing
+    assert "DESIGN.md" not in readme
