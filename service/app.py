@@ -450,6 +450,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @app.exception_handler(Exception)
     async def unexpected(request: Request, exc: Exception) -> JSONResponse:
+        log.error(
+            "%s %s failed", request.method, request.url.path, exc_info=exc
+        )  # the server's log has the trace; the client, no internals
         return problem(request, 500, "Internal Server Error", "an unexpected error occurred")
 
     return app

@@ -221,3 +221,22 @@ def test_extreme_bounds_over_http_are_no_500(client: TestClient) -> None:
         res = DesignResult.model_validate(r.json())
         assert res.status.value in ("no_benefit", "budget_exhausted"), res.message
         assert "Den Hartog's tuning for" in res.message
+
+
+def test_an_unexpected_error_is_logged_and_discloses_nothing(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    from service.store import JobStore
+
+    def broken(self: JobStore, job_id: str) -> None:
+        raise RuntimeError("SELECT secret FROM internals")
+
+    monkeypatch.setattr(JobStore, "get", broken)
+    app = create_app(Settings(workers=1, job_workers=0))
+    with (
+        TestClient(app, raise_server_exceptions=False) as http,
+        caplog.at_level("ERROR", logger="dvatune.service"),
+    ):
+        p = _problem(http.get("/v1/jobs/abc"), 500)
+    assert "secret" not in json.dumps(p)
+    assert any("SELECT secret" in (r.exc_text or "") for r in caplog.records), caplog.text
