@@ -165,3 +165,14 @@ def test_unreachable_scheduler_is_bad_input(tmp_path: Path, capsys) -> None:  # 
         ]
     )
     assert code == 2 and "--scheduler" in capsys.readouterr().err
+
+
+def test_extreme_bounds_on_the_command_line(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """The issue's bounds (a 10-20 g absorber, 1e6-1e7 N/m) crashed the command line."""
+    body = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
+    body["bounds"] = {"mass": [0.01, 0.02], "stiffness": [1e6, 1e7], "damping": [0.0, 2000.0]}
+    path = tmp_path / "extreme.json"
+    path.write_text(json.dumps(body))
+    assert main(["optimize", str(path), "--quiet", "--max-evaluations", "60"]) == 0
+    out = " ".join(capsys.readouterr().out.split())  # the message wraps
+    assert "Traceback" not in out and "Den Hartog's tuning for" in out
