@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from optim.errors import OptimError
 from solver.models import Absorber, Subsystem
 
 
@@ -15,7 +16,7 @@ def den_hartog(subsystem: Subsystem, mass: float) -> Absorber:
     subsystem's undamped natural frequency ``sqrt(K1 / M1)``.
     """
     if not (math.isfinite(mass) and mass > 0):
-        raise ValueError(f"`mass` must be finite and positive, got {mass}")
+        raise OptimError(f"`mass` must be finite and positive, got {mass}")
     mu = mass / subsystem.mass
     omega = math.sqrt(subsystem.stiffness / subsystem.mass) / (1.0 + mu)
     zeta = math.sqrt(3.0 * mu / (8.0 * (1.0 + mu) ** 3))

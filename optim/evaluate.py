@@ -12,8 +12,9 @@ from typing import NoReturn
 import numpy as np
 from numpy.typing import NDArray
 
+from optim.errors import OptimError
 from optim.problem import DesignProblem, HistoryPoint, ScenarioValue, log_box
-from solver import Absorber, Scenario, closed_form, simulate
+from solver import Absorber, Scenario, channels, closed_form, simulate
 from solver.batch import batch_peaks
 from solver.expsum import DefectiveError
 from solver.integrate import TimeLimitError, deadline
@@ -42,7 +43,7 @@ class SharedStudy:
 
     def __post_init__(self) -> None:
         if not 0 <= self.shard < self.shards:
-            raise ValueError(f"`shard` must be in [0, {self.shards}), got {self.shard}")
+            raise OptimError(f"`shard` must be in [0, {self.shards}), got {self.shard}")
 
 
 #: Relative accuracy of a batched screen against the full-accuracy value (`batch_peaks`):
@@ -81,13 +82,15 @@ class Verified:
 
 
 def with_absorber(scn: Scenario, j: int, design: tuple[float, float, float] | None) -> Scenario:
-    """`scn` with subsystem j's absorber replaced by `design` (None: no absorber)."""
-    subs = list(scn.subsystems)
-    ab = (
-        None if design is None else Absorber(mass=design[0], stiffness=design[1], damping=design[2])
-    )
-    subs[j] = subs[j].model_copy(update={"absorber": ab})
-    return scn.model_copy(update={"subsystems": subs})
+    """`scn` with subsystem j's absorber the design ``(mass, stiffness, damping)`` (None: no
+    absorber): `Scenario.with_absorber` for the optimisers' designs."""
+    return scn.with_absorber(j, None if design is None else absorber(design))
+
+
+def absorber(design: tuple[float, float, float] | NDArray[np.floating]) -> Absorber:
+    """The absorber of a design ``(mass kg, stiffness N/m, damping N s/m)``."""
+    m, k, c = (float(x) for x in design)
+    return Absorber(mass=m, stiffness=k, damping=c)
 
 
 @dataclass
@@ -320,7 +323,7 @@ def evaluate(problem: DesignProblem, design: tuple[float, float, float] | None) 
     """Full-accuracy values of `design` (None: no absorber) over `problem`'s scenarios."""
     values, times = [], []
     j = problem.subsystem
-    io, ist = closed_form.channel(j, problem.objective), closed_form.channel(j, "absorber_stroke")
+    io, ist = channels.channel(j, problem.objective), channels.channel(j, "absorber_stroke")
     for scn in problem.scenarios:
         s = with_absorber(scn, j, design)
         try:

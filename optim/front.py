@@ -6,12 +6,11 @@ import numpy as np
 
 from optim import verdict
 from optim.baselines import den_hartog
-from optim.evaluate import Evaluator, Progress, SharedStudy, Stop, Verified, evaluate
+from optim.evaluate import Evaluator, Progress, SharedStudy, Stop, Verified, absorber, evaluate
 from optim.methods import METHODS
 from optim.methods._base import Design, best_of, den_hartog_start, screened_starts
 from optim.problem import Baselines, DesignProblem, DesignResult, Status
 from optim.twin import supported
-from solver import Absorber
 from solver.integrate import deadline
 
 #: The whole call (search, then baselines and final verification) ends its time integrations
@@ -101,7 +100,7 @@ def _optimize(
     dh = den_hartog(problem.scenarios[0].subsystems[problem.subsystem], best.design[0])
     dh_val = evaluate(problem, (dh.mass, dh.stiffness, dh.damping))
     return DesignResult(
-        absorber=Absorber(mass=best.design[0], stiffness=best.design[1], damping=best.design[2]),
+        absorber=absorber(best.design),
         objective=best.objective,
         baselines=Baselines(no_absorber=bare.objective, den_hartog=dh_val.objective),
         reduction=1.0 - best.objective / bare.objective if bare.objective > 0 else 0.0,

@@ -32,6 +32,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from optim.errors import OptimError
 from optim.problem import DesignProblem, log_box
 from solver import closed_form
 from solver.expsum import ExpSum, concat
@@ -96,7 +97,7 @@ class Twin:
         self.problem = problem
         for i, scn in enumerate(problem.scenarios):
             if not supported(scn):
-                raise ValueError(
+                raise OptimError(
                     f"scenarios[{i}]: the casadi twin needs one-way coupling and the closed form"
                 )
         j = problem.subsystem
@@ -104,7 +105,7 @@ class Twin:
         self.bases = [closed_form.base_motions(scn, j) for scn in problem.scenarios]
         for i, segs in enumerate(self.bases):
             if any(y.q.any() for _, _, y in segs):
-                raise ValueError(
+                raise OptimError(
                     f"scenarios[{i}]: the base motion is resonant (an undamped beam forced at "
                     "its own frequency); the twin needs plain exponentials"
                 )
@@ -189,11 +190,11 @@ class Twin:
         """
         for c in channels:
             if c not in CHANNELS:
-                raise ValueError(f"`channels`: unknown {c!r}; choose from {CHANNELS}")
+                raise OptimError(f"`channels`: unknown {c!r}; choose from {CHANNELS}")
         if len(layout) != len(self.bases) or any(
             len(slots) != len(segs) for slots, segs in zip(layout, self.bases, strict=True)
         ):
-            raise ValueError("`layout`: one slot count per segment of every scenario")
+            raise OptimError("`layout`: one slot count per segment of every scenario")
         z = ca.MX.sym("z", 3)
         p = ca.MX.sym("p", self._parameter_count(layout))
         n = len(channels)
@@ -240,13 +241,13 @@ class Twin:
     def parameters(self, samples: Sequence[Samples], layout: Layout) -> Real:
         """The parameter vector of `parametric` that places `samples` in `layout`'s slots."""
         if len(samples) != len(layout):
-            raise ValueError("`samples`: one per scenario of the layout")
+            raise OptimError("`samples`: one per scenario of the layout")
         parts = []
         for i, (smp, slots) in enumerate(zip(samples, layout, strict=True)):
             for seg, size in enumerate(slots):
                 ticks = smp.ticks[seg]
                 if ticks.size > size:
-                    raise ValueError(
+                    raise OptimError(
                         f"`layout`: scenario {i} segment {seg} has {size} slots for "
                         f"{ticks.size} samples"
                     )

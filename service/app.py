@@ -28,11 +28,20 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from optim import DesignProblem, DesignResult, optimize
+from optim.errors import OptimError
 from service.errors import FieldError
 from service.settings import Settings
-from service.store import MAX_PAGE, IdempotencyConflict, Job, JobState, JobStore
+from service.store import (
+    MAX_PAGE,
+    IdempotencyConflict,
+    InvalidQueryError,
+    Job,
+    JobState,
+    JobStore,
+)
 from service.worker import Workers, settle
 from solver import Scenario, SimulationResult, simulate
+from solver.errors import SolverError
 from solver.models import MAX_SAMPLES
 
 PROBLEM = "application/problem+json"
@@ -435,10 +444,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             response.headers["WWW-Authenticate"] = "Bearer"
         return response
 
-    @app.exception_handler(ValueError)
-    async def bad_value(request: Request, exc: ValueError) -> JSONResponse:
-        # the solver refuses work beyond its bounds with a ValueError whose message starts
-        # with the argument it names, in backticks
+    async def refused(request: Request, exc: Exception) -> JSONResponse:
+        # the solver, the optimisers and the store refuse input with their own errors, whose
+        # message starts with the argument it names, in backticks; any other exception is
+        # a fault of ours (`unexpected`)
         msg = str(exc)
         named = re.match(r"`(\w+)`", msg)
         if named is None:
@@ -447,6 +456,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             where = "query" if named.group(1) in request.query_params else "body"
             loc = [where, named.group(1)]
         return unprocessable(request, [{"loc": loc, "msg": msg}])
+
+    for refusal in (SolverError, OptimError, InvalidQueryError):
+        app.add_exception_handler(refusal, refused)
 
     @app.exception_handler(Exception)
     async def unexpected(request: Request, exc: Exception) -> JSONResponse:

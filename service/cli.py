@@ -214,11 +214,8 @@ def _main_job(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     scn = _load_scenario(str(EXAMPLES / "parametric_10m.json"))
-    bare = scn.model_copy(
-        update={"subsystems": [s.model_copy(update={"absorber": None}) for s in scn.subsystems]}
-    )
     results = {
-        "no absorber": simulate(bare, samples=plots.SAMPLES),
+        "no absorber": simulate(scn.without_absorbers(), samples=plots.SAMPLES),
         "paper absorber": simulate(scn, samples=plots.SAMPLES),
     }
     print("Paper parametric case (Hamza et al. 2020, Table 4): subsystem at 10 m")

@@ -38,12 +38,6 @@ def example(name: str, **update: Any) -> Scenario:
     return Scenario.model_validate({**body, **update})
 
 
-def bare(scn: Scenario) -> Scenario:
-    """`scn` without absorbers."""
-    subs = [s.model_copy(update={"absorber": None}) for s in scn.subsystems]
-    return scn.model_copy(update={"subsystems": subs})
-
-
 def with_load(scn: Scenario, **update: float) -> Scenario:
     """`scn` with its single load's fields replaced; the window stays the transit."""
     loads = [scn.loads[0].model_copy(update=update)]
@@ -112,7 +106,7 @@ def reproduce(out: Path) -> list[Value]:
 
     # Fig. 6: the bridge crane of Table 3, midspan history
     crane = example("table3_crane")
-    r = simulate(bare(crane), samples=SAMPLES)
+    r = simulate(crane.without_absorbers(), samples=SAMPLES)
     assert r.series is not None
     fig, ax = _figure()
     ax.plot(r.series.time, r.series.midspan_deflection)
@@ -142,7 +136,7 @@ def reproduce(out: Path) -> list[Value]:
     grid = fig8.subplots(2, 2, sharex=True)
     for row, pos in zip(grid, (5, 10), strict=True):
         scn = example(f"parametric_{pos}m")
-        for label, s in (("no absorber", bare(scn)), ("Table 4 absorber", scn)):
+        for label, s in (("no absorber", scn.without_absorbers()), ("Table 4 absorber", scn)):
             res = simulate(s, samples=SAMPLES)
             assert res.series is not None
             for ax8, q in zip(row, ("displacement", "relative_displacement"), strict=True):

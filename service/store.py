@@ -46,6 +46,10 @@ class JobState(StrEnum):
     cancelled = "cancelled"
 
 
+class InvalidQueryError(ValueError):
+    """A listing's `limit` or `cursor` that the store cannot use (named in the message)."""
+
+
 class IdempotencyConflict(Exception):  # noqa: N818 (the contract's word)
     """The idempotency key was used before with another request body."""
 
@@ -356,7 +360,7 @@ class JobStore:
     ) -> tuple[list[Job], str | None]:
         """A page of jobs in submission order and the cursor of the next page (None: last)."""
         if not 1 <= limit <= MAX_PAGE:
-            raise ValueError(f"`limit` must be in [1, {MAX_PAGE}], got {limit}")
+            raise InvalidQueryError(f"`limit` must be in [1, {MAX_PAGE}], got {limit}")
         after = _decode(cursor)
         q = sa.select(_jobs).where(_jobs.c.seq > after).order_by(_jobs.c.seq).limit(limit + 1)
         if state is not None:
@@ -392,7 +396,7 @@ def _decode(cursor: str | None) -> int:
     if cursor is None:
         return 0
     if not (cursor.startswith("s") and cursor[1:].isdigit()):
-        raise ValueError(f"`cursor` {cursor!r} is not one this service returned")
+        raise InvalidQueryError(f"`cursor` {cursor!r} is not one this service returned")
     return int(cursor[1:])
 
 

@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver import closed_form
+from solver.errors import SolverError
 from solver.expsum import MAX_CONDITION, RESONANCE, ExpSum, Real, concat, exp_grid, re_matmul
 from solver.models import QUANTITIES, Absorber, Coupling, Quantity, Scenario
 from solver.peaks import segment_peaks
@@ -78,17 +79,17 @@ def batch_peaks(
     """
     d = np.asarray(designs, float)
     if d.ndim != 2 or d.shape[1] != 3:
-        raise ValueError(f"`designs` must have shape (n, 3), got {d.shape}")
+        raise SolverError(f"`designs` must have shape (n, 3), got {d.shape}")
     if d.shape[0] > MAX_DESIGNS:
-        raise ValueError(f"`designs` holds {d.shape[0]} rows; at most {MAX_DESIGNS} per call")
+        raise SolverError(f"`designs` holds {d.shape[0]} rows; at most {MAX_DESIGNS} per call")
     if not np.isfinite(d).all() or (d[:, :2] <= 0).any() or (d[:, 2] < 0).any():
-        raise ValueError("`designs`: mass and stiffness must be finite and > 0, damping >= 0")
+        raise SolverError("`designs`: mass and stiffness must be finite and > 0, damping >= 0")
     if not 0 <= subsystem < len(scenario.subsystems):
-        raise ValueError(f"`subsystem` must index one of {len(scenario.subsystems)} subsystems")
+        raise SolverError(f"`subsystem` must index one of {len(scenario.subsystems)} subsystems")
     names = list(QUANTITIES if quantities is None else quantities)
     unknown = set(names) - set(QUANTITIES)
     if unknown:
-        raise ValueError(f"`quantities`: unknown {sorted(unknown)}; choose from {QUANTITIES}")
+        raise SolverError(f"`quantities`: unknown {sorted(unknown)}; choose from {QUANTITIES}")
     if scenario.coupling == Coupling.two_way or not closed_form.applies(scenario):
         return _one_by_one(scenario, d, subsystem, names)
     bases = closed_form.base_motions(scenario, subsystem)
@@ -131,9 +132,7 @@ def _one_by_one(scn: Scenario, d: Real, j: int, names: list[str]) -> dict[str, R
 
     out = {k: np.zeros(d.shape[0]) for k in names}
     for r, (m, k, c) in enumerate(d):
-        subs = list(scn.subsystems)
-        subs[j] = subs[j].model_copy(update={"absorber": Absorber(mass=m, stiffness=k, damping=c)})
-        res = simulate(scn.model_copy(update={"subsystems": subs}))
+        res = simulate(scn.with_absorber(j, Absorber(mass=m, stiffness=k, damping=c)))
         for name in names:
             out[name][r] = getattr(res.subsystems[j].peaks, name).value
     return out

@@ -15,8 +15,10 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from solver.channels import PER_SUBSYSTEM
+from solver.errors import SolverError
 from solver.expsum import Complex, Eigen, ExpSum, Real, concat, respond
-from solver.models import QUANTITIES, Coupling, LoadModel, Scenario
+from solver.models import Coupling, LoadModel, Scenario
 from solver.system import (
     SubsystemMatrices,
     beam_omegas,
@@ -27,14 +29,6 @@ from solver.system import (
     subsystem_matrices,
     wavenumbers,
 )
-
-#: Output channels per subsystem, in `solver.models.QUANTITIES` order.
-PER_SUBSYSTEM = 6
-
-
-def channel(j: int, quantity: str) -> int:
-    """Index of subsystem j's `quantity` among a `Segment`'s output channels."""
-    return 1 + PER_SUBSYSTEM * j + QUANTITIES.index(quantity)
 
 
 def applies(scn: Scenario) -> bool:
@@ -49,8 +43,7 @@ def applies(scn: Scenario) -> bool:
 class Segment:
     """Histories between two events.
 
-    `outputs` has channel 0 the midspan deflection (m), then `PER_SUBSYSTEM` channels per
-    subsystem in `QUANTITIES` order, as functions of local time ``t - start``.
+    `outputs` holds the output channels of `solver.channels`, functions of ``t - start``.
     """
 
     start: float
@@ -67,7 +60,7 @@ def segments(scn: Scenario, mats: Sequence[SubsystemMatrices] | None = None) -> 
     mats : per subsystem, its state matrices (default: built from `scn`).
     """
     if not applies(scn):
-        raise ValueError("`scn`: the closed form does not cover moving_mass or two-way riding")
+        raise SolverError("`scn`: the closed form does not cover moving_mass or two-way riding")
     if mats is None:
         mats = [subsystem_matrices(s) for s in scn.subsystems]
     n = scn.modes
@@ -147,7 +140,7 @@ def _subsystem_outputs(x: ExpSum, y: ExpSum, mats: SubsystemMatrices) -> ExpSum:
     """The `PER_SUBSYSTEM` output channels from the subsystem state `x` and base motion `y`."""
     k = mats.size
     both = concat(x, y)  # channels: state (k), Y
-    w = np.zeros((6, k + 1))  # in QUANTITIES order; acceleration is the velocity's derivative
+    w = np.zeros((PER_SUBSYSTEM, k + 1))  # QUANTITIES order; acceleration: velocity's derivative
     w[0:2, :k] = mats.outputs[0:2]  # displacement, velocity
     w[3, 0], w[3, k] = 1.0, -1.0  # relative displacement
     w[4, :k] = mats.outputs[2]  # absorber stroke
@@ -156,9 +149,9 @@ def _subsystem_outputs(x: ExpSum, y: ExpSum, mats: SubsystemMatrices) -> ExpSum:
     if not out.q.any():  # the derivative keeps the terms
         out.a[2] = out.a[1] * out.s
         return out
-    acc = out.project(np.eye(6)[1:2]).derivative()
-    return concat(out.project(np.eye(6)[[0, 1, 3, 4, 5]]), acc).project(
-        np.eye(6)[[0, 1, 5, 2, 3, 4]]
+    acc = out.project(np.eye(PER_SUBSYSTEM)[1:2]).derivative()
+    return concat(out.project(np.eye(PER_SUBSYSTEM)[[0, 1, 3, 4, 5]]), acc).project(
+        np.eye(PER_SUBSYSTEM)[[0, 1, 5, 2, 3, 4]]
     )
 
 
@@ -208,7 +201,7 @@ def _base(scn: Scenario, j: int, q: ExpSum, active: list[int], t0: float) -> Exp
 def base_motions(scn: Scenario, j: int) -> list[tuple[float, float, ExpSum]]:
     """``(start, length, Y)`` per segment for subsystem j under one-way coupling."""
     if not applies(scn) or scn.coupling == Coupling.two_way:
-        raise ValueError("`scn`: base motions exist apart from the absorber only one-way")
+        raise SolverError("`scn`: base motions exist apart from the absorber only one-way")
     z_beam = np.zeros(2 * scn.modes)
     out = []
     t = events(scn)

@@ -19,6 +19,8 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from solver.errors import SolverError
+
 Complex = NDArray[np.complex128]
 Real = NDArray[np.float64]
 Int = NDArray[np.int64]
@@ -219,7 +221,7 @@ class Eigen:
         return Eigen(lam.astype(complex), V, Vinv)
 
 
-class DefectiveError(ValueError):
+class DefectiveError(SolverError):
     """A state matrix without a well-conditioned eigen-decomposition."""
 
 

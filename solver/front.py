@@ -7,7 +7,8 @@ from typing import Literal
 
 import numpy as np
 
-from solver import closed_form
+from solver import channels, closed_form
+from solver.errors import SolverError
 from solver.expsum import DefectiveError, Real
 from solver.integrate import integrate
 from solver.models import (
@@ -51,7 +52,7 @@ def simulate(
     SimulationResult, with `solver.method` the path used.
     """
     if not 0 <= samples <= MAX_SAMPLES:
-        raise ValueError(f"`samples` must be in [0, {MAX_SAMPLES}], got {samples}")
+        raise SolverError(f"`samples` must be in [0, {MAX_SAMPLES}], got {samples}")
     auto = method == "auto"
     if auto:
         method = "closed_form" if closed_form.applies(scenario) else "time_integration"
@@ -71,7 +72,7 @@ def simulate(
         res = integrate(scenario, samples, time_limit=time_limit)
         values, times, series = res.values, res.times, res.series
     else:
-        raise ValueError(f"`method` must be auto, closed_form or time_integration, got {method!r}")
+        raise SolverError(f"`method` must be auto, closed_form or time_integration, got {method!r}")
     wall = time.perf_counter() - start
     return _result(scenario, mats, method, values, times, t_series, series, wall)
 
@@ -89,7 +90,7 @@ def _result(
     subs, sub_series = [], []
     for j, (sub, mt) in enumerate(zip(scn.subsystems, mats, strict=True)):
         freqs, ratios = rigid_base_modes(mt)
-        base = 1 + 6 * j
+        base = channels.first(j)
         pk = {
             name: Peak(value=float(values[base + i]), time=float(times[base + i]))
             for i, name in enumerate(QUANTITIES)
@@ -110,13 +111,17 @@ def _result(
         duration=scn.window,
         beam=BeamResult(
             natural_frequencies=(beam_omegas(scn) / (2 * np.pi)).tolist(),
-            midspan_deflection=Peak(value=float(values[0]), time=float(times[0])),
+            midspan_deflection=Peak(
+                value=float(values[channels.MIDSPAN]), time=float(times[channels.MIDSPAN])
+            ),
         ),
         subsystems=subs,
         series=None
         if series is None
         else Series(
-            time=t_series.tolist(), midspan_deflection=series[0].tolist(), subsystems=sub_series
+            time=t_series.tolist(),
+            midspan_deflection=series[channels.MIDSPAN].tolist(),
+            subsystems=sub_series,
         ),
         solver=SolverInfo(method=method, modes=scn.modes, wall_time=wall),
     )

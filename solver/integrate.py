@@ -18,6 +18,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import minimize_scalar
 
+from solver import channels
+from solver.errors import SolverError
 from solver.expsum import Real
 from solver.models import Coupling, LoadModel, Scenario
 from solver.system import (
@@ -111,7 +113,7 @@ class _Model:
         return dy
 
     def outputs(self, t: Real, y: Real, active: list[int]) -> Real:
-        """Output channels (midspan, then 6 per subsystem) at times t; y of shape (size, T)."""
+        """The output channels (`solver.channels`) at times t; y of shape (size, T)."""
         n = self.scn.modes
         mid = np.sin(self.kappa * 0.5 * self.scn.beam.length) @ y[:n]
         rows = [mid[None, :]]
@@ -171,7 +173,7 @@ def integrate(
     )
     steps = w_top * scn.window / 3.0  # an explicit step is stable up to |h lambda| ~ 3
     if steps > MAX_STEPS:
-        raise ValueError(
+        raise SolverError(
             f"`modes`: time integration would need about {steps:.3g} steps (highest frequency "
             f"{w_top / (2 * np.pi):.3g} Hz over {scn.window:.3g} s), more than {MAX_STEPS:.0e}; "
             "use fewer modes, a shorter duration or a load model with a closed form"
@@ -191,7 +193,7 @@ def integrate(
     if time_limit is not None:
         ends.append(time.perf_counter() + time_limit)
     rhs = _bounded(md.rhs, min(ends), scn) if ends else md.rhs
-    ch = 1 + 6 * len(scn.subsystems)
+    ch = channels.count(len(scn.subsystems))
     values, times = np.zeros(ch), np.zeros(ch)
     t_series = np.linspace(0.0, scn.window, samples) if samples else np.zeros(0)
     series = np.zeros((ch, samples)) if samples else None
@@ -231,7 +233,7 @@ def integrate(
     return Integrated(values, times, series, nfev)
 
 
-class TimeLimitError(ValueError):
+class TimeLimitError(SolverError):
     """A time integration would take longer than its time limit."""
 
 

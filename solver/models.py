@@ -198,6 +198,17 @@ class Scenario(_Model):
             )
         return modes
 
+    def with_absorber(self, j: int, absorber: Absorber | None) -> Scenario:
+        """This scenario with subsystem j's absorber replaced by `absorber` (None: none)."""
+        subs = list(self.subsystems)
+        subs[j] = subs[j].model_copy(update={"absorber": absorber})
+        return self.model_copy(update={"subsystems": subs})
+
+    def without_absorbers(self) -> Scenario:
+        """This scenario with no absorber on any subsystem."""
+        subs = [s.model_copy(update={"absorber": None}) for s in self.subsystems]
+        return self.model_copy(update={"subsystems": subs})
+
     @property
     def window(self) -> float:
         """Simulated window, s: `duration`, or the time the last load leaves."""

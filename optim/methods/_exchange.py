@@ -19,7 +19,7 @@ import numpy as np
 
 from optim.evaluate import Evaluator, Verified, with_absorber
 from optim.twin import Layout, Twin
-from solver import closed_form
+from solver import channels, closed_form
 from solver.expsum import DefectiveError
 
 #: Local maxima of the grid samples at or above this fraction of their channel's peak join
@@ -107,7 +107,7 @@ class Exchange:
         ev = self.ev
         p, j = ev.problem, ev.problem.subsystem
         d = ev.to_design(np.asarray(z, float).reshape(1, -1))[0]
-        rows = [closed_form.channel(j, c) for c in self.channels]
+        rows = [channels.channel(j, c) for c in self.channels]
         out = []
         for i, scn in enumerate(p.scenarios):
             try:

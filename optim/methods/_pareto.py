@@ -10,13 +10,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from optim.evaluate import Evaluator, ShareSpent, Stop, Verified
+from optim.evaluate import Evaluator, ShareSpent, Stop, Verified, absorber
 from optim.methods._base import Design, Outcome, best_of, den_hartog_start, screened_starts
 from optim.methods._exchange import Exchange
 from optim.methods._ipopt import solve_from
 from optim.problem import FrontPoint
 from optim.twin import Twin
-from solver import Absorber
 
 #: Masses on the ladder.
 MASSES = 6
@@ -70,7 +69,7 @@ def run_pareto(ev: Evaluator, starts: list[Design]) -> Outcome:
             best_so_far = v.objective
             front.append(
                 FrontPoint(
-                    absorber=Absorber(mass=v.design[0], stiffness=v.design[1], damping=v.design[2]),
+                    absorber=absorber(v.design),
                     objective=v.objective,
                 )
             )

@@ -223,13 +223,16 @@ def test_extreme_bounds_over_http_are_no_500(client: TestClient) -> None:
         assert "Den Hartog's tuning for" in res.message
 
 
+@pytest.mark.parametrize("error", [RuntimeError, ValueError, KeyError])
 def test_an_unexpected_error_is_logged_and_discloses_nothing(
-    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture, error: type[Exception]
 ) -> None:
+    """Only the solver's, the optimisers' and the store's own refusals are 422s: any other
+    exception, a ValueError of a library included, is a 500 whose trace is in the log."""
     from service.store import JobStore
 
     def broken(self: JobStore, job_id: str) -> None:
-        raise RuntimeError("SELECT secret FROM internals")
+        raise error("SELECT secret FROM internals")
 
     monkeypatch.setattr(JobStore, "get", broken)
     app = create_app(Settings(workers=1, job_workers=0))
