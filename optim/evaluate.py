@@ -29,11 +29,15 @@ class SharedStudy:
 
     Parameters
     ----------
-    storage : SQLAlchemy URL of the optuna storage every share reaches (PostgreSQL for
+    storage : str
+        SQLAlchemy URL of the optuna storage every share reaches (PostgreSQL for
         several machines).
-    name : study name, the same for every share of one search.
-    shard : this share's index in ``0 .. shards - 1``.
-    shards : number of shares; each runs its part of the trial budget.
+    name : str
+        Study name, the same for every share of one search.
+    shard : int
+        This share's index in ``0 .. shards - 1``.
+    shards : int
+        Number of shares; each runs its part of the trial budget.
     """
 
     storage: str

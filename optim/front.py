@@ -27,10 +27,13 @@ def optimize(
 
     Parameters
     ----------
-    problem : the design problem (validated).
-    progress : called as ``progress(evaluations, best)``; returning True stops the run, which
+    problem : DesignProblem
+        The design problem (validated).
+    progress : callable, optional
+        Called as ``progress(evaluations, best)``; returning True stops the run, which
         then reports the best design found so far.
-    study : run the global search (methods ``optuna`` and ``auto``) as one share of a study
+    study : SharedStudy, optional
+        Run the global search (methods ``optuna`` and ``auto``) as one share of a study
         in shared storage; see `SharedStudy`.
 
     Returns

@@ -37,15 +37,12 @@ from optim.problem import DesignProblem, log_box
 from solver import closed_form
 from solver.expsum import ExpSum, concat
 from solver.models import Coupling, Scenario
+from solver.tolerances import TWIN_SAMPLES_PER_PERIOD, TWIN_TAIL, samples
 
 Real = NDArray[np.float64]
 #: Slots per scenario, per segment, of a `Twin.parametric` function.
 Layout = tuple[tuple[int, ...], ...]
 
-#: Samples per period of the highest frequency kept on the twin's grid.
-SAMPLES_PER_PERIOD = 10
-#: Base-motion terms above the grid's cut hold at most this fraction of its amplitude.
-TAIL = 1e-2
 #: Bits of a sample's local time: the quantum is 2^-LEVELS of the longest segment (8e-8 s for a
 #: 21 s window; a sample moves at most half of it).
 LEVELS = 28
@@ -90,7 +87,8 @@ class Twin:
 
     Parameters
     ----------
-    problem : the design problem; every scenario must be `supported`.
+    problem : DesignProblem
+        The design problem; every scenario must be `supported`.
     """
 
     def __init__(self, problem: DesignProblem) -> None:
@@ -142,8 +140,8 @@ class Twin:
         placed = self.at(i, extra)
         ticks = []
         for seg, (_, length, y) in enumerate(self.bases[i]):
-            w = max(_cut(y, TAIL), min(w_abs, 2 * w_sub))
-            n = int(max(16, math.ceil(length * w * SAMPLES_PER_PERIOD / (2 * math.pi)) + 1))
+            w = max(_cut(y, TWIN_TAIL), min(w_abs, 2 * w_sub))
+            n = samples(length, w, TWIN_SAMPLES_PER_PERIOD)
             uniform = np.round(np.linspace(0.0, length / self.quantum[i], n)).astype(np.int64)
             ticks.append(np.concatenate([uniform, placed.ticks[seg]]))
         return Samples(placed.start, placed.quantum, ticks)

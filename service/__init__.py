@@ -1,1 +1,3 @@
-"""dvatune service layer: the command line now; the HTTP API and job store build on it."""
+"""dvatune service layer: the command line, the HTTP API, the job store and its workers,
+catalogue (batch) runs and their reports, the paper reproduced; a thin shell over `optim`
+and `solver`."""

@@ -286,14 +286,21 @@ def run(
 
     Parameters
     ----------
-    entries : the catalogue (`load_catalogue`).
-    executor : where the problems run.
-    store : the job store the results go to (and reused results come from).
-    shards : tasks per shardable problem, on one optuna study in the store's database.
-    echo : called as ``echo(done, total, record)`` after each problem.
-    lease : job lease, s (the service's ``job_lease``): the run renews the lease of every job
+    entries : list of Entry
+        The catalogue (`load_catalogue`).
+    executor : concurrent.futures.Executor
+        Where the problems run.
+    store : JobStore
+        The job store the results go to (and reused results come from).
+    shards : int
+        Tasks per shardable problem, on one optuna study in the store's database.
+    echo : callable, optional
+        Called as ``echo(done, total, record)`` after each problem.
+    lease : float
+        Job lease, s (the service's ``job_lease``): the run renews the lease of every job
         it has under way, so that a server sharing the store does not run them too.
-    force : solve every problem again, even one with a reusable result in the store (which
+    force : bool
+        Solve every problem again, even one with a reusable result in the store (which
         stays there: the new results are new jobs).
     """
     records: dict[str, Record] = {}

@@ -107,12 +107,17 @@ class Client:
 
     Parameters
     ----------
-    base_url : the service root, e.g. ``http://127.0.0.1:8000``.
-    token : bearer token when the service requires one (default: the environment's
+    base_url : str
+        The service root, e.g. ``http://127.0.0.1:8000``.
+    token : str, optional
+        Bearer token when the service requires one (default: the environment's
         ``DVATUNE_API_TOKEN``; pass ``""`` for none).
-    timeout : per-request timeout, s.
-    retries : extra attempts of idempotent calls on connection errors and 503.
-    http_client : an ``httpx.Client`` to use instead of a new one (tests pass the app's).
+    timeout : float
+        Per-request timeout, s.
+    retries : int
+        Extra attempts of idempotent calls on connection errors and 503.
+    http_client : httpx.Client, optional
+        An ``httpx.Client`` to use instead of a new one (tests pass the app's).
     """
 
     def __init__(

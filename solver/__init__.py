@@ -63,13 +63,14 @@ def __getattr__(name: str) -> Any:
 
 
 def accuracy() -> dict[str, float]:
-    """The solver's accuracy settings (every numerical constant of its modules), by
-    ``module.NAME``: what, besides the version, makes two results comparable."""
-    from solver import batch, expsum, integrate, peaks
+    """The solver's accuracy settings by ``module.NAME``: `solver.tolerances` and the other
+    numerical constants of its modules; what, besides the version, makes two results
+    comparable."""
+    from solver import batch, expsum, integrate, peaks, tolerances
 
     return {
         f"{m.__name__}.{k}": float(v)
-        for m in (batch, expsum, integrate, peaks)
+        for m in (tolerances, batch, expsum, integrate, peaks)
         for k, v in sorted(vars(m).items())
         if k.isupper() and isinstance(v, int | float) and not isinstance(v, bool)
     }

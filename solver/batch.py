@@ -25,11 +25,15 @@ from solver.errors import SolverError
 from solver.expsum import MAX_CONDITION, RESONANCE, ExpSum, Real, concat, exp_grid, re_matmul
 from solver.models import QUANTITIES, Absorber, Coupling, Quantity, Scenario
 from solver.peaks import segment_peaks
+from solver.tolerances import (
+    BATCH_COARSE_SAMPLES_PER_PERIOD,
+    BATCH_MAX_GRID,
+    FINE_TAIL,
+    SAMPLES_PER_PERIOD,
+    TAIL,
+    samples,
+)
 
-#: Samples per period of the highest significant frequency in the fine windows.
-SAMPLES_PER_PERIOD = 12
-#: Samples per period of the cut rate on the coarse grid.
-COARSE_SAMPLES_PER_PERIOD = 8
 #: Fine steps per coarse interval above which a medium level prunes the intervals first.
 MEDIUM_ABOVE = 24
 #: Lattice points per fine step where the refinement evaluates the exact derivatives.
@@ -40,14 +44,6 @@ BAIRSTOW_STEPS = 60
 BLOCK = 16
 #: Base-motion terms below this fraction of the total amplitude are dropped.
 PRUNE = 1e-10
-#: Terms above the coarse grid's cut rate hold at most this fraction of a design's amplitude.
-TAIL = 3e-2
-#: The fine step resolves every term but a tail whose amplitudes sum to at most this fraction
-#: of a lower bound of the design's peak (its best coarse sample less the terms the coarse
-#: samples leave out): the refinement may settle that much below the peak.
-FINE_TAIL = 1e-5
-#: Largest grid, coarse or fine.
-MAX_GRID = 200_000
 #: Designs evaluated together (bounds memory).
 CHUNK = 256
 #: Largest number of designs per call.
@@ -68,10 +64,14 @@ def batch_peaks(
 
     Parameters
     ----------
-    scenario : the scenario; its own absorber on that subsystem is replaced by each design.
-    designs : (n, 3) absorber mass (kg), stiffness (N/m), damping (N s/m).
-    subsystem : index of the subsystem carrying the absorber.
-    quantities : names from `solver.models.QUANTITIES` to compute (default: all).
+    scenario : Scenario
+        The scenario; its own absorber on that subsystem is replaced by each design.
+    designs : array_like, shape (n, 3)
+        (n, 3) absorber mass (kg), stiffness (N/m), damping (N s/m).
+    subsystem : int
+        Index of the subsystem carrying the absorber.
+    quantities : iterable of str, optional
+        Names from `solver.models.QUANTITIES` to compute (default: all).
 
     Returns
     -------
@@ -488,7 +488,7 @@ def _channel_peaks(
     rate_h = np.abs(lam)
     total = amp_p.sum(axis=1) + amp_h.sum(axis=1)
     cut = _cut(amp_p, rate_p, amp_h, rate_h, TAIL * total)
-    count = _samples(length, cut, COARSE_SAMPLES_PER_PERIOD)
+    count = samples(length, cut, BATCH_COARSE_SAMPLES_PER_PERIOD, BATCH_MAX_GRID)
     h_c = length / (count - 1)
     # the coarse samples leave out the shared terms that `_margins` bounds by their amplitude
     # (rate h >= 4): |x| differs from the samples' by at most their sum, `drop`
@@ -508,7 +508,7 @@ def _channel_peaks(
     # root as many per interval
     floor = np.maximum(best - drop, 0.0)
     fine = _cut(amp_p, np.abs(s.imag), amp_h, np.abs(lam.imag), FINE_TAIL * floor)
-    steps = _samples(h_c, fine, SAMPLES_PER_PERIOD) - 1
+    steps = samples(h_c, fine, SAMPLES_PER_PERIOD, BATCH_MAX_GRID) - 1
     medium = round(np.sqrt(steps)) if steps > MEDIUM_ABOVE else 1
     per = int(np.ceil(steps / medium)) + 1
     h_m = h_c / medium
@@ -946,10 +946,6 @@ def _cut(
                 cut = rate
                 break
     return cut
-
-
-def _samples(length: float, omega: float, per_period: int) -> int:
-    return int(min(MAX_GRID, max(16, np.ceil(length * omega * per_period / (2 * np.pi)) + 1)))
 
 
 def _derivative_coupling(qd: NDArray[np.int64], parent: NDArray[np.int64]) -> Real:

@@ -56,8 +56,10 @@ def segments(scn: Scenario, mats: Sequence[SubsystemMatrices] | None = None) -> 
 
     Parameters
     ----------
-    scn : a scenario for which `applies` is true.
-    mats : per subsystem, its state matrices (default: built from `scn`).
+    scn : Scenario
+        A scenario for which `applies` is true.
+    mats : sequence of SubsystemMatrices, optional
+        Per subsystem, its state matrices (default: built from `scn`).
     """
     if not applies(scn):
         raise SolverError("`scn`: the closed form does not cover moving_mass or two-way riding")

@@ -41,9 +41,12 @@ class ExpSum:
 
     Parameters
     ----------
-    s : (K,) complex array, exponents, 1/s.
-    q : (K,) int array, polynomial degrees.
-    a : (C, K) complex array, coefficients in the channel's unit.
+    s : ndarray of complex, shape (K,)
+        (K,) complex array, exponents, 1/s.
+    q : ndarray of int, shape (K,)
+        (K,) int array, polynomial degrees.
+    a : ndarray of complex, shape (C, K)
+        (C, K) complex array, coefficients in the channel's unit.
     """
 
     s: Complex
@@ -99,15 +102,6 @@ class ExpSum:
     def project(self, weights: NDArray[np.floating] | NDArray[np.complexfloating]) -> ExpSum:
         """Linear combinations of channels: ``weights @ channels``, weights of shape (C', C)."""
         return ExpSum(self.s, self.q, np.asarray(weights) @ self.a)
-
-    def times_sin(self, omega: float, phase: float) -> ExpSum:
-        """Product with ``sin(omega t + phase)``, omega in rad/s."""
-        up = -0.5j * np.exp(1j * phase)
-        return ExpSum(
-            np.concatenate([self.s + 1j * omega, self.s - 1j * omega]),
-            np.concatenate([self.q, self.q]),
-            np.concatenate([self.a * up, self.a * np.conj(up)], axis=1),
-        )
 
     def merged(self) -> ExpSum:
         """The same signal with equal ``(s, q)`` terms summed."""
@@ -180,13 +174,6 @@ def concat(*parts: ExpSum) -> ExpSum:
     return ExpSum(s, q, a).merged()
 
 
-def add(x: ExpSum, y: ExpSum) -> ExpSum:
-    """Sum of two sums with the same channels."""
-    return ExpSum(
-        np.concatenate([x.s, y.s]), np.concatenate([x.q, y.q]), np.concatenate([x.a, y.a], axis=1)
-    ).merged()
-
-
 @dataclass(frozen=True)
 class Eigen:
     """Eigen-decomposition ``F = V diag(lam) V^-1`` of a real state matrix.
@@ -230,10 +217,14 @@ def respond(eig: Eigen, u: ExpSum, z0: Real, length: float) -> ExpSum:
 
     Parameters
     ----------
-    eig : decomposition of F (n x n).
-    u : input, n channels (the forcing of each state equation).
-    z0 : (n,) real initial state.
-    length : segment length, s; sets which exponent-pole pairs count as resonant.
+    eig : Eigen
+        Decomposition of F (n x n).
+    u : ExpSum
+        Input, n channels (the forcing of each state equation).
+    z0 : ndarray of float, shape (n,)
+        (n,) real initial state.
+    length : float
+        Segment length, s; sets which exponent-pole pairs count as resonant.
 
     Returns
     -------

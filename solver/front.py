@@ -41,10 +41,14 @@ def simulate(
 
     Parameters
     ----------
-    scenario : the beam, loads and subsystems.
-    samples : number of evenly spaced series samples over the window; 0 for none.
-    method : "auto" takes the closed form whenever it applies, else time integration.
-    time_limit : wall-time bound of a time integration, s (None: only the step bound);
+    scenario : Scenario
+        The beam, loads and subsystems.
+    samples : int
+        Number of evenly spaced series samples over the window; 0 for none.
+    method : {'auto', 'closed_form', 'time_integration'}
+        "auto" takes the closed form whenever it applies, else time integration.
+    time_limit : float or None
+        Wall-time bound of a time integration, s (None: only the step bound);
         beyond it `solver.integrate.TimeLimitError` (a ValueError naming `modes`) is raised.
 
     Returns

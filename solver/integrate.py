@@ -18,7 +18,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import minimize_scalar
 
-from solver import channels
+from solver import channels, tolerances
 from solver.errors import SolverError
 from solver.expsum import Real
 from solver.models import Coupling, LoadModel, Scenario
@@ -31,11 +31,8 @@ from solver.system import (
     subsystem_matrices,
     wavenumbers,
 )
+from solver.tolerances import INTEGRATE_CANDIDATES, SAMPLES_PER_PERIOD
 
-#: Samples per period of the highest beam mode when scanning dense output for peaks.
-SAMPLES_PER_PERIOD = 12
-#: Local maxima refined per channel and segment at most.
-MAX_CANDIDATES = 8
 #: Largest number of explicit steps a time integration may need (its time bound).
 MAX_STEPS = 5_000_000
 
@@ -159,12 +156,17 @@ def integrate(
 
     Parameters
     ----------
-    samples : evenly spaced series samples over the window (0: none).
-    method, rtol : passed to `solve_ivp`.
-    atol_scale : absolute tolerance relative to the static midspan deflection (m) of the
+    samples : int
+        Evenly spaced series samples over the window (0: none).
+    method, rtol : str, float
+        Passed to `solve_ivp`.
+    atol_scale : float
+        Absolute tolerance relative to the static midspan deflection (m) of the
         heaviest load; velocities scale by the first natural frequency.
-    refine : refine peaks on the dense output with a bounded scalar search.
-    time_limit : wall-time bound, s; beyond it, or beyond the enclosing `deadline`, the
+    refine : bool
+        Refine peaks on the dense output with a bounded scalar search.
+    time_limit : float or None
+        Wall-time bound, s; beyond it, or beyond the enclosing `deadline`, the
         integration stops with `TimeLimitError`.
     """
     md = _model(scn)
@@ -216,7 +218,7 @@ def integrate(
         if not sol.success:
             raise RuntimeError(f"time integration failed: {sol.message}")
         nfev += sol.nfev
-        n = int(max(16, np.ceil((t1 - t0) * w_max * SAMPLES_PER_PERIOD / (2 * np.pi)) + 1))
+        n = tolerances.samples(t1 - t0, w_max, SAMPLES_PER_PERIOD)
         tg = np.union1d(np.linspace(t0, t1, n), sol.t)
 
         def out(tt: Real, sol: object = sol, active: list[int] = active) -> Real:
@@ -294,7 +296,7 @@ def _update(
     for c in range(x.shape[0]):
         top = x[c].max()
         idx = np.flatnonzero(local[c] & (x[c] >= margin * top))
-        for i in idx[np.argsort(x[c, idx])[::-1][:MAX_CANDIDATES]]:
+        for i in idx[np.argsort(x[c, idx])[::-1][:INTEGRATE_CANDIDATES]]:
             v, tv = x[c, i], t[i]
             lo, hi = t[max(i - 1, 0)], t[min(i + 1, t.size - 1)]
             if refine and v > 0 and hi > lo:

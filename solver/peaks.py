@@ -20,27 +20,20 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver.expsum import Complex, ExpSum, Int, Real, exp_grid
+from solver.tolerances import (
+    CANDIDATE_RATIO,
+    COARSE_SAMPLES_PER_PERIOD,
+    MAX_CANDIDATES,
+    MAX_GRID,
+    NEWTON_STEPS,
+    SAMPLES_PER_PERIOD,
+    SIGNIFICANT,
+    TAIL,
+    samples,
+)
 
-#: Samples per period of the highest significant frequency on the dense grid.
-SAMPLES_PER_PERIOD = 12
-#: Samples per period of the cut frequency on the coarse grid.
-COARSE_SAMPLES_PER_PERIOD = 16
-#: Terms below this fraction of a channel's total amplitude do not set the dense step.
-SIGNIFICANT = 1e-9
-#: The tail above the cut frequency holds at most this fraction of a channel's amplitude.
-TAIL = 3e-2
 #: Coarse samples over which the tail's bound takes its value at the first (it decays).
 DECAY_BLOCK = 16
-#: Largest number of samples on one segment, coarse or dense (time bound).
-MAX_GRID = 400_000
-#: Newton iterations at most; they stop earlier at convergence.
-NEWTON_STEPS = 30
-#: Local maxima of dense samples within this fraction of the best are a peak's rivals
-#: (refined and returned by `peaks_and_contenders`).
-CANDIDATE_RATIO = 0.9
-#: Candidates refined per channel and segment at most.
-MAX_CANDIDATES = 12
-
 
 #: `_dense_refine`'s signature
 _DENSE_REFINE = (
@@ -61,10 +54,6 @@ class Piece(Protocol):
 
     @property
     def outputs(self) -> ExpSum: ...
-
-
-def _count(length: float, omega: float, per_period: int) -> int:
-    return int(min(MAX_GRID, max(16, np.ceil(length * omega * per_period / (2 * np.pi)) + 1)))
 
 
 def segment_peaks(e: ExpSum, length: float) -> tuple[Real, Real]:
@@ -94,7 +83,7 @@ def _segment(
         return values, times, none
     # coarse pass: the low terms, below the cut
     low = rate <= cut
-    n_c = _count(length, max(cut, 1e-12), COARSE_SAMPLES_PER_PERIOD)
+    n_c = samples(length, max(cut, 1e-12), COARSE_SAMPLES_PER_PERIOD, MAX_GRID)
     h_c = length / (n_c - 1)
     t_c = h_c * np.arange(n_c)
     x_lo = ExpSum(e.s[low], e.q[low], e.a[:, low]).uniform(h_c, n_c)
@@ -116,7 +105,8 @@ def _segment(
     flagged = np.flatnonzero(maybe.any(axis=0))
     if not flagged.size:  # only if the samples are not finite: no interval can hold the peak
         return values, times, none
-    n_f = max(2, min(_count(h_c, fine, SAMPLES_PER_PERIOD), MAX_GRID // flagged.size + 1))
+    most = min(MAX_GRID, MAX_GRID // flagged.size + 1)  # the flagged intervals share a bound
+    n_f = max(2, samples(h_c, fine, SAMPLES_PER_PERIOD, most))
     h_f = h_c / (n_f - 1)
     # between samples a maximum exceeds its best sample by at most h^2/8 max|x''|
     slack = (amp * rate**2).sum(axis=1) * h_f**2 / 8.0

@@ -63,8 +63,8 @@ def inertia_ratio(scn: Scenario, active: list[int]) -> float:
 class SubsystemMatrices:
     """``x' = A x + b_y Y + b_v Y'`` with ``x = [X, X', (XA, XA')]``.
 
-    `force_x`, `force_y` give the mount force on the beam (N, downward):
-    ``force_x @ x - K1 Y - C1 Y'`` with ``force_x = [K1, C1, 0, 0]``.
+    The mount force on the beam (N, downward) is ``force_x @ x - K1 Y - C1 Y'`` with
+    ``force_x = [K1, C1, 0, 0]`` (`stiffness` K1, `damping` C1).
     """
 
     A: Real

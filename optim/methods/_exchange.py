@@ -53,7 +53,8 @@ class Exchange:
 
     Parameters
     ----------
-    ev, twin : the problem's evaluator and twin; the channels are the objective and, with a
+    ev, twin : Evaluator, Twin
+        The problem's evaluator and twin; the channels are the objective and, with a
         stroke limit, the absorber stroke.
     """
 

@@ -106,6 +106,7 @@ def _robust_problem(aggregate: str = "max") -> DesignProblem:
     return p.model_copy(update={"scenarios": scns, "aggregate": aggregate, "method": "auto"})
 
 
+@pytest.mark.slow
 def test_robust_no_worse_than_nominal() -> None:
     robust = _robust_problem()
     res = optimize(robust)
@@ -124,6 +125,7 @@ def test_mean_aggregate() -> None:
     assert res.objective == pytest.approx(np.mean([s.objective for s in res.scenarios]), rel=1e-12)
 
 
+@pytest.mark.slow
 def test_stroke_constraint_holds() -> None:
     free = crane_cab(objective="displacement")
     unconstrained = optimize(free)
@@ -167,6 +169,7 @@ def test_evaluation_budget_is_kept(method: str, budget: int) -> None:
     assert res.history and res.history[-1].evaluations <= res.evaluations
 
 
+@pytest.mark.slow
 def test_pareto_front_is_monotone() -> None:
     res = optimize(crane_cab(objective="displacement", method="pareto"))
     assert res.front is not None and len(res.front) >= 2

@@ -153,9 +153,9 @@ def test_an_upgrade_solves_again(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
     assert main(args) == 0
     assert batch.read_records(out / "results.jsonl")["a"].reused
     import solver
-    from solver import peaks
+    from solver import tolerances
 
-    monkeypatch.setattr(peaks, "SAMPLES_PER_PERIOD", peaks.SAMPLES_PER_PERIOD + 1)
+    monkeypatch.setattr(tolerances, "SAMPLES_PER_PERIOD", tolerances.SAMPLES_PER_PERIOD + 1)
     assert main(args) == 0  # a changed tolerance
     assert not batch.read_records(out / "results.jsonl")["a"].reused
     monkeypatch.setattr(solver, "__version__", "99.0")
@@ -176,6 +176,7 @@ def test_catalogue_errors_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[s
         main(["batch", str(lines), "--out", str(tmp_path / "o"), "--workers", "0"])
 
 
+@pytest.mark.slow
 def test_killed_batch_resumes_and_runs_each_problem_once(tmp_path: Path) -> None:
     problems = {
         f"cab_{m / 1000:g}t_{v:g}": cab(m, v, "auto", 300)
@@ -259,6 +260,7 @@ def _share(k: int, body: dict[str, Any], name: str, queue: Any) -> None:
     queue.put((k, os.getpid(), res.model_dump(mode="json"), time.time()))
 
 
+@pytest.mark.slow
 def test_two_processes_share_one_study_on_postgresql() -> None:
     # a time limit no loaded machine reaches: each share runs its whole part of the trials
     body = dict(cab(15_000.0, 3.0, "optuna", 256), time_limit=3600.0)
@@ -293,6 +295,7 @@ def test_two_processes_share_one_study_on_postgresql() -> None:
         optuna.delete_study(study_name=name, storage=POSTGRES)
 
 
+@pytest.mark.slow
 def test_shards_spread_one_problem_over_workers_on_postgresql(tmp_path: Path) -> None:
     body = cab(15_000.0, 3.0, "optuna", 256)
     inp = catalogue_dir(tmp_path / "catalogue", {"big": body})

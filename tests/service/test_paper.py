@@ -13,6 +13,7 @@ from service.paper import FIGURES
 from tests.service.pages import parse
 
 
+@pytest.mark.slow
 def test_paper_reproduces_printed_values(
     tmp_path: Path, references: dict[str, Any], capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import httpx
+import pytest
 
 from service.local import free_port, start_server
 from service.store import JobState, JobStore
@@ -35,6 +36,7 @@ def submit_and_start(url: str, body: dict, count: int) -> list[str]:
     return ids
 
 
+@pytest.mark.slow
 def test_sigkill_then_restart_finishes_every_job(tmp_path: Path) -> None:
     port = free_port()
     url = f"http://127.0.0.1:{port}"
@@ -102,6 +104,7 @@ def test_hundred_jobs_submitted_at_once_all_finish(tmp_path: Path) -> None:
         server.wait(timeout=60)
 
 
+@pytest.mark.slow
 def test_two_servers_share_one_store_and_run_each_job_once(tmp_path: Path) -> None:
     db = tmp_path / "jobs.db"
     ports = [free_port(), free_port()]
