@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from optim.errors import OptimError
 from optim.problem import DesignProblem, log_box
-from solver import closed_form
+from solver import closed_form, dva
 from solver.expsum import ExpSum, concat
 from solver.models import Coupling, Scenario
 from solver.tolerances import TWIN_SAMPLES_PER_PERIOD, TWIN_TAIL, samples
@@ -293,21 +293,15 @@ class Twin:
 
     def _state_matrix(self, i: int, p: ca.SX) -> ca.SX:
         """State matrix of scenario i's subsystem with the absorber ``p = (mass, stiffness,
-        damping)``; states (X, X', XA, XA')."""
+        damping)`` (`solver.dva.state_rows`)."""
         sub = self.subs[i]
-        m1, k1, c1 = sub.mass, sub.stiffness, sub.damping
-        ma, ka, cadamp = p[0], p[1], p[2]
         A = ca.SX(4, 4)
-        A[0, 1] = 1
-        A[2, 3] = 1
-        A[1, 0] = -(k1 + ka) / m1
-        A[1, 1] = -(c1 + cadamp) / m1
-        A[1, 2] = ka / m1
-        A[1, 3] = cadamp / m1
-        A[3, 0] = ka / ma
-        A[3, 1] = cadamp / ma
-        A[3, 2] = -ka / ma
-        A[3, 3] = -cadamp / ma
+        for r, row in enumerate(
+            dva.state_rows(sub.mass, sub.stiffness, sub.damping, *ca.vertsplit(p))
+        ):
+            for c, entry in enumerate(row):
+                if not (isinstance(entry, float) and entry == 0.0):
+                    A[r, c] = entry
         return A
 
     def _scenario(
@@ -438,20 +432,9 @@ def _transfer(
     ka: ca.SX,
     cadamp: ca.SX,
 ) -> tuple[tuple[ca.SX, ca.SX], tuple[ca.SX, ca.SX]]:
-    """``H_X(s) = M1 D_a / Q`` and ``H_XA(s) = M1 N_a / Q`` per unit forcing of X''.
-
-    ``D_a = MA s^2 + CA s + KA``, ``N_a = CA s + KA``,
-    ``Q = (M1 s^2 + (C1 + CA) s + K1 + KA) D_a - N_a^2``.
-    """
-    sr, si = ca.DM(s.real), ca.DM(s.imag)
-    s2r, s2i = sr * sr - si * si, 2 * sr * si
-    da = (ma * s2r + cadamp * sr + ka, ma * s2i + cadamp * si)
-    na = (cadamp * sr + ka, cadamp * si)
-    b = (m1 * s2r + (c1 + cadamp) * sr + k1 + ka, m1 * s2i + (c1 + cadamp) * si)
-    bd = _cmul(b, da)
-    nn = _cmul(na, na)
-    q = (bd[0] - nn[0], bd[1] - nn[1])
-    return _cdiv((m1 * da[0], m1 * da[1]), q), _cdiv((m1 * na[0], m1 * na[1]), q)
+    """`solver.dva.transfer` at the exponents `s` (a column each), as (re, im) pairs."""
+    hx, hxa = dva.transfer(dva.Pair(ca.DM(s.real), ca.DM(s.imag)), m1, k1, c1, ma, ka, cadamp)
+    return (hx.re, hx.im), (hxa.re, hxa.im)
 
 
 def _cmul(
@@ -459,8 +442,3 @@ def _cmul(
 ) -> tuple[ca.SX, ca.SX]:
     br, bi = (ca.DM(b.real), ca.DM(b.imag)) if isinstance(b, np.ndarray) else b
     return (a[0] * br - a[1] * bi, a[0] * bi + a[1] * br)
-
-
-def _cdiv(a: tuple[ca.SX, ca.SX], b: tuple[ca.SX, ca.SX]) -> tuple[ca.SX, ca.SX]:
-    den = b[0] * b[0] + b[1] * b[1]
-    return ((a[0] * b[0] + a[1] * b[1]) / den, (a[1] * b[0] - a[0] * b[1]) / den)

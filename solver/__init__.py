@@ -66,11 +66,29 @@ def accuracy() -> dict[str, float]:
     """The solver's accuracy settings by ``module.NAME``: `solver.tolerances` and the other
     numerical constants of its modules; what, besides the version, makes two results
     comparable."""
-    from solver import batch, expsum, integrate, peaks, tolerances
+    from solver import (
+        _batch_particular,
+        _batch_poles,
+        _batch_search,
+        batch,
+        expsum,
+        integrate,
+        peaks,
+        tolerances,
+    )
 
     return {
         f"{m.__name__}.{k}": float(v)
-        for m in (tolerances, batch, expsum, integrate, peaks)
+        for m in (
+            tolerances,
+            batch,
+            _batch_poles,
+            _batch_particular,
+            _batch_search,
+            expsum,
+            integrate,
+            peaks,
+        )
         for k, v in sorted(vars(m).items())
         if k.isupper() and isinstance(v, int | float) and not isinstance(v, bool)
     }

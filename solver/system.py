@@ -8,6 +8,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
+from solver import dva
 from solver.expsum import DefectiveError, Eigen
 from solver.models import Absorber, LoadModel, Scenario, Subsystem
 
@@ -104,20 +105,13 @@ def subsystem_matrices(sub: Subsystem, absorber: Absorber | None = None) -> Subs
     """State matrices of a subsystem with `absorber` (default: its own)."""
     ab = sub.absorber if absorber is None else absorber
     m1, k1, c1 = sub.mass, sub.stiffness, sub.damping
+    wy, wv = dva.base_input(m1, k1, c1)
     if ab is None:
-        A = np.array([[0.0, 1.0], [-k1 / m1, -c1 / m1]])
-        return SubsystemMatrices(A, np.array([0.0, k1 / m1]), np.array([0.0, c1 / m1]), k1, c1)
-    ma, ka, ca = ab.mass, ab.stiffness, ab.damping
-    A = np.array(
-        [
-            [0.0, 1.0, 0.0, 0.0],
-            [-(k1 + ka) / m1, -(c1 + ca) / m1, ka / m1, ca / m1],
-            [0.0, 0.0, 0.0, 1.0],
-            [ka / ma, ca / ma, -ka / ma, -ca / ma],
-        ]
-    )
+        A: Real = np.array(dva.bare_rows(m1, k1, c1), float)
+        return SubsystemMatrices(A, np.array([0.0, wy]), np.array([0.0, wv]), k1, c1)
+    A = np.array(dva.state_rows(m1, k1, c1, ab.mass, ab.stiffness, ab.damping), float)
     return SubsystemMatrices(
-        A, np.array([0.0, k1 / m1, 0.0, 0.0]), np.array([0.0, c1 / m1, 0.0, 0.0]), k1, c1
+        A, np.array([0.0, wy, 0.0, 0.0]), np.array([0.0, wv, 0.0, 0.0]), k1, c1
     )
 
 

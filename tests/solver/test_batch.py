@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from solver import QUANTITIES, Absorber, Scenario, batch, simulate
+from solver import QUANTITIES, Absorber, Scenario, _batch_poles, _batch_search, batch, simulate
 from solver.batch import batch_peaks
 from tests.conftest import example
 from tests.solver.scenarios import case
@@ -83,14 +83,14 @@ def test_batch_routes_ill_conditioned_designs(monkeypatch: pytest.MonkeyPatch) -
 
 
 def _blocks(a: np.ndarray) -> np.ndarray:
-    """The largest sample of each `batch.BLOCK`, as `_add_poles_abs` leaves them."""
-    pad = np.full((-len(a) % batch.BLOCK, a.shape[1]), -np.inf)
-    return np.vstack([a, pad]).reshape(-1, batch.BLOCK, a.shape[1]).max(axis=1)
+    """The largest sample of each `_batch_search.BLOCK`, as `add_poles_abs` leaves them."""
+    pad = np.full((-len(a) % _batch_search.BLOCK, a.shape[1]), -np.inf)
+    return np.vstack([a, pad]).reshape(-1, _batch_search.BLOCK, a.shape[1]).max(axis=1)
 
 
 def _reaching(samples: list[float], best: float, margin: float) -> list[int]:
     a = np.array(samples)[:, None]
-    starts, offsets = batch._reaching(a, _blocks(a), np.array([best]), np.array([margin]))
+    starts, offsets = _batch_search.reaching(a, _blocks(a), np.array([best]), np.array([margin]))
     return list(starts[offsets[0] : offsets[1]])
 
 
@@ -107,7 +107,7 @@ def test_windows_are_the_intervals_that_can_hold_the_peak() -> None:
     assert _reaching(a, 1.1, np.nan) == [0, 1, 2, 3, 4]
     # designs apart: each its own intervals
     two = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]])
-    starts, offsets = batch._reaching(two, _blocks(two), np.ones(2), np.zeros(2))
+    starts, offsets = _batch_search.reaching(two, _blocks(two), np.ones(2), np.zeros(2))
     assert list(starts) == [0, 1]
     assert list(offsets) == [0, 1, 2]
     # across blocks: only the second block of 40 samples reaches
@@ -129,7 +129,7 @@ def test_cut_is_the_rate_above_which_the_amplitudes_fit_the_limit() -> None:
             over = np.cumsum(amps[np.argsort(-rates)]) > limit[d]
             if over.any():
                 want = max(want, np.sort(rates)[::-1][np.argmax(over)])
-        assert batch._cut(amp_p, rate_p, amp_h, rate_h, limit) == want
+        assert _batch_search.cut_rate(amp_p, rate_p, amp_h, rate_h, limit) == want
 
 
 def test_modes_are_the_state_matrices_eigenpairs() -> None:
@@ -139,8 +139,8 @@ def test_modes_are_the_state_matrices_eigenpairs() -> None:
     d = np.exp(rng.uniform(np.log([0.01, 1.0, 1e-4]), np.log([1e4, 1e8, 1e6]), size=(4000, 3)))
     d[:40, 2] = 0.0
     for m1, k1, c1 in [(300.0, 54675.0, 40.5), (300.0, 54675.0, 0.0)]:
-        lam, V, Vinv, cond = batch._modes(m1, k1, c1, d)
-        A = batch._matrices(m1, k1, c1, d)
+        lam, V, Vinv, cond = _batch_poles.modes(m1, k1, c1, d)
+        A = _batch_poles.matrices(m1, k1, c1, d)
         residual = np.abs(A @ V - V * lam[:, None, :]).max(axis=(1, 2))
         assert (residual / np.abs(A).max(axis=(1, 2))).max() < 1e-12
         assert np.abs(Vinv @ V - np.eye(4)).max() < 1e-10

@@ -9,7 +9,7 @@ from typing import Any
 import pytest
 from pydantic import ValidationError
 
-from service.errors import field_errors
+from service.fields import field_errors
 from solver import Scenario, simulate
 from tests.conftest import ROOT
 
