@@ -763,7 +763,8 @@ components:
           anyOf:
           - $ref: '#/components/schemas/DesignResult'
           - type: 'null'
-          description: When succeeded.
+          description: 'When succeeded, or cancelled while running: the best design
+            found.'
         error:
           anyOf:
           - type: string

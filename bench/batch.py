@@ -20,13 +20,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from service import batch
-from service.store import JobStore
+from service import catalogue
+from service.jobs.store import JobStore
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
 
-def catalogue(n: int) -> list[batch.Entry]:
+def cabs(n: int) -> list[catalogue.Entry]:
     """`n` named crane-cab problems (payload x speed x cab position)."""
     base = json.loads((EXAMPLES / "crane_cab.json").read_text())
     grid = itertools.product((10_000.0, 15_000.0), (2.0, 3.0, 4.0), (10.0, 15.0, 20.0))
@@ -38,17 +38,17 @@ def catalogue(n: int) -> list[batch.Entry]:
         scn["subsystems"][0]["position"] = position
         scn["duration"] = scn["beam"]["length"] / speed + 8.0
         body.update(method="auto", max_evaluations=400)
-        out.append(batch._entry(f"cab_{payload / 1e3:g}t_{speed:g}mps_{position:g}m", body))
+        out.append(catalogue._entry(f"cab_{payload / 1e3:g}t_{speed:g}mps_{position:g}m", body))
     return out
 
 
-def timed(entries: list[batch.Entry], workers: int) -> tuple[float, list[batch.Record]]:
+def timed(entries: list[catalogue.Entry], workers: int) -> tuple[float, list[catalogue.Record]]:
     """Wall time (s) and records of one batch run on `workers` fresh processes."""
     with tempfile.TemporaryDirectory() as tmp:
         store = JobStore(f"sqlite:///{tmp}/jobs.db")
         t0 = time.perf_counter()
-        with batch.local_executor(workers) as ex:
-            records = batch.run(entries, ex, store)
+        with catalogue.local_executor(workers) as ex:
+            records = catalogue.run(entries, ex, store)
         wall = time.perf_counter() - t0
         store.close()
     return wall, records
@@ -58,7 +58,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--problems", type=int, default=12)
     args = ap.parse_args()
-    entries = catalogue(args.problems)
+    entries = cabs(args.problems)
     print(f"catalogue: {len(entries)} crane-cab problems (auto, 400 evaluations each)")
     walls = {}
     results = {}

@@ -33,7 +33,7 @@ import httpx
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bench.scenarios import crane_bench
-from service.local import free_port, start_server
+from tests.service.servers import free_port, start_server
 
 ROOT = Path(__file__).resolve().parent.parent
 CLIENTS = 16

@@ -18,7 +18,7 @@ from pydantic import ValidationError
 
 from optim.problem import DesignProblem, DesignResult, Method
 from service import text
-from service.errors import describe
+from service.fields import describe
 from solver.models import QUANTITIES, Scenario, SimulationResult
 
 if TYPE_CHECKING:
@@ -232,23 +232,23 @@ def _main_job(args: argparse.Namespace) -> int:
 
 
 def _batch(args: argparse.Namespace) -> int:
-    from service import batch, report
+    from service import catalogue, catalogue_report
+    from service.jobs.store import JobStore
     from service.settings import Settings
-    from service.store import JobStore
 
     try:
-        entries = batch.load_catalogue(Path(args.input))
-    except batch.CatalogueError as exc:
+        entries = catalogue.load_catalogue(Path(args.input))
+    except catalogue.CatalogueError as exc:
         raise UsageError(str(exc)) from exc
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    previous = batch.read_records(out / "results.jsonl")
+    previous = catalogue.read_records(out / "results.jsonl")
     settings = Settings()
     store = JobStore(args.storage or settings.database_url)
     executor = (
-        batch.dask_executor(args.scheduler)
+        catalogue.dask_executor(args.scheduler)
         if args.scheduler
-        else batch.local_executor(args.workers or os.cpu_count() or 1)
+        else catalogue.local_executor(args.workers or os.cpu_count() or 1)
     )
     try:
         with ExitStack() as stack:
@@ -256,8 +256,8 @@ def _batch(args: argparse.Namespace) -> int:
                 ex = stack.enter_context(executor)
             except (OSError, TimeoutError) as exc:  # nothing answers at --scheduler
                 raise UsageError(f"--scheduler {args.scheduler}: {exc}") from exc
-            with batch.progress(len(entries)) as echo:
-                records = batch.run(
+            with catalogue.progress(len(entries)) as echo:
+                records = catalogue.run(
                     entries,
                     ex,
                     store,
@@ -266,13 +266,13 @@ def _batch(args: argparse.Namespace) -> int:
                     lease=settings.job_lease,
                     force=args.force,
                 )
-            images = batch.draw(entries, records, ex)
+            images = catalogue.draw(entries, records, ex)
     finally:
         store.close()
-    report.write(out, records, previous, images)
-    print(report.summary_table(records, previous))
+    catalogue_report.write(out, records, previous, images)
+    print(catalogue_report.summary_table(records, previous))
     failed = sum(r.state == "failed" for r in records)
-    worse = [r.name for r in records if batch.worsened(r, previous.get(r.name))]
+    worse = [r.name for r in records if catalogue.worsened(r, previous.get(r.name))]
     print(
         f"{len(records) - failed} of {len(records)} problems succeeded; "
         f"results.jsonl, summary.csv and report.html written to {out}/",
@@ -283,7 +283,7 @@ def _batch(args: argparse.Namespace) -> int:
     if worse:
         print(
             f"dvatune: {len(worse)} objectives got worse than the previous run by more than "
-            f"{100 * batch.WORSE:g} %: {', '.join(worse)}",
+            f"{100 * catalogue.WORSE:g} %: {', '.join(worse)}",
             file=sys.stderr,
         )
         return EXIT_REGRESSION
@@ -314,7 +314,7 @@ def _serve(args: argparse.Namespace) -> int:
 
     if args.workers is not None:
         os.environ["DVATUNE_WORKERS"] = str(args.workers)
-    uvicorn.run("service.app:create_app", factory=True, host=args.host, port=args.port)
+    uvicorn.run("service.api.factory:create_app", factory=True, host=args.host, port=args.port)
     return 0
 
 

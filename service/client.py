@@ -29,8 +29,8 @@ import httpx
 from pydantic import BaseModel
 
 from optim import DesignProblem, DesignResult
-from service.app import JobPage, JobView
-from service.store import JobState
+from service.api.schemas import JobPage, JobView
+from service.jobs.state import JobState
 from solver import Scenario, SimulationResult
 
 M = TypeVar("M", bound=BaseModel)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import yaml
 
-from service.app import create_app
+from service.api.factory import create_app
 from service.settings import Settings
 
 PATH = Path(__file__).resolve().parent.parent / "openapi.yaml"

@@ -15,7 +15,7 @@ from optim.evaluate import Evaluator, evaluate
 from optim.front import dh_start
 from optim.methods._ipopt import solve_from
 from optim.twin import Twin
-from service.errors import field_errors
+from service.fields import field_errors
 from tests.conftest import ROOT
 from tests.optim.problems import crane_cab, fixed_mass, grid_optimum
 

@@ -35,3 +35,21 @@ def alive(pid: int) -> bool:
     except OSError:
         return False
     return state != "Z"
+
+
+#: Modules a light entry point must not load: the solver's kernels, the optimisers, plots,
+#: the web app.
+HEAVY = ("numba", "casadi", "cvxpy", "optuna", "matplotlib", "fastapi", "service.api.factory")
+
+
+def heavy_modules_after(statements: str) -> list[str]:
+    """The `HEAVY` modules a fresh interpreter has loaded after running `statements`."""
+    import subprocess
+    import sys
+
+    code = f"{statements}\nimport sys\nprint(' '.join(m for m in {HEAVY!r} if m in sys.modules))"
+    root = Path(__file__).resolve().parents[2]
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=root, capture_output=True, text=True, check=True
+    ).stdout
+    return out.splitlines()[-1].split()

@@ -10,7 +10,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from optim import DesignResult
-from service.app import create_app
+from service.api.factory import create_app
 from service.openapi import PATH, document
 from service.settings import Settings
 from solver import Scenario, SimulationResult, simulate
@@ -229,7 +229,7 @@ def test_an_unexpected_error_is_logged_and_discloses_nothing(
 ) -> None:
     """Only the solver's, the optimisers' and the store's own refusals are 422s: any other
     exception, a ValueError of a library included, is a 500 whose trace is in the log."""
-    from service.store import JobStore
+    from service.jobs.store import JobStore
 
     def broken(self: JobStore, job_id: str) -> None:
         raise error("SELECT secret FROM internals")

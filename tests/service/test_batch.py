@@ -22,11 +22,11 @@ from fastapi.testclient import TestClient
 from optim import DesignProblem, SharedStudy, optimize
 from optim.evaluate import Evaluator, evaluate
 from optim.methods._optuna import NAMES
-from service import batch
-from service.app import create_app
+from service import catalogue
+from service.api.factory import create_app
 from service.cli import main
+from service.jobs.store import JobState, JobStore, canonical_hash
 from service.settings import Settings
-from service.store import JobState, JobStore, canonical_hash
 from tests.conftest import ROOT
 from tests.service.pages import parse
 from tests.service.procs import session
@@ -111,7 +111,7 @@ def test_rerun_reuses_results_and_flags_worsening(tmp_path: Path) -> None:
     url = f"sqlite:///{tmp_path / 'jobs.db'}"
     args = ["batch", str(inp), "--out", str(out), "--workers", "1", "--storage", url]
     assert main(args) == 0
-    first = batch.read_records(out / "results.jsonl")
+    first = catalogue.read_records(out / "results.jsonl")
     # pretend the previous run had found a 1 % better design for "a"
     assert first["a"].result is not None
     better = first["a"].result.model_copy(update={"objective": first["a"].result.objective * 0.99})
@@ -121,7 +121,7 @@ def test_rerun_reuses_results_and_flags_worsening(tmp_path: Path) -> None:
     )
 
     assert main(args) == 3  # a flagged regression: cron and CI see it
-    second = batch.read_records(out / "results.jsonl")
+    second = catalogue.read_records(out / "results.jsonl")
     assert all(r.reused for r in second.values())
     assert {n: r.job_id for n, r in second.items()} == {n: r.job_id for n, r in first.items()}
     with (out / "summary.csv").open() as f:
@@ -135,7 +135,7 @@ def test_rerun_reuses_results_and_flags_worsening(tmp_path: Path) -> None:
 
     # --force solves again (new jobs), and the stored results stay
     assert main([*args, "--force"]) == 0
-    forced = batch.read_records(out / "results.jsonl")
+    forced = catalogue.read_records(out / "results.jsonl")
     assert not any(r.reused for r in forced.values())
     assert {r.job_id for r in forced.values()}.isdisjoint(r.job_id for r in first.values())
     store = JobStore(url)
@@ -151,16 +151,16 @@ def test_an_upgrade_solves_again(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
     args = ["batch", str(inp), "--out", str(out), "--workers", "1", "--storage", url]
     assert main(args) == 0
     assert main(args) == 0
-    assert batch.read_records(out / "results.jsonl")["a"].reused
+    assert catalogue.read_records(out / "results.jsonl")["a"].reused
     import solver
     from solver import tolerances
 
     monkeypatch.setattr(tolerances, "SAMPLES_PER_PERIOD", tolerances.SAMPLES_PER_PERIOD + 1)
     assert main(args) == 0  # a changed tolerance
-    assert not batch.read_records(out / "results.jsonl")["a"].reused
+    assert not catalogue.read_records(out / "results.jsonl")["a"].reused
     monkeypatch.setattr(solver, "__version__", "99.0")
     assert main(args) == 0  # an upgrade
-    assert not batch.read_records(out / "results.jsonl")["a"].reused
+    assert not catalogue.read_records(out / "results.jsonl")["a"].reused
 
 
 def test_catalogue_errors_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -213,7 +213,7 @@ def test_killed_batch_resumes_and_runs_each_problem_once(tmp_path: Path) -> None
 
         rerun = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
         assert rerun.returncode == 0, rerun.stderr
-        records = batch.read_records(out / "results.jsonl")
+        records = catalogue.read_records(out / "results.jsonl")
         assert set(records) == set(problems)
         assert all(r.state == "succeeded" for r in records.values())
         assert {r.job_id for r in records.values() if r.reused} == done_before
@@ -237,7 +237,7 @@ def test_dask_local_cluster_runs_the_same_batch(tmp_path: Path) -> None:
     from distributed import Client, LocalCluster
 
     problems = {"a": cab(10_000.0, 3.0), "b": cab(15_000.0, 2.0), "c": cab(15_000.0, 4.0)}
-    entries = batch.load_catalogue(catalogue_dir(tmp_path / "catalogue", problems))
+    entries = catalogue.load_catalogue(catalogue_dir(tmp_path / "catalogue", problems))
     store = JobStore(f"sqlite:///{tmp_path / 'jobs.db'}")
     with (
         LocalCluster(
@@ -245,7 +245,7 @@ def test_dask_local_cluster_runs_the_same_batch(tmp_path: Path) -> None:
         ) as cluster,
         Client(cluster) as client,
     ):
-        records = batch.run(entries, client.get_executor(), store)
+        records = catalogue.run(entries, client.get_executor(), store)
         ran_on = client.run(os.getpid)
     store.close()
     assert len(ran_on) == 2
@@ -306,7 +306,7 @@ def test_shards_spread_one_problem_over_workers_on_postgresql(tmp_path: Path) ->
     store.close()
     args = ["batch", str(inp), "--out", str(out), "--workers", "2", "--storage", POSTGRES]
     assert main([*args, "--shards", "2"]) == 0
-    (rec,) = batch.read_records(out / "results.jsonl").values()
+    (rec,) = catalogue.read_records(out / "results.jsonl").values()
     assert rec.result is not None and "best of 2 shards" in rec.result.message
     single = optimize(DesignProblem.model_validate(body))
     assert rec.result.evaluations > single.evaluations  # both shards counted
@@ -320,8 +320,8 @@ def test_shards_spread_one_problem_over_workers_on_postgresql(tmp_path: Path) ->
 
 def test_report_figures_include_the_pareto_front() -> None:
     body = cab(10_000.0, 3.0, "pareto", 60)
-    result = batch.solve(body)
+    result = catalogue.solve(body)
     assert result["front"]
-    images = batch.figures(body, result, "front")
+    images = catalogue.figures(body, result, "front")
     assert set(images) == {"histories", "convergence", "front"}
     assert all(png.startswith(b"\x89PNG") for png in images.values())

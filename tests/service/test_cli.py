@@ -90,22 +90,14 @@ def test_invalid_field_named(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert "loads.0.speed: Input should be greater than 0" in capsys.readouterr().err
 
 
-def test_help_and_version_load_no_solver() -> None:
+def test_help_and_version_load_no_solver(capsys) -> None:  # type: ignore[no-untyped-def]
     """`dvatune --help` answers without compiling kernels or loading the optimisers."""
-    import subprocess
-    import sys
+    from tests.service.procs import heavy_modules_after
 
-    code = (
-        "import sys; from service.cli import main\n"
-        "try: main(['--version'])\n"
-        "except SystemExit: pass\n"
-        "print(sorted(m for m in ('numba', 'casadi', 'cvxpy', 'optuna', 'matplotlib', 'fastapi')"
-        " if m in sys.modules))"
-    )
-    out = subprocess.run(
-        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
-    ).stdout
-    assert out.splitlines() == ["dvatune 0.2.0", "[]"], out
+    with pytest.raises(SystemExit):
+        main(["--version"])
+    assert capsys.readouterr().out == "dvatune 0.2.0\n"
+    assert heavy_modules_after("from service.cli import build_parser; build_parser()") == []
 
 
 def test_simulate_reads_stdin(monkeypatch: pytest.MonkeyPatch, capsys) -> None:  # type: ignore[no-untyped-def]
@@ -150,7 +142,7 @@ def test_no_benefit_is_shown(capsys) -> None:  # type: ignore[no-untyped-def]
 
 
 def test_unreachable_scheduler_is_bad_input(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
-    from service.local import free_port
+    from tests.service.servers import free_port
 
     code = main(
         [

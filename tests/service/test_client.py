@@ -11,7 +11,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from optim import DesignProblem
-from service.app import create_app
+from service.api.factory import create_app
 from service.client import (
     Client,
     InvalidRequestError,
@@ -19,10 +19,10 @@ from service.client import (
     TransportError,
     UnauthorizedError,
 )
-from service.local import free_port, start_server
 from service.settings import Settings
 from solver import Scenario, simulate
 from tests.conftest import ROOT
+from tests.service.servers import free_port, start_server
 
 SCENARIO = Scenario.model_validate_json((ROOT / "examples" / "parametric_5m.json").read_text())
 
@@ -119,3 +119,10 @@ def test_token_comes_from_the_environment(monkeypatch: pytest.MonkeyPatch) -> No
         assert Client("http://testserver", http_client=http).simulate(SCENARIO).subsystems
         with pytest.raises(UnauthorizedError):
             Client("http://testserver", token="", http_client=http).simulate(SCENARIO)
+
+
+def test_the_client_imports_only_the_schemas() -> None:
+    """`import service.client` loads no solver kernel, optimiser or web app."""
+    from tests.service.procs import heavy_modules_after
+
+    assert heavy_modules_after("import service.client") == []

@@ -14,8 +14,8 @@ import schemathesis
 from hypothesis import HealthCheck, settings
 from schemathesis import checks
 
-from service.local import free_port, start_server
 from tests.conftest import ROOT
+from tests.service.servers import free_port, start_server
 
 schema = schemathesis.openapi.from_path(ROOT / "openapi.yaml")
 

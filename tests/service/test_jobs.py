@@ -11,7 +11,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from optim import DesignResult
-from service.app import create_app
+from service.api.factory import create_app
 from service.settings import Settings
 from tests.conftest import ROOT
 

@@ -13,10 +13,10 @@ from pathlib import Path
 import httpx
 import pytest
 
-from service.local import free_port, start_server
-from service.store import JobState, JobStore
+from service.jobs.store import JobState, JobStore
 from tests.conftest import ROOT
 from tests.service.procs import alive, children
+from tests.service.servers import free_port, start_server
 
 BODY = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
 #: A short job lease, so that a dead server's jobs are taken over within seconds.

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import sqlalchemy as sa
 
-from service.store import IdempotencyConflict, JobState, JobStore, canonical_hash, reuse_key
+from service.jobs.store import IdempotencyConflict, JobState, JobStore, canonical_hash, reuse_key
 
 POSTGRES = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
 BODY = {"scenarios": [], "method": "optuna", "seed": 1}

@@ -42,7 +42,7 @@ def start_server(
     cmd = [sys.executable, "-m", "service.cli", "serve", "--port", str(port)]
     proc = subprocess.Popen(
         [*cmd, "--workers", str(workers)],
-        cwd=Path(__file__).resolve().parent.parent,
+        cwd=Path(__file__).resolve().parents[2],
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,

@@ -1,8 +1,9 @@
-"""Batch runs: re-tune a catalogue of design problems on any `concurrent.futures` executor.
+"""Catalogue runs (``dvatune batch``): re-tune a catalogue of design problems on any
+`concurrent.futures` executor.
 
 A catalogue is a directory of DesignProblem JSON files (each named by its file's stem) or a
 JSONL file of ``{"name": ..., "problem": {...}}`` lines. Every problem becomes a job of the
-service's job store (`service.store`), so ``dvatune batch`` and the HTTP service share one
+service's job store (`service.jobs.store`), so ``dvatune batch`` and the HTTP service share one
 history:
 
 - a problem whose reuse key (its canonical input hash with dvatune's version and the solver's
@@ -26,7 +27,6 @@ import json
 import os
 import secrets
 import sys
-import threading
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
@@ -40,9 +40,10 @@ import optuna
 from pydantic import BaseModel, ValidationError
 
 from optim import DesignProblem, DesignResult, SharedStudy, optimize
-from service.errors import describe
-from service.store import Job, JobStore, canonical_hash, reuse_key
-from service.worker import settle
+from service.fields import describe
+from service.jobs.leases import follow_parent, renewing
+from service.jobs.store import Job, JobStore, canonical_hash, reuse_key
+from service.jobs.workers import settle
 
 #: Relative worsening of an objective against the previous run that the report flags.
 WORSE = 1e-3
@@ -61,7 +62,7 @@ class Entry:
     """One named problem of a catalogue.
 
     `body` is the validated problem's JSON (defaults filled in), None when it is invalid;
-    `digest` its canonical hash, `key` its `service.store.reuse_key` (the hash with dvatune's
+    `digest` its canonical hash, `key` its `service.jobs.store.reuse_key` (the hash with dvatune's
     version and the solver's accuracy settings); `error` says what is wrong with an invalid
     one.
     """
@@ -212,13 +213,7 @@ def worsened(now: Record, before: Record | None) -> bool:
 def _init_worker(parent: int) -> None:
     """Worker initializer: one BLAS thread, and exit when the batch process is gone."""
     settle()
-
-    def loop() -> None:
-        while os.getppid() == parent:
-            time.sleep(0.5)
-        os._exit(3)
-
-    threading.Thread(target=loop, daemon=True).start()
+    follow_parent(parent)
 
 
 @contextmanager
@@ -262,7 +257,11 @@ Echo = Callable[[int, int, Record], None]
 def merge(results: list[dict[str, Any]]) -> dict[str, Any]:
     """One result from the shards of one search: the best design, every evaluation counted."""
     parsed = [DesignResult.model_validate(r) for r in results]
-    best = min(parsed, key=lambda r: (not r.feasible, r.objective))
+    # as `optim.methods._base.better`: feasible first, then the lower objective, else the
+    # lower violation of the (common) stroke limit, which is the lower stroke
+    best = min(
+        parsed, key=lambda r: (not r.feasible, r.objective if r.feasible else r.absorber_stroke)
+    )
     return best.model_copy(
         update={
             "evaluations": sum(r.evaluations for r in parsed),
@@ -313,28 +312,11 @@ def run(
 
     running: dict[str, _Running] = {}  # by reuse key
     futures: dict[Future[dict[str, Any]], str] = {}
-    with _leases(store, running, lease):
+    # the lease of every job under way is renewed, so that no server sharing the store takes
+    # them over
+    with renewing(store, lease, lambda: [r.job.id for r in list(running.values())]):
         _run(entries, executor, store, shards, running, futures, finish, force)
     return [records[e.name] for e in entries]
-
-
-@contextmanager
-def _leases(store: JobStore, running: dict[str, _Running], lease: float) -> Iterator[None]:
-    """Renew the lease of every job this run has under way, so no server takes them over."""
-    done = threading.Event()
-
-    def beat() -> None:
-        while not done.wait(lease / 3):
-            for r in list(running.values()):
-                store.heartbeat(r.job.id)
-
-    thread = threading.Thread(target=beat, daemon=True, name="batch-leases")
-    thread.start()
-    try:
-        yield
-    finally:
-        done.set()
-        thread.join()
 
 
 def _run(

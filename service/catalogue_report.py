@@ -2,7 +2,7 @@
 
 ``report.html`` is one self-contained file (images inline as PNG data URIs): a table of every
 problem with its reduction, status and change against the previous run in the same directory
-(worsenings beyond `service.batch.WORSE` flagged), then one section per problem with its
+(worsenings beyond `service.catalogue.WORSE` flagged), then one section per problem with its
 design, its response histories (no absorber, Den Hartog, optimum), its convergence and its
 Pareto front when it has one, or its error.
 """
@@ -18,7 +18,7 @@ from pathlib import Path
 import jinja2
 
 from service import text
-from service.batch import WORSE, Record, change, worsened
+from service.catalogue import WORSE, Record, change, worsened
 
 COLUMNS = [
     "name",

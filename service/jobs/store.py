@@ -27,23 +27,14 @@ import math
 import secrets
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
-from enum import StrEnum
 from typing import Any
 
 import sqlalchemy as sa
 
+from service.jobs.state import JobState
+
 #: Largest page of `list_jobs`.
 MAX_PAGE = 500
-
-
-class JobState(StrEnum):
-    """Lifecycle of a job."""
-
-    queued = "queued"
-    running = "running"
-    succeeded = "succeeded"
-    failed = "failed"
-    cancelled = "cancelled"
 
 
 class InvalidQueryError(ValueError):

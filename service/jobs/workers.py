@@ -7,11 +7,11 @@ import os
 import threading
 import time
 import traceback
-from collections.abc import Callable
 from multiprocessing.synchronize import Event
 
 from optim import DesignProblem, DesignResult, Status, optimize
-from service.store import JobStore
+from service.jobs.leases import follow_parent, renewing
+from service.jobs.store import JobStore
 
 #: Seconds between polls of an empty queue.
 POLL = 0.2
@@ -39,54 +39,37 @@ def settle() -> None:
     gc.freeze()
 
 
-def run_one(
-    store: JobStore, orphaned: Callable[[], bool] = lambda: False, lease: float = 30.0
-) -> bool:
+def run_one(store: JobStore, lease: float = 30.0) -> bool:
     """Claim and run one job; False when the queue was empty.
 
-    While the job runs, a thread renews its lease every third of `lease` seconds and notices
-    a cancel request. When `orphaned()` turns true the worker exits at once, leaving the job
-    running in the store: its lease expires and a server requeues it.
+    While the job runs, its lease is renewed every third of `lease` seconds and a cancel
+    request stops it at its next progress report, keeping its best design (`cancelled`).
     """
     job = store.claim()
     if job is None:
         return False
     last = 0.0
     stop = threading.Event()
-    done = threading.Event()
-
-    def beat() -> None:
-        while not done.wait(lease / 3):
-            if orphaned():
-                os._exit(3)  # the server is gone: leave the job to the lease's expiry
-            if not store.heartbeat(job.id):
-                stop.set()
 
     def progress(evaluations: int, best: float) -> bool:
         nonlocal last
         now = time.monotonic()
-        if orphaned():
-            os._exit(3)
         if now - last >= REPORT:
             last = now
             if not store.progress(job.id, evaluations, best):
                 stop.set()
         return stop.is_set()
 
-    beating = threading.Thread(target=beat, daemon=True, name=f"lease-{job.id}")
-    beating.start()
-    try:
-        problem = DesignProblem.model_validate(job.request)
-        result = optimize(problem, progress=progress)
-        if stop.is_set():  # cancelled: the best design found so far is the job's result
-            result = cancelled(result)
-        store.succeed(job.id, result.model_dump(mode="json"))
-    except Exception as exc:  # a job's failure must not take the worker down
-        store.fail(job.id, f"{type(exc).__name__}: {exc}")
-        traceback.print_exc()
-    finally:
-        done.set()
-        beating.join()
+    with renewing(store, lease, lambda: [job.id], lambda _: stop.set()):
+        try:
+            problem = DesignProblem.model_validate(job.request)
+            result = optimize(problem, progress=progress)
+            if stop.is_set():  # cancelled: the best design found so far is the job's result
+                result = cancelled(result)
+            store.succeed(job.id, result.model_dump(mode="json"))
+        except Exception as exc:  # a job's failure must not take the worker down
+            store.fail(job.id, f"{type(exc).__name__}: {exc}")
+            traceback.print_exc()
     return True
 
 
@@ -104,18 +87,15 @@ def cancelled(result: DesignResult) -> DesignResult:
 def work(url: str, stop: Event, parent: int, lease: float) -> None:
     """Worker process body: run jobs from the store at `url` until `stop` is set.
 
-    A worker whose server died (even by SIGKILL) exits too, within a third of `lease`: its
-    job's lease then expires and the job runs again, once, on a live server.
+    A worker whose server died (even by SIGKILL) exits too (`follow_parent`): its job's
+    lease then expires and the job runs again, once, on a live server.
     """
     settle()
+    follow_parent(parent)
     store = JobStore(url)
-
-    def orphaned() -> bool:
-        return os.getppid() != parent
-
     try:
-        while not stop.is_set() and not orphaned():
-            if not run_one(store, orphaned, lease):
+        while not stop.is_set():
+            if not run_one(store, lease):
                 stop.wait(POLL)
     finally:
         store.close()

@@ -1,0 +1,74 @@
+"""`create_app`: the dvatune HTTP API built from its routers, dependencies and handlers."""
+
+from __future__ import annotations
+
+import asyncio
+import gc
+from collections.abc import AsyncIterator
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import asynccontextmanager
+
+from fastapi import APIRouter, Depends, FastAPI
+from fastapi_offline import FastAPIOffline
+
+from service.api import errors
+from service.api.deps import authorised
+from service.api.docs import document
+from service.api.limits import BodyLimit
+from service.api.routes import health, jobs, optimiser, solver
+from service.jobs.store import JobStore
+from service.jobs.workers import Workers, settle
+from service.settings import Settings
+
+
+@asynccontextmanager
+async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
+    """The store, its sweeper (jobs of dead workers run again), the workers and the pool."""
+    cfg: Settings = app.state.settings
+    store = app.state.store = JobStore(cfg.database_url)
+    store.recover(cfg.job_lease)
+    gc.collect()
+    gc.freeze()  # see `settle`: no full collection walks the start-up objects again
+    workers = Workers(cfg.database_url, cfg.job_workers, cfg.job_lease)
+    workers.start()
+
+    async def sweep() -> None:
+        while True:
+            await asyncio.sleep(cfg.job_lease / 2)
+            try:
+                await asyncio.to_thread(store.recover, cfg.job_lease)
+            except Exception:  # the store may be briefly away: sweep again next time
+                errors.log.exception("recovering expired jobs failed")
+
+    sweeper = asyncio.create_task(sweep())
+    try:
+        with ProcessPoolExecutor(max_workers=cfg.workers, initializer=settle) as pool:
+            app.state.pool = pool
+            yield
+    finally:
+        sweeper.cancel()
+        workers.shutdown()
+        store.close()
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """Build the API with `settings` (default: from the environment)."""
+    app = FastAPIOffline(  # Swagger UI and ReDoc from the installed package: works offline
+        title="dvatune",
+        version="1",
+        summary="Tune vibration absorbers on beams crossed by moving loads.",
+        lifespan=_lifespan,
+        favicon_url=None,
+    )
+    app.state.settings = settings or Settings()
+    app.openapi = lambda: document(app)  # type: ignore[method-assign]
+    app.add_middleware(BodyLimit, limit=app.state.settings.max_body_bytes)
+    errors.install(app)
+    v1 = APIRouter(
+        prefix="/v1", dependencies=[Depends(authorised)], responses=errors.errors(401, 500)
+    )
+    for router in (solver.router, optimiser.router, jobs.router):
+        v1.include_router(router)
+    app.include_router(health.router)
+    app.include_router(v1)
+    return app

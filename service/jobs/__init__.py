@@ -1,0 +1,1 @@
+"""Jobs: the persistent store, the workers that run its jobs, and their leases."""
