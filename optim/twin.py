@@ -297,7 +297,7 @@ class Twin:
         sub = self.subs[i]
         A = ca.SX(4, 4)
         for r, row in enumerate(
-            dva.state_rows(sub.mass, sub.stiffness, sub.damping, *ca.vertsplit(p))
+            dva.state_rows(sub.mass, sub.stiffness, sub.damping, (p[0], p[1], p[2]))
         ):
             for c, entry in enumerate(row):
                 if not (isinstance(entry, float) and entry == 0.0):

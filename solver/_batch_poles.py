@@ -47,7 +47,7 @@ def modes(
 def matrices(m1: float, k1: float, c1: float, d: Real) -> Real:
     """State matrices (n, 4, 4) of the subsystem with each absorber design in `d` (n, 3)."""
     A = np.zeros((d.shape[0], 4, 4))
-    for i, row in enumerate(dva.state_rows(m1, k1, c1, d[:, 0], d[:, 1], d[:, 2])):
+    for i, row in enumerate(dva.state_rows(m1, k1, c1, (d[:, 0], d[:, 1], d[:, 2]))):
         for j, entry in enumerate(row):
             A[:, i, j] = entry
     return A

@@ -4,14 +4,82 @@ local maximum that may be the peak. Compiled kernels (numba)."""
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba
 import numpy as np
+from numba import types
 from numpy.typing import NDArray
 
+from solver._kernels import C1, C2, F1, F2, I1, group_type
 from solver.expsum import Real
 
 #: Coarse samples per block whose largest sample the search reads first.
 BLOCK = 16
+
+
+class Coarse(NamedTuple):
+    """The coarse samples: magnitudes `ax` (count, n), their maxima per `BLOCK` `blocks` and
+    over all `best` (n,)."""
+
+    ax: Real
+    blocks: Real
+    best: Real
+
+
+class Margins(NamedTuple):
+    """Per design, how far |x| may exceed the larger of two samples on the coarse, medium and
+    fine steps (`margins`), in the quantity's unit."""
+
+    coarse: Real
+    medium: Real
+    fine: Real
+
+
+class Grids(NamedTuple):
+    """``exp(s j h)`` of the shared exponents on the coarse grid `E`, across a coarse interval
+    `M` (medium) and a medium one `F` (fine), and on the refinement's lattice `G`."""
+
+    E: NDArray[np.complex128]
+    M: NDArray[np.complex128]
+    F: NDArray[np.complex128]
+    G: NDArray[np.complex128]
+
+
+class Basis(NamedTuple):
+    """The shared basis ``t**qd exp(s t)``: exponents `s` (1/s) and degrees `qd`."""
+
+    s: NDArray[np.complex128]
+    qd: NDArray[np.int64]
+
+
+class Designs(NamedTuple):
+    """Per design (rows): coefficients on the basis `pc`, of its derivatives `d1`, `d2`, and
+    the homogeneous coefficients `hc` of its poles `lam`."""
+
+    pc: NDArray[np.complex128]
+    d1: NDArray[np.complex128]
+    d2: NDArray[np.complex128]
+    hc: NDArray[np.complex128]
+    lam: NDArray[np.complex128]
+
+
+class Steps(NamedTuple):
+    """The coarse, medium and fine steps and the segment's length, s."""
+
+    h_c: float
+    h_m: float
+    h_f: float
+    length: float
+
+
+#: The compiled types of the groups, in the order of their fields.
+COARSE_T = group_type(Coarse, F2, F2, F1)
+MARGINS_T = group_type(Margins, F1, F1, F1)
+GRIDS_T = group_type(Grids, C2, C2, C2, C2)
+BASIS_T = group_type(Basis, C1, I1)
+DESIGNS_T = group_type(Designs, C2, C2, C2, C2, C2)
+STEPS_T = group_type(Steps, *(types.float64,) * 4)
 
 
 @numba.njit("f8[:, ::1](f8[:, ::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[::1])", cache=True)
@@ -41,12 +109,6 @@ def margins(
     return out
 
 
-#: `search`'s signature: coarse samples and bounds, grids, basis, coefficients, steps, count
-_SEARCH = (
-    "void(f8[:, ::1], f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[::1], c16[:, ::1], c16[:, ::1],"
-    " c16[:, ::1], c16[:, ::1], c16[::1], i8[::1], c16[:, ::1], c16[:, ::1], c16[:, ::1],"
-    " c16[:, ::1], c16[:, ::1], f8, f8, f8, f8, f8[::1])"
-)
 #: Pole samples between exact exponentials in the kernels' recurrences (bounds the rounding).
 RESTART = 64
 
@@ -147,18 +209,18 @@ def _refine(
     h: float,
     length: float,
     qd: NDArray[np.int64],
-    pc: NDArray[np.complex128],
-    d1: NDArray[np.complex128],
-    d2: NDArray[np.complex128],
-    hc: NDArray[np.complex128],
-    lam: NDArray[np.complex128],
+    designs: Designs,
+    d: int,
 ) -> float:  # pragma: no cover - compiled
     """|x| at the peak near the sample `x0` at `t` (s) whose neighbours `h` (s) away are `xm`
-    and `xp` (not a number: unknown), for ``x = Re(pc . t**qd exp(s t) + hc . exp(lam t))``
-    with derivatives' coefficients `d1`, `d2`: from the vertex of the parabola through the
-    three samples (else after one Newton step), the extremum of the local quadratic model on
-    the exact derivatives. The basis is evaluated on a lattice around `t`: ``exp(s t)`` is
-    `base`, ``G[L + m] = exp(s m h / L)`` for ``|m| <= L``."""
+    and `xp` (not a number: unknown), for design d's ``x = Re(pc . t**qd exp(s t) + hc .
+    exp(lam t))`` with derivatives' coefficients `d1`, `d2` (rows d of `designs`): from the
+    vertex of the parabola through the three samples (else after one Newton step), the
+    extremum of the local quadratic model on the exact derivatives. The basis is evaluated on
+    a lattice around `t`: ``exp(s t)`` is `base`, ``G[L + m] = exp(s m h / L)`` for
+    ``|m| <= L``."""
+    pc, d1, d2 = designs.pc[d], designs.d1[d], designs.d2[d]
+    hc, lam = designs.hc[d], designs.lam[d]
     L = (G.shape[0] - 1) // 2
     delta = h / L
     lo, hi = -min(L, int(np.floor(t / delta))), min(L, int(np.floor((length - t) / delta)))
@@ -246,44 +308,39 @@ def _sample(
                 X[w, j] += t**q * ZT[w, r] * FT[r, j]
 
 
-@numba.njit(_SEARCH, cache=True)
+@numba.njit(
+    types.void(COARSE_T, MARGINS_T, GRIDS_T, BASIS_T, DESIGNS_T, STEPS_T, types.float64[::1]),
+    cache=True,
+)  # fmt: skip
 def search(
-    ax: Real,
-    blocks: Real,
-    best: Real,
-    margin: Real,
-    medium_margin: Real,
-    fine_margin: Real,
-    E: NDArray[np.complex128],
-    M: NDArray[np.complex128],
-    F: NDArray[np.complex128],
-    G: NDArray[np.complex128],
-    s: NDArray[np.complex128],
-    qd: NDArray[np.int64],
-    pc: NDArray[np.complex128],
-    d1: NDArray[np.complex128],
-    d2: NDArray[np.complex128],
-    hc: NDArray[np.complex128],
-    lam: NDArray[np.complex128],
-    h_c: float,
-    h_m: float,
-    h_f: float,
-    length: float,
+    coarse: Coarse,
+    bounds: Margins,
+    grids: Grids,
+    basis: Basis,
+    designs: Designs,
+    steps: Steps,
     out: Real,
 ) -> None:  # pragma: no cover - compiled; run by every batched evaluation
     """Fine search per design: ``out[n] = max |x_n|``.
 
-    Design n's history is ``Re(pc[n] . t**qd exp(s t) + hc[n] . exp(lam[n] t))``, its
-    derivatives' coefficients on the shared basis are `d1`, `d2`. `ax` (count, n) holds the
-    magnitudes of coarse samples on step `h_c` (`E` holds ``exp(s i h_c)``) of the terms they
-    resolve, `blocks` and `best` their maxima by `BLOCK` and over all; an interval whose larger
-    end sample plus `margin` stays below `best` cannot hold the peak (`margins` counts the
-    unsampled terms twice). The others are sampled on step `h_m` (`M` holds ``exp(s j h_m)``
-    across one coarse interval; no rows: no medium level), those of their medium intervals
-    that may still hold it (bound `medium_margin`) on step `h_f` (`F` across one medium
-    interval), all terms. Every local maximum of the fine samples within `fine_margin` of the
-    best is refined on the exact derivatives (`_refine`).
+    Design n's history is ``Re(pc[n] . t**qd exp(s t) + hc[n] . exp(lam[n] t))`` (`designs`,
+    `basis`), its derivatives' coefficients on the shared basis are `d1`, `d2`. The coarse
+    samples' magnitudes `ax` (count, n) on step `h_c` (``grids.E`` holds ``exp(s i h_c)``)
+    cover the terms they resolve, `blocks` and `best` their maxima by `BLOCK` and over all;
+    an interval whose larger end sample plus ``bounds.coarse`` stays below `best` cannot hold
+    the peak (`margins` counts the unsampled terms twice). The others are sampled on step
+    `h_m` (``grids.M`` holds ``exp(s j h_m)`` across one coarse interval; no rows: no medium
+    level), those of their medium intervals that may still hold it (``bounds.medium``) on
+    step `h_f` (``grids.F`` across one medium interval), all terms. Every local maximum of
+    the fine samples within ``bounds.fine`` of the best is refined on the exact derivatives
+    (`_refine`, on the lattice ``grids.G``).
     """
+    ax, blocks, best = coarse
+    margin, medium_margin, fine_margin = bounds
+    E, M, F, G = grids
+    s, qd = basis
+    pc, hc, lam = designs.pc, designs.hc, designs.lam
+    h_c, h_m, h_f, length = steps
     n = ax.shape[1]
     K, P = s.size, hc.shape[1]
     # Re(F . z) = [Re F, -Im F] . [Re z, Im z]: the shared basis' rows, then each design's
@@ -373,9 +430,7 @@ def search(
                 t = t0[w] + j * h_f
                 val = max(
                     val,
-                    _refine(
-                        t, base, G, x0, xm, xp, h_f, length, qd, pc[d], d1[d], d2[d], hc[d], lam[d]
-                    ),
+                    _refine(t, base, G, x0, xm, xp, h_f, length, qd, designs, d),
                 )
         out[d] = val
 

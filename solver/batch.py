@@ -29,7 +29,19 @@ from numpy.typing import NDArray
 from solver import closed_form
 from solver._batch_particular import Segment, particular
 from solver._batch_poles import modes
-from solver._batch_search import BLOCK, add_poles_abs, cut_rate, margins, search
+from solver._batch_search import (
+    BLOCK,
+    Basis,
+    Coarse,
+    Designs,
+    Grids,
+    Margins,
+    Steps,
+    add_poles_abs,
+    cut_rate,
+    margins,
+    search,
+)
 from solver.errors import SolverError
 from solver.expsum import MAX_CONDITION, Real, exp_grid, re_matmul
 from solver.models import QUANTITIES, Absorber, Coupling, Quantity, Scenario
@@ -53,7 +65,7 @@ CHUNK = 256
 MAX_DESIGNS = 1_000_000
 
 #: Exponential grids shared by the quantities of one chunk and segment.
-Grids = tuple[NDArray[np.complex128], ...]
+Cached = tuple[NDArray[np.complex128], ...]
 
 
 def batch_peaks(
@@ -176,7 +188,7 @@ def _chunk(
         lam_f = np.take_along_axis(lam, take, axis=1)
         H_f = np.take_along_axis(H * weight[:, None, :], take[:, None, :], axis=2)
         states_h = H_f.transpose(1, 0, 2).copy()
-        grids: dict[tuple[str, float, int], Grids] = {}
+        grids: dict[tuple[str, float, int], Cached] = {}
         for name in names:
             pc = _combine(_OUTPUTS[name], states)
             if name == "relative_displacement":
@@ -225,7 +237,7 @@ def _combine(w: Real, states: NDArray[np.complex128]) -> NDArray[np.complex128]:
 
 
 def _channel_peaks(
-    hist: _Histories, length: float, grids: dict[tuple[str, float, int], Grids]
+    hist: _Histories, length: float, grids: dict[tuple[str, float, int], Cached]
 ) -> Real:
     """Per design, ``max |x|`` of `hist` on ``[0, length]`` (s).
 
@@ -276,14 +288,19 @@ def _channel_peaks(
     margin, margin_m, margin_f = margins(amp_p, rate_p, amp_h, rate_h, np.array([h_c, h_m, h_f]))
     G = _lattice(grids, s, h_f)
     search(
-        ax, blocks, best, margin, margin_m, margin_f, E, M, F, G, s, qd, pc, d1.pc, d2.pc, hc, lam,
-        h_c, h_m, h_f, length, out,
-    )  # fmt: skip
+        Coarse(ax, blocks, best),
+        Margins(margin, margin_m, margin_f),
+        Grids(E, M, F, G),
+        Basis(s, qd),
+        Designs(pc, d1.pc, d2.pc, hc, lam),
+        Steps(h_c, h_m, h_f, length),
+        out,
+    )
     return out
 
 
 def _grid(
-    grids: dict[tuple[str, float, int], Grids], s: NDArray[np.complex128], h: float, count: int
+    grids: dict[tuple[str, float, int], Cached], s: NDArray[np.complex128], h: float, count: int
 ) -> NDArray[np.complex128]:
     """``exp(s j h)`` for j < `count`, built once per chunk and segment."""
     if ("fine", h, count) not in grids:
@@ -292,7 +309,7 @@ def _grid(
 
 
 def _lattice(
-    grids: dict[tuple[str, float, int], Grids], s: NDArray[np.complex128], h: float
+    grids: dict[tuple[str, float, int], Cached], s: NDArray[np.complex128], h: float
 ) -> NDArray[np.complex128]:
     """``exp(s m h / LATTICE)`` for ``|m| <= LATTICE``: where `_refine` evaluates."""
     if ("lattice", h, LATTICE) not in grids:

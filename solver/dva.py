@@ -1,4 +1,4 @@
-"""The subsystem and its absorber: one model, written once in plain arithmetic.
+"""The subsystem and its absorbers: one model, written once in plain arithmetic.
 
     M1 X'' + C1 (X' - Y') + K1 (X - Y) + CA (X' - XA') + KA (X - XA) = 0
     MA XA'' + CA (XA' - X') + KA (XA - X) = 0
@@ -7,7 +7,9 @@ with base motion Y. Every path takes these equations from here: `solver.system` 
 closed form and the time integration), `solver.batch` (its compiled kernels, through the
 numba copies `*_compiled`) and the optimisers' casadi twin (`optim.twin`, on symbols; complex
 values as `Pair`). The functions use only ``+ - * /`` on their arguments, so the same text
-serves floats, numpy arrays, casadi symbols and numba.
+serves floats, numpy arrays, casadi symbols and numba. The state matrix takes any number of
+absorbers; the dynamic stiffness, the quartic and the transfer functions are the closed forms
+of one absorber, which the batch's kernels and the twin specialise on.
 
 States are ``(X, X', XA, XA')``; masses in kg, stiffnesses in N/m, dampings in N s/m.
 """
@@ -23,20 +25,29 @@ Expr = Any
 
 
 def state_rows(
-    m1: Expr, k1: Expr, c1: Expr, ma: Expr, ka: Expr, ca: Expr
-) -> tuple[tuple[Expr, ...], ...]:
-    """The state matrix ``A`` of ``x' = A x + b_y Y + b_v Y'`` as four rows of four entries."""
-    return (
-        (0.0, 1.0, 0.0, 0.0),
-        (-(k1 + ka) / m1, -(c1 + ca) / m1, ka / m1, ca / m1),
-        (0.0, 0.0, 0.0, 1.0),
-        (ka / ma, ca / ma, -ka / ma, -ca / ma),
-    )
-
-
-def bare_rows(m1: Expr, k1: Expr, c1: Expr) -> tuple[tuple[Expr, ...], ...]:
-    """The state matrix of the subsystem without absorber, states ``(X, X')``."""
-    return ((0.0, 1.0), (-k1 / m1, -c1 / m1))
+    m1: Expr, k1: Expr, c1: Expr, *absorbers: tuple[Expr, Expr, Expr]
+) -> list[list[Expr]]:
+    """The state matrix ``A`` of ``x' = A x + b_y Y + b_v Y'`` as rows, for the subsystem with
+    any number of `absorbers` ``(MA, KA, CA)`` (none: the bare subsystem); states
+    ``(X, X', XA_1, XA_1', XA_2, ...)``. A tuned mass damper on the beam is this with no
+    absorber: a mass on a spring and damper whose base is the beam."""
+    size = 2 + 2 * len(absorbers)
+    stiffness, damping = k1, c1
+    for _, ka, ca in absorbers:
+        stiffness, damping = stiffness + ka, damping + ca
+    velocity = [0.0] * size
+    velocity[1] = 1.0
+    subsystem = [-stiffness / m1, -damping / m1]
+    for _, ka, ca in absorbers:
+        subsystem += [ka / m1, ca / m1]
+    rows = [velocity, subsystem]
+    for i, (ma, ka, ca) in enumerate(absorbers):
+        own = 2 + 2 * i
+        rate, accel = [0.0] * size, [0.0] * size
+        rate[own + 1] = 1.0
+        accel[0], accel[1], accel[own], accel[own + 1] = ka / ma, ca / ma, -ka / ma, -ca / ma
+        rows += [rate, accel]
+    return rows
 
 
 def base_input(m1: Expr, k1: Expr, c1: Expr) -> tuple[Expr, Expr]:

@@ -107,9 +107,9 @@ def subsystem_matrices(sub: Subsystem, absorber: Absorber | None = None) -> Subs
     m1, k1, c1 = sub.mass, sub.stiffness, sub.damping
     wy, wv = dva.base_input(m1, k1, c1)
     if ab is None:
-        A: Real = np.array(dva.bare_rows(m1, k1, c1), float)
+        A: Real = np.array(dva.state_rows(m1, k1, c1), float)
         return SubsystemMatrices(A, np.array([0.0, wy]), np.array([0.0, wv]), k1, c1)
-    A = np.array(dva.state_rows(m1, k1, c1, ab.mass, ab.stiffness, ab.damping), float)
+    A = np.array(dva.state_rows(m1, k1, c1, (ab.mass, ab.stiffness, ab.damping)), float)
     return SubsystemMatrices(
         A, np.array([0.0, wy, 0.0, 0.0]), np.array([0.0, wv, 0.0, 0.0]), k1, c1
     )

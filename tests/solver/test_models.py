@@ -172,3 +172,38 @@ def test_time_integration_time_limit() -> None:
     with pytest.raises(TimeLimitError, match="`modes`: the time integration") as info:
         simulate(scn, time_limit=0.2)
     assert isinstance(info.value, ValueError)  # refused like every other bound
+
+
+def test_the_subsystem_model_takes_any_number_of_absorbers() -> None:
+    """`solver.dva.state_rows` with two absorbers: each absorber's modes are its own, and the
+    quartic of one absorber is the characteristic polynomial of the one-absorber matrix."""
+    import numpy as np
+
+    from solver import dva
+
+    m1, k1, c1 = 300.0, 54675.0, 40.5
+    one = (30.0, 4270.86, 8.4575)
+    two = (5.0, 900.0, 0.0)
+    A1 = np.array(dva.state_rows(m1, k1, c1, one), float)
+    A2 = np.array(dva.state_rows(m1, k1, c1, one, two), float)
+    assert A2.shape == (6, 6)
+    np.testing.assert_array_equal(A2[:4, :4][[0, 2, 3]], A1[[0, 2, 3]])  # rows of X, XA_1
+    # the X'' row carries both absorbers' springs and dampers
+    assert A2[1, 0] == -(k1 + one[1] + two[1]) / m1 and A2[1, 5] == two[2] / m1
+    # with nothing attached: the bare subsystem
+    np.testing.assert_array_equal(
+        np.array(dva.state_rows(m1, k1, c1), float), [[0, 1], [-k1 / m1, -c1 / m1]]
+    )
+    a3, a2, a1, a0 = dva.characteristic(m1, k1, c1, *one)
+    np.testing.assert_allclose(np.poly(A1), [1.0, a3, a2, a1, a0], rtol=1e-12)
+    # the acceleration rows are the state form of the assembled M, C, K of the three masses
+    M = np.diag([m1, one[0], two[0]])
+    K = np.array(
+        [[k1 + one[1] + two[1], -one[1], -two[1]], [-one[1], one[1], 0], [-two[1], 0, two[1]]]
+    )
+    C = np.array(
+        [[c1 + one[2] + two[2], -one[2], -two[2]], [-one[2], one[2], 0], [-two[2], 0, two[2]]]
+    )
+    order = [0, 2, 4]  # positions in the state (X, X', XA_1, XA_1', XA_2, XA_2')
+    np.testing.assert_allclose(A2[1::2][:, order], -np.linalg.solve(M, K), rtol=1e-14)
+    np.testing.assert_allclose(A2[1::2][:, [1, 3, 5]], -np.linalg.solve(M, C), rtol=1e-14)
