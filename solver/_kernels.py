@@ -12,7 +12,6 @@ from numba import types
 F1, F2 = types.float64[::1], types.float64[:, ::1]
 C1, C2 = types.complex128[::1], types.complex128[:, ::1]
 I1 = types.int64[::1]
-B2 = types.boolean[:, ::1]
 
 
 def group_type(group: type, *members: types.Type) -> types.Type:

@@ -13,14 +13,12 @@ fraction of its cost.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import NamedTuple, Protocol
+from typing import Protocol
 
 import numba
 import numpy as np
-from numba import types
 from numpy.typing import NDArray
 
-from solver._kernels import B2, C1, C2, F1, I1, group_type
 from solver.expsum import Complex, ExpSum, Int, Real, exp_grid
 from solver.tolerances import (
     CANDIDATE_RATIO,
@@ -37,57 +35,12 @@ from solver.tolerances import (
 #: Coarse samples over which the tail's bound takes its value at the first (it decays).
 DECAY_BLOCK = 16
 
-
-class Terms(NamedTuple):
-    """An exponential sum's terms: exponents `s` (1/s), degrees `q`, coefficients `a` (C, K)."""
-
-    s: Complex
-    q: Int
-    a: Complex
-
-
-class Dense(NamedTuple):
-    """The dense pass: the flagged coarse intervals (index `flagged`, local start `starts`,
-    s), sampled on step `h_f` (s; `grid` holds ``exp(s j h_f)``); `maybe` (C, F) marks the
-    intervals where each channel may peak, `slack` (C,) how far a maximum may exceed its best
-    sample."""
-
-    grid: Complex
-    starts: Real
-    flagged: Int
-    h_f: float
-    maybe: NDArray[np.bool_]
-    slack: Real
-
-
-class Refining(NamedTuple):
-    """What the refinement keeps: with `rivals`, every local maximum within `ratio` of the
-    best too; at most `most` per channel, `newton` Newton steps each, within `length` (s)."""
-
-    rivals: bool
-    ratio: float
-    most: int
-    newton: int
-    length: float
-
-
-class Found(NamedTuple):
-    """Outputs: each channel's peak `values` and local `times` (s), and the contenders'
-    channel `rows`, value `val` and local time `tc`."""
-
-    values: Real
-    times: Real
-    rows: Int
-    val: Real
-    tc: Real
-
-
-TERMS_T = group_type(Terms, C1, I1, C2)
-DENSE_T = group_type(Dense, C2, F1, I1, types.float64, B2, F1)
-REFINING_T = group_type(
-    Refining, types.boolean, types.float64, types.int64, types.int64, types.float64
+#: `_dense_refine`'s signature
+_DENSE_REFINE = (
+    "i8(c16[::1], i8[::1], c16[:, ::1], c16[::1], i8[::1], c16[:, ::1], c16[::1], i8[::1],"
+    " c16[:, ::1], c16[:, ::1], f8[::1], i8[::1], f8, b1[:, ::1], f8[::1], b1, f8, i8, i8, f8,"
+    " f8[::1], f8[::1], i8[::1], f8[::1], f8[::1])"
 )
-FOUND_T = group_type(Found, F1, F1, I1, F1, F1)
 
 
 class Piece(Protocol):
@@ -163,15 +116,10 @@ def _segment(
     val, tc = np.empty(rows.size), np.empty(rows.size)
     c = np.ascontiguousarray  # (the kernel takes C-ordered arrays)
     found = _dense_refine(
-        Terms(c(e.s), c(e.q), c(e.a)),
-        Terms(c(d1.s), c(d1.q), c(d1.a)),
-        Terms(c(d2.s), c(d2.q), c(d2.a)),
-        Dense(
-            exp_grid(e.s, h_f, n_f), h_c * flagged.astype(float), flagged, h_f,
-            c(maybe[:, flagged]), slack,
-        ),
-        Refining(rivals, CANDIDATE_RATIO, MAX_CANDIDATES, NEWTON_STEPS, float(length)),
-        Found(values, times, rows, val, tc),
+        c(e.s), c(e.q), c(e.a), c(d1.s), c(d1.q), c(d1.a), c(d2.s), c(d2.q), c(d2.a),
+        exp_grid(e.s, h_f, n_f), h_c * flagged.astype(float), flagged, h_f,
+        c(maybe[:, flagged]), slack, rivals, CANDIDATE_RATIO,
+        MAX_CANDIDATES, NEWTON_STEPS, length, values, times, rows, val, tc,
     )  # fmt: skip
     return values, times, (rows[:found], val[:found], tc[:found])
 
@@ -222,9 +170,33 @@ def _slopes(s: Complex, a: Complex, c: int, t: float) -> tuple[float, float]:  #
     return d, dd
 
 
-@numba.njit(types.int64(TERMS_T, TERMS_T, TERMS_T, DENSE_T, REFINING_T, FOUND_T), cache=True)
+@numba.njit(_DENSE_REFINE, cache=True)
 def _dense_refine(
-    terms: Terms, first: Terms, second: Terms, dense: Dense, refining: Refining, found_: Found
+    s: Complex,
+    q: Int,
+    a: Complex,
+    s1: Complex,
+    q1: Int,
+    a1: Complex,
+    s2: Complex,
+    q2: Int,
+    a2: Complex,
+    grid: Complex,
+    starts: Real,
+    flagged: Int,
+    h_f: float,
+    maybe: NDArray[np.bool_],
+    slack: Real,
+    rivals: bool,
+    ratio: float,
+    most: int,
+    newton: int,
+    length: float,
+    values: Real,
+    times: Real,
+    rows: Int,
+    val: Real,
+    tc: Real,
 ) -> int:  # pragma: no cover - compiled; run by every simulation
     """Dense pass and refinement of one segment's channels; returns the contenders' count.
 
@@ -234,14 +206,7 @@ def _dense_refine(
     `ratio` of it), at most `most` per channel, are refined by safeguarded Newton steps on the
     derivatives (``(s1, q1, a1)`` and ``(s2, q2, a2)``; with no powers, ``a s`` and ``a s**2``)
     and written to `rows`, `val`, `tc`; a refined value above the best sample replaces it.
-    `terms` is the sum, `first` and `second` its derivatives.
     """
-    s, q, a = terms
-    s1, q1, a1 = first
-    s2, q2, a2 = second
-    grid, starts, flagged, h_f, maybe, slack = dense
-    rivals, ratio, most, newton, length = refining
-    values, times, rows, val, tc = found_
     C, K = a.shape
     F, n_f = starts.size, grid.shape[0]
     powered = K > 0 and q.max() > 0
