@@ -37,6 +37,7 @@ from optim.problem import DesignProblem, log_box
 from solver import closed_form, dva
 from solver.expsum import ExpSum, concat
 from solver.models import Coupling, Scenario
+from solver.peaks import cut_rate
 from solver.tolerances import TWIN_SAMPLES_PER_PERIOD, TWIN_TAIL, samples
 
 Real = NDArray[np.float64]
@@ -351,16 +352,11 @@ class Twin:
 
 
 def _cut(y: ExpSum, tail: float) -> float:
-    """Lowest |Im s| (rad/s) above which the terms of `y` hold at most `tail` of its amplitude."""
+    """Lowest |Im s| (rad/s) above which the terms of `y` hold at most `tail` of its
+    amplitude (`solver.peaks.cut_rate` on the frequencies)."""
     if y.s.size == 0:
         return 0.0
-    amp = np.abs(y.a).max(axis=0)
-    w = np.abs(y.s.imag)
-    order = np.argsort(w)
-    above = np.cumsum(amp[order][::-1])[::-1]
-    ok = above <= tail * amp.sum()
-    first = int(np.argmax(ok)) if ok.any() else w.size
-    return float(w[order[first - 1]]) if first > 0 else 0.0
+    return cut_rate(np.abs(y.s.imag), np.abs(y.a), tail)
 
 
 def _norm_bound(m1: float, k1: float, c1: float, lo: Real, hi: Real) -> float:

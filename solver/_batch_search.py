@@ -439,9 +439,10 @@ def search(
 def cut_rate(
     amp_p: Real, rate_p: Real, amp_h: Real, rate_h: Real, limit: Real
 ) -> float:  # pragma: no cover - compiled
-    """Lowest rate (1/s) above which the amplitudes of each design's terms sum to at most its
-    `limit` (per design): shared terms `amp_p` (n, K) at rates `rate_p` (K,), and each
-    design's own, `amp_h` at `rate_h` (n, P)."""
+    """`solver.peaks.cut_rate`'s rule over many designs at once: the lowest rate (1/s) above
+    which the amplitudes of each design's terms sum to at most its `limit`, the highest over
+    the designs; shared terms `amp_p` (n, K) at rates `rate_p` (K,), and each design's own,
+    `amp_h` at `rate_h` (n, P), merged rather than sorted per design."""
     down = np.argsort(-rate_p)
     n, P = amp_h.shape
     cut = 0.0

@@ -124,14 +124,29 @@ def _segment(
     return values, times, (rows[:found], val[:found], tc[:found])
 
 
+@numba.njit("f8(f8[::1], f8[:, ::1], f8[::1], f8)", cache=True)
+def _cut(rate: Real, amp: Real, total: Real, tail: float) -> float:  # pragma: no cover
+    """The cut rule (`solver.tolerances.TAIL`): the lowest rate whose tail, the terms above
+    it, holds at most `tail` of every channel's `total` (0 when every term may go)."""
+    C, K = amp.shape
+    order = np.argsort(rate)
+    acc = np.zeros(C)
+    for i in range(K - 1, -1, -1):  # from the fastest term down, until a tail is too large
+        for c in range(C):
+            acc[c] += amp[c, order[i]]
+        for c in range(C):
+            if not acc[c] <= tail * total[c]:
+                return rate[order[i]]
+    return 0.0
+
+
 @numba.njit("UniTuple(f8, 2)(f8[::1], f8[::1], f8[:, ::1], f8[::1])", cache=True)
 def _rates(
     rate: Real, imag: Real, amp: Real, total: Real
 ) -> tuple[float, float]:  # pragma: no cover - compiled; run by every simulation
-    """The coarse cut, the lowest rate (1/s) whose tail, the terms above it, holds at most
-    `TAIL` of every channel's `total`, and the fine rate, the highest `imag` (rad/s) of a term
-    significant in some channel (-1 when none is). `amp` (C, K) holds the terms' amplitudes,
-    `rate` (K,) their rates."""
+    """The coarse cut (`cut_rate` with `TAIL`) and the fine rate, the highest `imag` (rad/s)
+    of a term significant in some channel (-1 when none is). `amp` (C, K) holds the terms'
+    amplitudes, `rate` (K,) their rates, `total` (C,) each channel's sum."""
     C, K = amp.shape
     fine = -1.0
     for k in range(K):
@@ -139,15 +154,15 @@ def _rates(
             if amp[c, k] > 0.0 and amp[c, k] >= SIGNIFICANT * total[c]:
                 fine = max(fine, imag[k])
                 break
-    order = np.argsort(rate)
-    tail = np.zeros(C)
-    for i in range(K - 1, -1, -1):  # from the fastest term down, until a tail is too large
-        for c in range(C):
-            tail[c] += amp[c, order[i]]
-        for c in range(C):
-            if not tail[c] <= TAIL * total[c]:
-                return rate[order[i]], fine
-    return 0.0, fine
+    return _cut(rate, amp, total, TAIL), fine
+
+
+def cut_rate(rate: Real, amp: Real, tail: float) -> float:
+    """The lowest of the terms' `rate` (K,) whose tail, the terms above it, holds at most
+    `tail` of each channel's amplitude `amp` (C, K): the rule every grid's cut follows (the
+    batch's `cut_rate` applies it per design)."""
+    a = np.ascontiguousarray(amp, float)
+    return float(_cut(np.ascontiguousarray(rate, float), a, a.sum(axis=1), float(tail)))
 
 
 @numba.njit(cache=True)

@@ -49,3 +49,21 @@ def test_uniform_and_re_matmul_match_direct_evaluation() -> None:
     np.testing.assert_allclose(e.uniform(0.01, 500, start=0.37), e(t), rtol=0, atol=1e-11)
     g = rng.normal(size=(7, s.size)) + 1j * rng.normal(size=(7, s.size))
     np.testing.assert_allclose(re_matmul(g, a), (g @ a.T).real, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_cut_rate_is_the_rule_it_states(seed: int) -> None:
+    """`cut_rate`: the lowest rate whose strictly higher terms hold at most `tail` of the
+    amplitude, against a plain sort-and-sum statement of the rule."""
+    from solver.peaks import cut_rate
+
+    rng = np.random.default_rng(seed)
+    rate = rng.uniform(0.0, 100.0, 40)
+    amp = rng.exponential(1.0, (1, 40))
+    for tail in (0.0, 1e-2, 3e-2, 0.5, 1.0):
+        order = np.argsort(rate)
+        above = np.cumsum(amp[0, order][::-1])[::-1]  # the tail from each term up
+        ok = above <= tail * amp.sum()
+        first = int(np.argmax(ok)) if ok.any() else rate.size
+        want = float(rate[order[first - 1]]) if first > 0 else 0.0
+        assert cut_rate(rate, amp, tail) == want
