@@ -24,6 +24,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 import secrets
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
@@ -245,6 +246,8 @@ class JobStore:
 
     def cancel(self, job_id: str) -> Job | None:
         """Cancel a job: a queued one at once, a running one at its next progress report."""
+        if _JOB_ID.fullmatch(job_id) is None:
+            return None
         with self.engine.begin() as c:
             c.execute(
                 _jobs.update()
@@ -323,7 +326,9 @@ class JobStore:
 
     # --- reads -------------------------------------------------------------------------
     def get(self, job_id: str) -> Job | None:
-        """Snapshot of one job, or None."""
+        """Snapshot of one job, or None (also for an id this store never hands out)."""
+        if _JOB_ID.fullmatch(job_id) is None:
+            return None
         return self._by("id", job_id)
 
     def finished(self, key: str) -> Job | None:
@@ -383,12 +388,19 @@ def _encode(seq: int) -> str:
     return f"s{seq}"
 
 
+#: A cursor this store hands out: ``s`` and a row number that fits a 64-bit integer.
+_CURSOR = re.compile(r"s([0-9]{1,18})")
+#: A job id this store hands out (`secrets.token_urlsafe`), within the column's width.
+_JOB_ID = re.compile(r"[A-Za-z0-9_-]{1,32}")
+
+
 def _decode(cursor: str | None) -> int:
     if cursor is None:
         return 0
-    if not (cursor.startswith("s") and cursor[1:].isdigit()):
+    found = _CURSOR.fullmatch(cursor)
+    if found is None:
         raise InvalidQueryError(f"`cursor` {cursor!r} is not one this service returned")
-    return int(cursor[1:])
+    return int(found.group(1))
 
 
 def _aware(t: datetime) -> datetime:

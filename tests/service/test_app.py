@@ -243,3 +243,10 @@ def test_an_unexpected_error_is_logged_and_discloses_nothing(
         p = _problem(http.get("/v1/jobs/abc"), 500)
     assert "secret" not in json.dumps(p)
     assert any("SELECT secret" in (r.exc_text or "") for r in caplog.records), caplog.text
+
+
+def test_bad_cursors_and_ids_are_client_errors(client: TestClient) -> None:
+    p = _problem(client.get("/v1/jobs", params={"cursor": "s99999999999999999999"}), 422)
+    assert ["query", "cursor"] in [e["loc"] for e in p["errors"]]
+    _problem(client.get("/v1/jobs/a%00b"), 404)
+    _problem(client.delete("/v1/jobs/a%00b"), 404)

@@ -10,7 +10,14 @@ from pathlib import Path
 import pytest
 import sqlalchemy as sa
 
-from service.jobs.store import IdempotencyConflict, JobState, JobStore, canonical_hash, reuse_key
+from service.jobs.store import (
+    IdempotencyConflict,
+    InvalidQueryError,
+    JobState,
+    JobStore,
+    canonical_hash,
+    reuse_key,
+)
 
 POSTGRES = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
 BODY = {"scenarios": [], "method": "optuna", "seed": 1}
@@ -201,3 +208,18 @@ def test_a_store_made_before_reuse_keys_is_migrated(tmp_path: Path) -> None:
     store.succeed(job.id, {"objective": 1.0})
     assert store.finished(reuse_key(BODY)).id == job.id  # type: ignore[union-attr]
     store.close()
+
+
+@pytest.mark.parametrize(
+    "cursor", ["s99999999999999999999", "s\u00b2", "s-1", "s", "s1 ", "zz", "s" + "9" * 19]
+)
+def test_a_cursor_it_never_returned_is_refused(store: JobStore, cursor: str) -> None:
+    """Not a 500: a cursor past a 64-bit row number, or with digits of other scripts."""
+    with pytest.raises(InvalidQueryError, match="`cursor`"):
+        store.list_jobs(cursor=cursor)
+
+
+@pytest.mark.parametrize("job_id", ["a\x00b", "x" * 33, "", "../../etc", "é"])
+def test_an_id_it_never_returned_is_no_job(store: JobStore, job_id: str) -> None:
+    """Not a 500 (a NUL byte used to break PostgreSQL's driver): simply no such job."""
+    assert store.get(job_id) is None and store.cancel(job_id) is None
