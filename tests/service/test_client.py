@@ -76,41 +76,44 @@ def test_against_real_uvicorn(server: str) -> None:
         assert res.subsystems == simulate(SCENARIO).subsystems
 
 
-def test_jobs_through_the_client(tmp_path: Path) -> None:
+@pytest.fixture
+def jobs_client(tmp_path: Path) -> Iterator[Client]:
+    """The client against an app in process with one job worker and its own store."""
     cfg = Settings(workers=1, job_workers=1, database_url=f"sqlite:///{tmp_path / 'c.db'}")
-    body = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
-    problem = DesignProblem.model_validate(
-        dict(body, method="optuna", max_evaluations=64, time_limit=20.0)
-    )
     with TestClient(create_app(cfg)) as http:
-        client = Client("http://testserver", http_client=http)
-        job = client.submit(problem, idempotency_key="once")
-        assert client.submit(problem, idempotency_key="once").id == job.id
-        done = client.wait(job.id, timeout=120)
-        assert done.state.value == "succeeded" and done.result is not None
-        assert done.result.objective < done.result.baselines.no_absorber
-        assert [j.id for j in client.jobs().jobs] == [job.id]
-        assert client.cancel(job.id).state.value == "succeeded"  # finished jobs stay as they are
+        yield Client("http://testserver", http_client=http)
 
 
-def test_wait_raises_for_a_cancelled_job_with_its_partial_result(tmp_path: Path) -> None:
-    cfg = Settings(workers=1, job_workers=1, database_url=f"sqlite:///{tmp_path / 'w.db'}")
+def _cab(**update: object) -> DesignProblem:
+    """The crane cab problem with `update` at the top level."""
     body = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
-    long = DesignProblem.model_validate(
-        dict(body, method="optuna", max_evaluations=1_000_000, time_limit=600.0)
-    )
-    with TestClient(create_app(cfg)) as http:
-        client = Client("http://testserver", http_client=http)
-        job = client.submit(long)
-        deadline = time.monotonic() + 120
-        while client.job(job.id).progress.best is None:  # running, with a best design
-            assert time.monotonic() < deadline
-            time.sleep(0.1)
-        client.cancel(job.id)
-        with pytest.raises(JobCancelledError) as info:
-            client.wait(job.id, timeout=120)
-        assert info.value.job.result is not None
-        assert info.value.job.result.message.startswith("cancelled")
+    return DesignProblem.model_validate(dict(body, **update))
+
+
+def test_jobs_through_the_client(jobs_client: Client) -> None:
+    client = jobs_client
+    problem = _cab(method="optuna", max_evaluations=64, time_limit=20.0)
+    job = client.submit(problem, idempotency_key="once")
+    assert client.submit(problem, idempotency_key="once").id == job.id
+    done = client.wait(job.id, timeout=120)
+    assert done.state.value == "succeeded" and done.result is not None
+    assert done.result.objective < done.result.baselines.no_absorber
+    assert [j.id for j in client.jobs().jobs] == [job.id]
+    assert client.cancel(job.id).state.value == "succeeded"  # finished jobs stay as they are
+
+
+def test_wait_raises_for_a_cancelled_job_with_its_partial_result(jobs_client: Client) -> None:
+    client = jobs_client
+    job = client.submit(_cab(method="optuna", max_evaluations=1_000_000, time_limit=600.0))
+    deadline = time.monotonic() + 120
+    while client.job(job.id).progress.best is None:  # running, with a best design
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+    client.cancel(job.id)
+    with pytest.raises(JobCancelledError) as info:
+        client.wait(job.id, timeout=120)
+    assert info.value.job.result is not None
+    assert info.value.job.result.message.startswith("cancelled")
 
 
 def test_token_comes_from_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
