@@ -19,6 +19,7 @@ from pydantic import ValidationError
 from optim.problem import DesignProblem, DesignResult, Method
 from service import text
 from service.fields import describe
+from solver import __version__
 from solver.models import QUANTITIES, Scenario, SimulationResult
 
 if TYPE_CHECKING:
@@ -290,15 +291,6 @@ def _batch(args: argparse.Namespace) -> int:
     return 0
 
 
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("dvatune")
-    except PackageNotFoundError:
-        return "0+unknown"
-
-
 def _paper(args: argparse.Namespace) -> int:
     from service import paper
 
@@ -321,7 +313,7 @@ def _serve(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``dvatune``."""
     p = argparse.ArgumentParser(prog="dvatune", description=__doc__)
-    p.add_argument("--version", action="version", version=f"dvatune {_version()}")
+    p.add_argument("--version", action="version", version=f"dvatune {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("simulate", help="simulate a Scenario JSON file")
     s.add_argument("scenario", help="path to a Scenario JSON file (- reads standard input)")

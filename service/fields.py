@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import TypedDict
+from collections.abc import Mapping
+from typing import Any, TypedDict
 
 from pydantic import ValidationError
 
@@ -14,13 +15,14 @@ class FieldError(TypedDict):
     msg: str
 
 
+def field_error(err: Mapping[str, Any], prefix: tuple[str | int, ...] = ()) -> FieldError:
+    """One of pydantic's (or FastAPI's) error entries as ``{loc, msg}``, `prefix` first."""
+    return {"loc": [*prefix, *err["loc"]], "msg": str(err["msg"]).removeprefix("Value error, ")}
+
+
 def field_errors(exc: ValidationError, prefix: tuple[str | int, ...] = ()) -> list[FieldError]:
     """Every error of `exc` as ``{loc, msg}``, with `prefix` prepended to each location."""
-    out: list[FieldError] = []
-    for err in exc.errors(include_url=False):
-        msg = err["msg"].removeprefix("Value error, ")
-        out.append({"loc": [*prefix, *err["loc"]], "msg": msg})
-    return out
+    return [field_error(err, prefix) for err in exc.errors(include_url=False)]
 
 
 def describe(exc: ValidationError) -> str:

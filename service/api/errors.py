@@ -18,6 +18,7 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException
 
 from optim.errors import OptimError
+from service import fields
 from service.api.schemas import Problem
 from service.fields import FieldError
 from service.jobs.store import InvalidQueryError
@@ -83,7 +84,7 @@ def field_error(err: Any, body: bytes) -> FieldError:
         column = pos - (body.rfind(b"\n", 0, pos) + 1) + 1
         why = (err.get("ctx") or {}).get("error", "not valid JSON")
         return {"loc": ["body"], "msg": f"invalid JSON: {why}: line {line} column {column}"}
-    return {"loc": list(err["loc"]), "msg": str(err["msg"]).removeprefix("Value error, ")}
+    return fields.field_error(err)
 
 
 async def _invalid(request: Request, exc: Exception) -> JSONResponse:
