@@ -26,9 +26,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from solver import closed_form
+from solver import closed_form, collocation
 from solver._batch_particular import Segment, particular
-from solver._batch_poles import modes
+from solver._batch_poles import matrices, modes
 from solver._batch_search import (
     BLOCK,
     Basis,
@@ -42,6 +42,7 @@ from solver._batch_search import (
     margins,
     search,
 )
+from solver._batch_stepped import CHANNELS, stepped_peaks
 from solver.errors import SolverError
 from solver.expsum import MAX_CONDITION, Real, exp_grid, re_matmul
 from solver.models import QUANTITIES, Absorber, Coupling, Quantity, Scenario
@@ -105,26 +106,19 @@ def batch_peaks(
     unknown = set(names) - set(QUANTITIES)
     if unknown:
         raise SolverError(f"`quantities`: unknown {sorted(unknown)}; choose from {QUANTITIES}")
-    if scenario.coupling == Coupling.two_way or not closed_form.applies(scenario):
+    if scenario.coupling == Coupling.two_way:
         return _one_by_one(scenario, d, subsystem, names)
+    if not closed_form.applies(scenario):
+        return _stepped(scenario, d, subsystem, names)
     bases = closed_form.base_motions(scenario, subsystem)
-    out = {k: np.zeros(d.shape[0]) for k in names}
+    y_peak = 0.0
     if "beam_deflection" in names:
-        best = 0.0
-        for _, length, y in bases:
-            best = max(best, float(segment_peaks(y, length)[0][0]))
-        out["beam_deflection"][:] = best
-    dynamic = [k for k in names if k != "beam_deflection"]
+        y_peak = max(float(segment_peaks(y, length)[0][0]) for _, length, y in bases)
+    out, dynamic, eig, bad = _prepare(scenario, d, subsystem, names, y_peak)
     if not dynamic:
         return out
-    # designs whose state matrix is (nearly) defective take the time-integration path
+    lam, V, Vinv = eig
     sub = scenario.subsystems[subsystem]
-    lam, V, Vinv, cond = modes(sub.mass, sub.stiffness, sub.damping, d)
-    bad = ~(cond <= MAX_CONDITION)
-    if bad.any():
-        slow = _one_by_one(scenario, d[bad], subsystem, dynamic)
-        for k in dynamic:
-            out[k][bad] = slow[k]
     segments = [
         Segment.of(y, length, sub.mass, sub.stiffness, sub.damping) for _, length, y in bases
     ]
@@ -138,6 +132,45 @@ def batch_peaks(
         res = _chunk(lam[rows], V[rows], Vinv[rows], segments, dynamic)
         for k in dynamic:
             out[k][rows] = res[k]
+    return out
+
+
+def _prepare(
+    scn: Scenario, d: Real, j: int, names: list[str], y_peak: float
+) -> tuple[dict[str, Real], list[str], tuple[NDArray[np.complex128], ...], NDArray[np.bool_]]:
+    """What both batch paths share: the output arrays with the design-independent
+    `beam_deflection` (peak `y_peak`) filled, the quantities left, every design's modes, and
+    the designs whose state matrix is (nearly) defective, already simulated one by one."""
+    out = {k: np.zeros(d.shape[0]) for k in names}
+    if "beam_deflection" in names:
+        out["beam_deflection"][:] = y_peak
+    dynamic = [k for k in names if k != "beam_deflection"]
+    if not dynamic:
+        return out, dynamic, (), np.zeros(d.shape[0], bool)
+    sub = scn.subsystems[j]
+    lam, V, Vinv, cond = modes(sub.mass, sub.stiffness, sub.damping, d)
+    bad = ~(cond <= MAX_CONDITION)
+    if bad.any():
+        slow = _one_by_one(scn, d[bad], j, dynamic)
+        for k in dynamic:
+            out[k][bad] = slow[k]
+    return out, dynamic, (lam, V, Vinv), bad
+
+
+def _stepped(scn: Scenario, d: Real, j: int, names: list[str]) -> dict[str, Real]:
+    """Moving mass: the beam once by collocation (its base motion step by step), then every
+    design's subsystem exactly on it (`solver._batch_stepped`)."""
+    trace, y_peak = collocation.base_trace(scn, j)
+    out, dynamic, eig, bad = _prepare(scn, d, j, names, y_peak)
+    if not dynamic:
+        return out
+    lam, V, Vinv = eig
+    sub = scn.subsystems[j]
+    good = ~bad
+    A = matrices(sub.mass, sub.stiffness, sub.damping, d[good])
+    res = stepped_peaks(A, lam[good], V[good], Vinv[good], trace)
+    for k in dynamic:
+        out[k][good] = res[:, CHANNELS.index(k)]
     return out
 
 

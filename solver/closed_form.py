@@ -78,9 +78,9 @@ def segments(scn: Scenario, mats: Sequence[SubsystemMatrices] | None = None) -> 
             continue
         active = on_beam(scn, 0.5 * (t0 + t1))
         if two_way:
-            outputs, z_beam, z_subs = _coupled(scn, mats, active, float(t0), z_beam, z_subs, length)
+            outputs, z_beam, z_subs = coupled(scn, mats, active, float(t0), z_beam, z_subs, length)
         else:
-            outputs, z_beam, z_subs = _cascade(scn, mats, active, float(t0), z_beam, z_subs, length)
+            outputs, z_beam, z_subs = cascade(scn, mats, active, float(t0), z_beam, z_subs, length)
         out.append(Segment(float(t0), length, outputs))
     return out
 
@@ -217,7 +217,7 @@ def base_motions(scn: Scenario, j: int) -> list[tuple[float, float, ExpSum]]:
     return out
 
 
-def _cascade(
+def cascade(
     scn: Scenario,
     mats: Sequence[SubsystemMatrices],
     active: list[int],
@@ -226,6 +226,8 @@ def _cascade(
     z_subs: list[Real],
     length: float,
 ) -> tuple[ExpSum, Real, list[Real]]:
+    """One-way segment from beam state `z_beam` and subsystem states `z_subs` at `t0` (s):
+    the output channels over `length` (s), and the beam's and subsystems' states at its end."""
     beam, q = _beam(scn, active, t0, z_beam, length)
     parts = [q.project(mode_shapes(scn, 0.5 * scn.beam.length)[None, :])]
     new_subs = []
@@ -237,7 +239,7 @@ def _cascade(
     return concat(*parts), beam(np.array([length]))[:, 0], new_subs
 
 
-def _coupled(
+def coupled(
     scn: Scenario,
     mats: Sequence[SubsystemMatrices],
     active: list[int],
@@ -246,6 +248,7 @@ def _coupled(
     z_subs: list[Real],
     length: float,
 ) -> tuple[ExpSum, Real, list[Real]]:
+    """Two-way segment with fixed subsystems, as `cascade`: beam and subsystems as one system."""
     n = scn.modes
     ratio = inertia_ratio(scn, active)
     omega = beam_omegas(scn)

@@ -8,6 +8,7 @@ from typing import Literal
 import numpy as np
 
 from solver import channels, closed_form
+from solver.collocation import collocate
 from solver.errors import SolverError
 from solver.expsum import DefectiveError, Real
 from solver.integrate import integrate
@@ -27,7 +28,7 @@ from solver.models import (
 from solver.peaks import peaks, sample
 from solver.system import SubsystemMatrices, beam_omegas, rigid_base_modes, subsystem_matrices
 
-Method = Literal["auto", "closed_form", "time_integration"]
+Method = Literal["auto", "closed_form", "collocation", "time_integration"]
 
 
 def simulate(
@@ -45,11 +46,14 @@ def simulate(
         The beam, loads and subsystems.
     samples : int
         Number of evenly spaced series samples over the window; 0 for none.
-    method : {'auto', 'closed_form', 'time_integration'}
-        "auto" takes the closed form whenever it applies, else time integration.
+    method : {'auto', 'closed_form', 'collocation', 'time_integration'}
+        "auto" takes the closed form whenever it applies (``moving_force`` and
+        ``linear_inertia`` loads, unless a riding subsystem is coupled both ways), else the
+        collocation (`solver.collocation`: every model, moving mass included).
+        "time_integration" is scipy's explicit integrator, the independent check.
     time_limit : float or None
-        Wall-time bound of a time integration, s (None: only the step bound);
-        beyond it `solver.integrate.TimeLimitError` (a ValueError naming `modes`) is raised.
+        Wall-time bound of a collocation or time integration, s (None: only their step
+        bounds); beyond it `solver.integrate.TimeLimitError` (a ValueError) is raised.
 
     Returns
     -------
@@ -59,7 +63,7 @@ def simulate(
         raise SolverError(f"`samples` must be in [0, {MAX_SAMPLES}], got {samples}")
     auto = method == "auto"
     if auto:
-        method = "closed_form" if closed_form.applies(scenario) else "time_integration"
+        method = "closed_form" if closed_form.applies(scenario) else "collocation"
     start = time.perf_counter()
     mats = [subsystem_matrices(s) for s in scenario.subsystems]
     t_series = np.linspace(0.0, scenario.window, samples) if samples else np.zeros(0)
@@ -69,14 +73,19 @@ def simulate(
         except DefectiveError:
             if not auto:
                 raise
-            return simulate(scenario, samples, method="time_integration", time_limit=time_limit)
+            return simulate(scenario, samples, method="collocation", time_limit=time_limit)
         values, times = peaks(segs)
         series = sample(segs, t_series) if samples else None
+    elif method == "collocation":
+        col = collocate(scenario, mats, samples, time_limit=time_limit)
+        values, times, series = col.values, col.times, col.series
     elif method == "time_integration":
         res = integrate(scenario, samples, time_limit=time_limit)
         values, times, series = res.values, res.times, res.series
     else:
-        raise SolverError(f"`method` must be auto, closed_form or time_integration, got {method!r}")
+        raise SolverError(
+            f"`method` must be auto, closed_form, collocation or time_integration, got {method!r}"
+        )
     wall = time.perf_counter() - start
     return _result(scenario, mats, method, values, times, t_series, series, wall)
 
@@ -84,7 +93,7 @@ def simulate(
 def _result(
     scn: Scenario,
     mats: list[SubsystemMatrices],
-    method: Literal["closed_form", "time_integration"],
+    method: Literal["closed_form", "collocation", "time_integration"],
     values: Real,
     times: Real,
     t_series: Real,

@@ -8,6 +8,7 @@ discontinuity of the forcing.
 from __future__ import annotations
 
 import itertools
+import math
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -191,10 +192,8 @@ def integrate(
     atol[scn.modes : 2 * scn.modes] *= md.omega[0]
     y = np.zeros(md.size)
     t_ev = events(scn)
-    ends = [t for t in (_DEADLINE.get(),) if t is not None]
-    if time_limit is not None:
-        ends.append(time.perf_counter() + time_limit)
-    rhs = _bounded(md.rhs, min(ends), scn) if ends else md.rhs
+    end = end_time(time_limit)
+    rhs = _bounded(md.rhs, end, scn) if end < math.inf else md.rhs
     ch = channels.count(len(scn.subsystems))
     values, times = np.zeros(ch), np.zeros(ch)
     t_series = np.linspace(0.0, scn.window, samples) if samples else np.zeros(0)
@@ -256,6 +255,15 @@ def deadline(seconds: float) -> Iterator[None]:
         yield
     finally:
         _DEADLINE.reset(token)
+
+
+def end_time(time_limit: float | None) -> float:
+    """``time.perf_counter()`` value by which a simulation started now must end: the earlier of
+    `time_limit` (s) from now and the enclosing `deadline` (inf when neither is set)."""
+    ends = [t for t in (_DEADLINE.get(),) if t is not None]
+    if time_limit is not None:
+        ends.append(time.perf_counter() + time_limit)
+    return min(ends, default=math.inf)
 
 
 def _bounded(

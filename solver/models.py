@@ -289,7 +289,7 @@ class Series(_Model):
 class SolverInfo(_Model):
     """Which path computed the result."""
 
-    method: Literal["closed_form", "time_integration"]
+    method: Literal["closed_form", "collocation", "time_integration"]
     modes: int
     wall_time: float = Field(description="Wall time of the simulation, s.")
 

@@ -57,3 +57,9 @@ def samples(length: float, omega: float, per_period: int, most: int | None = Non
     frequency `omega` (rad/s), both ends included: at least `MIN_SAMPLES`, at most `most`."""
     n = max(MIN_SAMPLES, math.ceil(length * omega * per_period / (2.0 * math.pi)) + 1)
     return n if most is None else min(most, n)
+
+
+#: First collocation step times the fastest significant frequency (`solver.collocation`), rad.
+COLLOCATION_STEP = 0.4
+#: The collocation halves its step until its peaks' estimated relative error is below this.
+COLLOCATION_RTOL = 1e-7

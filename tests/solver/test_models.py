@@ -150,7 +150,7 @@ def test_time_integration_work_is_bounded() -> None:
     body["modes"] = 400
     scn = Scenario.model_validate(body)
     with pytest.raises(ValueError, match="`modes`: time integration would need"):
-        simulate(scn)
+        simulate(scn, method="time_integration")
 
 
 def test_unvalidated_copy_updates_take_effect() -> None:
@@ -170,7 +170,7 @@ def test_time_integration_time_limit() -> None:
 
     scn = Scenario.model_validate({**CONTRACT, "load_model": "moving_mass"})
     with pytest.raises(TimeLimitError, match="`modes`: the time integration") as info:
-        simulate(scn, time_limit=0.2)
+        simulate(scn, method="time_integration", time_limit=0.2)
     assert isinstance(info.value, ValueError)  # refused like every other bound
 
 

@@ -7,12 +7,38 @@ transits, flexible and stiff beams.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
 from solver import QUANTITIES, Scenario, simulate
 
 SEEDS = range(8)
+
+
+def random_subsystems(rng: np.random.Generator, length: float, loads: int) -> list[dict[str, Any]]:
+    """One or two subsystems: fixed (on a support or the span) or riding, with or without an
+    absorber, each damping zero or not."""
+    subs = []
+    for _ in range(rng.integers(1, 3)):
+        sub: dict[str, Any] = {
+            "mass": rng.uniform(0.5, 20),
+            "stiffness": rng.uniform(100, 2e4),
+            "damping": float(rng.choice([0.0, rng.uniform(0, 50)])),
+        }
+        if rng.random() < 0.5:
+            sub["position"] = float(rng.choice([0.0, length, rng.uniform(0, length)]))
+        else:
+            sub["on_load"] = int(rng.integers(0, loads))
+        if rng.random() < 0.6:
+            sub["absorber"] = {
+                "mass": rng.uniform(0.1, 5),
+                "stiffness": rng.uniform(10, 5e3),
+                "damping": float(rng.choice([0.0, rng.uniform(0, 100)])),
+            }
+        subs.append(sub)
+    return subs
 
 
 def random_scenario(seed: int) -> Scenario:
@@ -22,24 +48,7 @@ def random_scenario(seed: int) -> Scenario:
         {"mass": rng.uniform(10, 500), "speed": rng.uniform(1, 15), "entry_time": rng.uniform(0, 2)}
         for _ in range(rng.integers(1, 4))
     ]
-    subs = []
-    for _ in range(rng.integers(1, 3)):
-        sub: dict[str, object] = {
-            "mass": rng.uniform(0.5, 20),
-            "stiffness": rng.uniform(100, 2e4),
-            "damping": float(rng.choice([0.0, rng.uniform(0, 50)])),
-        }
-        if rng.random() < 0.5:
-            sub["position"] = float(rng.choice([0.0, length, rng.uniform(0, length)]))
-        else:
-            sub["on_load"] = int(rng.integers(0, len(loads)))
-        if rng.random() < 0.6:
-            sub["absorber"] = {
-                "mass": rng.uniform(0.1, 5),
-                "stiffness": rng.uniform(10, 5e3),
-                "damping": float(rng.choice([0.0, rng.uniform(0, 100)])),
-            }
-        subs.append(sub)
+    subs = random_subsystems(rng, length, len(loads))
     last = max(ld["entry_time"] + length / ld["speed"] for ld in loads)
     return Scenario.model_validate(
         {

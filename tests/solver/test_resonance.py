@@ -102,9 +102,10 @@ def critically_damped(scale: float = 1.0) -> Scenario:
     )
 
 
-def test_critical_damping_takes_the_integration_path() -> None:
+def test_critical_damping_takes_the_collocation_path() -> None:
+    """A defective state matrix has no eigenbasis: the collocation (which needs none) runs."""
     res = simulate(critically_damped())
-    assert res.solver.method == "time_integration"
+    assert res.solver.method == "collocation"
     near = _peaks(critically_damped(1 + 1e-6))
     np.testing.assert_allclose(_peaks(critically_damped()), near, rtol=1e-5)
     with pytest.raises(ValueError, match="repeated modes"):

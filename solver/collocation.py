@@ -1,0 +1,940 @@
+"""The moving-mass path: Gauss collocation of the modal equations, compiled.
+
+Under ``moving_mass`` each load adds its full inertia at its contact point: a mass, damping and
+stiffness of rank one per load, moving with it, on top of the modal oscillators. The system
+``y' = F(t) y + b(t)`` (beam modes ``[q_m, q_m']`` then each subsystem's state) has no closed
+form, and its highest modes are stiff. It is integrated by Gauss-Legendre collocation with
+`STAGES` stages (order ``2 STAGES``, A-stable, so the step follows accuracy, not the highest
+mode): ``F(t) = F0 + U(t) W(t)`` with ``F0`` block-diagonal (one 2 x 2 block per mode, one
+block per subsystem) and ``U W`` of rank ``loads + subsystems`` (``+ subsystems`` again under
+two-way coupling), so each step solves its stage equations by the Woodbury identity: block
+inverses fixed per step length, and one small dense system. Peaks come from the step ends,
+refined by a golden-section search in which every value is one collocation step from the
+step end before it. Every load model, coupling and mount is covered; the time-integration path
+(`solver.integrate`) is its independent check.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from solver import channels, closed_form
+from solver._batch_stepped import DEGREE, Trace, hermite
+from solver.channels import PER_SUBSYSTEM
+from solver.errors import SolverError
+from solver.expsum import DefectiveError, ExpSum
+from solver.integrate import TimeLimitError, end_time
+from solver.models import Coupling, LoadModel, Scenario
+from solver.peaks import segment_peaks
+from solver.system import (
+    SubsystemMatrices,
+    beam_omegas,
+    events,
+    inertia_ratio,
+    on_beam,
+    subsystem_matrices,
+    wavenumbers,
+)
+from solver.tolerances import COLLOCATION_RTOL, COLLOCATION_STEP, INTEGRATE_CANDIDATES
+
+Real = NDArray[np.float64]
+Int = NDArray[np.int64]
+
+#: Stages of the Gauss-Legendre collocation (order ``2 * STAGES``).
+STAGES = 3
+#: Largest ``steps * state size`` one simulation may take: its time and memory bound (the
+#: step-end states are kept, 8 bytes each).
+MAX_WORK = 10_000_000
+#: Steps integrated between two looks at the clock.
+CHUNK = 512
+#: Halvings of the step at most (each doubles the work).
+MAX_HALVINGS = 6
+#: Samples of each closed-form segment compared between passes.
+PROBES = 64
+#: Iterations at most of the search refining a peak's time.
+REFINE_STEPS = 60
+#: The search stops when the peak's time is known to this fraction of its bracket.
+REFINE_XTOL = 1e-7
+#: State slots per subsystem (two-state subsystems leave the absorber's pair at zero).
+SUB = 4
+
+
+def _butcher(s: int) -> tuple[Real, Real, Real]:
+    """Nodes c, matrix A and end weights d of s-stage Gauss collocation.
+
+    ``d = b A^-1`` gives the step's end from its stages, ``y1 = y0 + sum_l d_l (Y_l - y0)``.
+    """
+    x, w = np.polynomial.legendre.leggauss(s)
+    c = (x + 1.0) / 2.0
+    V = np.vander(c, s, increasing=True)  # V[l, p] = c_l**p
+    coef = np.linalg.inv(V)  # column m: the Lagrange polynomial of node m, by power
+    powers = np.arange(1, s + 1)
+    A = (np.power.outer(c, powers) / powers) @ coef
+    b = w / 2.0
+    return c, A, b @ np.linalg.inv(A)
+
+
+NODES, BUTCHER, END = _butcher(STAGES)
+
+
+def applies(scn: Scenario) -> bool:
+    """Whether this path covers `scn`: every scenario (it is the general path)."""
+    return scn.modes >= 1
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Arrays the compiled kernels read: beam, loads and subsystems of one scenario."""
+
+    omega: Real
+    kappa: Real
+    zeta: float
+    gain: float
+    gravity: float
+    load_mass: Real
+    load_speed: Real
+    load_entry: Real
+    sub_matrix: Real  # (J, SUB, SUB)
+    sub_in: Real  # (J, 2): weights of Y and Y' in the velocity row
+    sub_force: Real  # (J, 2): K1, C1
+    sub_pos: Real  # (J,): fixed position, or NaN when riding
+    sub_load: Int  # (J,): the load it rides, or -1
+    two_way: bool
+    full_mass: bool  # moving_mass: inertia, Coriolis and centripetal terms of each load
+    length: float
+
+    @property
+    def size(self) -> int:
+        """State dimension."""
+        return 2 * self.omega.size + SUB * self.sub_pos.size
+
+
+def layout(scn: Scenario, mats: list[SubsystemMatrices]) -> Layout:
+    """The kernels' view of `scn` with subsystem state matrices `mats`."""
+    J = len(mats)
+    A = np.zeros((J, SUB, SUB))
+    inputs, forces = np.zeros((J, 2)), np.zeros((J, 2))
+    pos, ride = np.full(J, np.nan), np.full(J, -1, np.int64)
+    for j, (sub, mt) in enumerate(zip(scn.subsystems, mats, strict=True)):
+        A[j, : mt.size, : mt.size] = mt.A
+        inputs[j] = mt.b_y[1], mt.b_v[1]
+        forces[j] = mt.stiffness, mt.damping
+        if sub.position is not None:
+            pos[j] = sub.position
+        else:
+            assert sub.on_load is not None
+            ride[j] = sub.on_load
+    return Layout(
+        omega=beam_omegas(scn),
+        kappa=wavenumbers(scn),
+        zeta=scn.beam.damping_ratio,
+        gain=2.0 / scn.beam.total_mass,
+        gravity=scn.gravity,
+        load_mass=np.array([ld.mass for ld in scn.loads], float),
+        load_speed=np.array([ld.speed for ld in scn.loads], float),
+        load_entry=np.array([ld.entry_time for ld in scn.loads], float),
+        sub_matrix=A,
+        sub_in=inputs,
+        sub_force=forces,
+        sub_pos=pos,
+        sub_load=ride,
+        two_way=scn.coupling == Coupling.two_way,
+        full_mass=scn.load_model == LoadModel.moving_mass,
+        length=scn.beam.length,
+    )
+
+
+def step_length(scn: Scenario, mats: list[SubsystemMatrices]) -> float:
+    """First collocation step tried, s: `COLLOCATION_STEP` over the fastest of the first beam
+    mode, the subsystems' own frequencies and the loads' passage frequencies ``m pi v / l`` of
+    the modes kept. `collocate` halves it until its error estimate meets `COLLOCATION_RTOL`;
+    the higher beam modes are integrated stably (A-stability) at a step they need not set."""
+    omega = beam_omegas(scn)
+    rates = [float(omega[0])]
+    rates += [float(np.abs(np.linalg.eigvals(m.A)).max()) for m in mats]
+    rates += [ld.speed * scn.modes * np.pi / scn.beam.length for ld in scn.loads]
+    return COLLOCATION_STEP / max(rates)
+
+
+@dataclass(frozen=True)
+class Collocated:
+    """Peaks (value, time) per output channel and optional series of one simulation.
+
+    `steps` counts the collocation steps of the accepted run, `error` is its estimated
+    largest relative error of a peak (Richardson: the change from the run at twice the step
+    over ``2**(2 STAGES) - 1``).
+    """
+
+    values: Real
+    times: Real
+    series: Real | None
+    steps: int
+    error: float
+
+
+@dataclass
+class _Run:
+    """One pass over the window at one step: what the next pass is compared with."""
+
+    values: Real  # peaks over the collocated segments
+    times: Real
+    pieces: list[tuple[float, float, ExpSum | tuple[Real, System]]]  # (t0, h or length, ...)
+    probes: list[Real]  # outputs of each closed-form segment at a few times
+    steps: int
+
+
+def collocate(
+    scn: Scenario,
+    mats: list[SubsystemMatrices],
+    samples: int = 0,
+    *,
+    time_limit: float | None = None,
+) -> Collocated:
+    """Simulate `scn`: peaks per channel (`solver.channels`) and optional series.
+
+    Segments (between events) with a load on the beam, or a riding subsystem coupled both
+    ways, are integrated by Gauss collocation; the others are linear time-invariant and take
+    the closed form from the state the collocation reached. The step starts at
+    `step_length` and is halved until two passes agree: the peaks' estimated error is at most
+    `COLLOCATION_RTOL` (relative, with a floor of 1e-9 of the largest peak of the same unit).
+
+    Parameters
+    ----------
+    scn : Scenario
+        Any scenario; the moving-mass terms apply when its load model is ``moving_mass``.
+    mats : list of SubsystemMatrices
+        Per subsystem, its state matrices.
+    samples : int
+        Evenly spaced series samples over the window (0: none).
+    time_limit : float or None
+        Wall-time bound, s; beyond it, or beyond the enclosing `solver.integrate.deadline`,
+        `TimeLimitError` is raised.
+    """
+    run, error = _accepted(scn, mats, time_limit)
+    return _assemble(run, scn, samples, _unused(scn), error)
+
+
+def _accepted(
+    scn: Scenario, mats: list[SubsystemMatrices], time_limit: float | None
+) -> tuple[_Run, float]:
+    """The pass whose step meets `COLLOCATION_RTOL` (or the finest the bounds allow), and its
+    estimated error."""
+    deadline = end_time(time_limit)
+    lay = layout(scn, mats)
+    t_ev = events(scn)
+    spans = [(float(a), float(b)) for a, b in itertools.pairwise(t_ev) if b > a]
+    plans = [(a, b, np.array(on_beam(scn, 0.5 * (a + b)), np.int64)) for a, b in spans]
+    h = step_length(scn, mats)
+    skip = _unused(scn)
+    prev: _Run | None = None
+    error = math.inf
+    for _ in range(MAX_HALVINGS + 1):
+        total = sum(math.ceil((b - a) / h) for a, b, act in plans if _stepped(scn, act))
+        if total * lay.size > MAX_WORK:
+            if prev is not None:
+                break  # the finest pass the bound allows, its error estimate reported
+            raise SolverError(
+                f"`duration`: the collocation would take {total} steps of a {lay.size}-state "
+                f"system, more than {MAX_WORK:.0e} state-steps; use fewer modes or a shorter "
+                "duration"
+            )
+        run = _pass(scn, mats, lay, plans, h, skip, deadline)
+        if prev is not None:
+            error = _change(prev, run, scn) / (2.0 ** (2 * STAGES) - 1.0)
+            if error <= COLLOCATION_RTOL:
+                prev = run
+                break
+        prev = run
+        h /= 2.0
+    assert prev is not None
+    return prev, error
+
+
+def base_trace(scn: Scenario, j: int) -> tuple[Trace, float]:
+    """Subsystem j's base motion under one-way coupling, step by step (for `solver.batch`):
+    a quintic per step of the accepted collocation (closed-form segments cut to the same
+    step), and the peak of |Y| (m)."""
+    if scn.coupling == Coupling.two_way:
+        raise SolverError("`scn`: a base motion apart from the absorber exists only one-way")
+    mats = [subsystem_matrices(s) for s in scn.subsystems]
+    run, _ = _accepted(scn, mats, None)
+    row = channels.channel(j, "beam_deflection")
+    h_last = step_length(scn, mats)
+    t0s, hs, coefs = [], [], []
+    for k, (t0, width, piece) in enumerate(run.pieces):
+        if isinstance(piece, ExpSum):
+            t1 = run.pieces[k + 1][0] if k + 1 < len(run.pieces) else scn.window
+            n = max(1, math.ceil((t1 - t0) / h_last))
+            h = (t1 - t0) / n
+            y = piece.project(np.eye(piece.channels)[row : row + 1])
+            local = h * np.arange(n + 1.0)
+            rates = np.vstack([y(local), y.derivative()(local), y.derivative().derivative()(local)])
+        else:
+            states, sy = piece
+            h, n = width, states.shape[0] - 1
+            h_last = h
+            local = h * np.arange(n + 1.0)
+            rates = _base_rates(states, t0 + local, j, sy)
+        step = np.full(n, h)
+        t0s.append(t0 + local[:-1])
+        hs.append(step)
+        coefs.append(hermite(step, rates[:, :-1], rates[:, 1:]))
+    ycoef = np.vstack(coefs)
+    wy, wv = mats[j].b_y[1], mats[j].b_v[1]
+    deriv = np.zeros_like(ycoef)
+    deriv[:, :-1] = ycoef[:, 1:] * np.arange(1, DEGREE + 1)
+    trace = Trace(np.concatenate(t0s), np.concatenate(hs), ycoef, wy * ycoef + wv * deriv)
+    return trace, max(float(run.values[row]), _free_peak(run, row))
+
+
+def _free_peak(run: _Run, row: int) -> float:
+    """The peak of channel `row` over the closed-form segments of a pass (the collocated ones
+    hold none)."""
+    best = 0.0
+    for _, width, piece in run.pieces:
+        if isinstance(piece, ExpSum):
+            best = max(best, float(segment_peaks(piece, width)[0][row]))
+    return best
+
+
+def _pass(
+    scn: Scenario,
+    mats: list[SubsystemMatrices],
+    lay: Layout,
+    plans: list[tuple[float, float, Int]],
+    h_max: float,
+    skip: NDArray[np.bool_],
+    deadline: float,
+) -> _Run:
+    """Collocate every segment that needs it at steps of at most `h_max` (s)."""
+    ch = channels.count(len(mats))
+    values, times = np.zeros(ch), np.zeros(ch)
+    pieces: list[tuple[float, float, ExpSum | tuple[Real, System]]] = []
+    probes: list[Real] = []
+    y = np.zeros(lay.size)
+    steps = 0
+    for t0, t1, active in plans:
+        seg = None
+        if not _stepped(scn, active):
+            try:
+                seg, y_free = _free(scn, mats, y, t0, t1 - t0)
+            except DefectiveError:  # a (nearly) defective subsystem: no eigenbasis to use
+                seg = None
+        if seg is None:
+            n = math.ceil((t1 - t0) / h_max)
+            h = (t1 - t0) / n
+            sy = system(lay, active, inertia_ratio(scn, list(active)))
+            states = _chunks(y, t0, h, n, sy, deadline, scn)
+            t: Real = t0 + h * np.arange(n + 1.0)
+            x = np.abs(_outputs(states, t, sy))
+            x[skip] = 0.0
+            _fold(values, times, x, t, states, t0, h, sy)
+            pieces.append((t0, h, (states, sy)))
+            y = states[-1]
+            steps += n
+        else:
+            pieces.append((t0, t1 - t0, seg))
+            probes.append(seg(np.linspace(0.0, t1 - t0, PROBES)))
+            y = y_free
+    return _Run(values, times, pieces, probes, steps)
+
+
+def _change(a: _Run, b: _Run, scn: Scenario) -> float:
+    """Largest relative change of a peak, or of a closed-form segment's probes, between passes.
+
+    Each channel's change is relative to its peak, with a floor of 1e-9 of the largest peak
+    among the channels of the same unit (a channel that is zero up to rounding has no digits
+    to converge).
+    """
+    scale = b.values.copy()
+    for p in b.probes:
+        scale = np.maximum(scale, np.abs(p).max(axis=1))
+    unit = _units(len(scn.subsystems))
+    floor = np.array([1e-9 * scale[unit == u].max() for u in unit])
+    scale = np.maximum(np.maximum(scale, floor), 1e-300)
+    worst = float((np.abs(a.values - b.values) / scale).max())
+    for pa, pb in zip(a.probes, b.probes, strict=True):
+        worst = max(worst, float((np.abs(pa - pb).max(axis=1) / scale).max()))
+    return worst
+
+
+def _units(subsystems: int) -> Int:
+    """Per output channel, its unit: 0 metre, 1 metre per second, 2 metre per second squared."""
+    out = np.zeros(channels.count(subsystems), np.int64)
+    for j in range(subsystems):
+        out[channels.channel(j, "velocity")] = 1
+        out[channels.channel(j, "acceleration")] = 2
+    return out
+
+
+def _assemble(
+    run: _Run, scn: Scenario, samples: int, skip: NDArray[np.bool_], error: float
+) -> Collocated:
+    """The accepted pass's peaks, with its closed-form segments' peaks, and series if asked."""
+    values, times = run.values.copy(), run.times.copy()
+    t_series = np.linspace(0.0, scn.window, samples) if samples else np.zeros(0)
+    series = np.zeros((values.size, samples)) if samples else None
+    for k, (t0, width, piece) in enumerate(run.pieces):
+        last = k == len(run.pieces) - 1
+        t1 = run.pieces[k + 1][0] if not last else scn.window
+        m = (t_series >= t0) & ((t_series < t1) | last)
+        if isinstance(piece, ExpSum):
+            v, tv = segment_peaks(piece, width)
+            better = v > values
+            values[better], times[better] = v[better], t0 + tv[better]
+            if series is not None and m.any():
+                series[:, m] = piece(t_series[m] - t0)
+        elif series is not None and m.any():
+            states, sy = piece
+            series[:, m] = _dense(states, t0, width, t_series[m], sy, GAUSS)
+    if series is not None:
+        series[skip] = 0.0
+    values[skip] = times[skip] = 0.0
+    return Collocated(values, times, series, run.steps, error)
+
+
+def _chunks(y: Real, t0: float, h: float, n: int, sy: System, end: float, scn: Scenario) -> Real:
+    """States at the n + 1 step ends from y at t0, by chunks, watching the clock."""
+    states = np.empty((n + 1, y.size))
+    states[0] = y
+    for i in range(0, n, CHUNK):
+        if time.perf_counter() > end:
+            raise TimeLimitError(
+                f"`modes`: the collocation of this scenario ({scn.load_model}, {scn.modes} "
+                f"modes over {scn.window:.3g} s) takes longer than the time allowed; use fewer "
+                "modes or a shorter duration"
+            )
+        m = min(CHUNK, n - i)
+        states[i : i + m + 1] = _integrate(states[i], t0 + i * h, h, m, sy, GAUSS)
+    return states
+
+
+def _stepped(scn: Scenario, active: Int) -> bool:
+    """Whether a segment with loads `active` on the beam needs the collocation."""
+    if active.size:
+        return True
+    riding = any(s.on_load is not None for s in scn.subsystems)
+    return scn.coupling == Coupling.two_way and riding
+
+
+def _unused(scn: Scenario) -> NDArray[np.bool_]:
+    """Channels that stay zero: the absorber stroke of a subsystem without absorber."""
+    out = np.zeros(channels.count(len(scn.subsystems)), bool)
+    for j, sub in enumerate(scn.subsystems):
+        out[channels.channel(j, "absorber_stroke")] = sub.absorber is None
+    return out
+
+
+def _free(
+    scn: Scenario, mats: list[SubsystemMatrices], y: Real, t0: float, length: float
+) -> tuple[ExpSum, Real]:
+    """Closed-form outputs of a segment without loads on the beam from state y, and its end."""
+    n = scn.modes
+    z_subs = [y[2 * n + SUB * j : 2 * n + SUB * j + mt.size] for j, mt in enumerate(mats)]
+    step = closed_form.coupled if scn.coupling == Coupling.two_way else closed_form.cascade
+    out, z_beam, z_end = step(scn, mats, [], t0, y[: 2 * n], z_subs, length)
+    end = np.zeros_like(y)
+    end[: 2 * n] = z_beam
+    for j, (mt, z) in enumerate(zip(mats, z_end, strict=True)):
+        end[2 * n + SUB * j : 2 * n + SUB * j + mt.size] = z
+    return out, end
+
+
+def _fold(
+    values: Real,
+    times: Real,
+    x: Real,
+    t: Real,
+    states: Real,
+    t0: float,
+    h: float,
+    sy: System,
+) -> None:
+    """Fold one segment's |outputs| at the step ends into the peaks, refining contenders.
+
+    A local maximum can exceed its best step end by ``1 - cos(theta / 2)`` for content at the
+    step's resolved frequency (theta = `COLLOCATION_STEP`): every local maximum within twice
+    that of the best is refined, the `INTEGRATE_CANDIDATES` highest per channel.
+    """
+    margin = 1.0 - 2.0 * (1.0 - np.cos(0.5 * COLLOCATION_STEP))
+    padded = np.pad(x, ((0, 0), (1, 1)), constant_values=-1.0)
+    local = (padded[:, 1:-1] >= padded[:, :-2]) & (padded[:, 1:-1] >= padded[:, 2:])
+    for c in range(x.shape[0]):
+        top = x[c].max()
+        if top == 0.0 or top < values[c] * margin:
+            continue
+        idx = np.flatnonzero(local[c] & (x[c] >= margin * top))
+        for i in idx[np.argsort(x[c, idx])[::-1][:INTEGRATE_CANDIDATES]]:
+            lo, hi = t[max(i - 1, 0)], t[min(i + 1, t.size - 1)]
+            v, tv = _brent(states, t0, h, c, float(lo), float(hi), sy, GAUSS)
+            if x[c, i] > v:
+                v, tv = x[c, i], t[i]
+            if v > values[c]:
+                values[c], times[c] = v, tv
+
+
+# ---------------------------------------------------------------------------------------------
+# compiled kernels: `System` is one segment's equations, `Gauss` the collocation's coefficients
+
+
+class System(NamedTuple):
+    """One segment's equations, as the kernels read them (J subsystems, k loads on the beam)."""
+
+    omega: Real  # unloaded circular frequencies of the modes, rad/s
+    kappa: Real  # wavenumbers m pi / st, 1/m
+    zeta: float  # modal damping ratio
+    gain: float  # 2 / (rho A st), 1/kg
+    grav: float  # m/s^2
+    inertia: float  # 1 + R of the linear-inertia model (else 1)
+    inert_mass: Real  # (k,) the loads' masses where their inertia acts (moving_mass), else 0
+    load_mass: Real  # (k,) kg
+    load_v: Real  # (k,) m/s
+    load_t: Real  # (k,) entry times, s
+    sub_matrix: Real  # (J, SUB, SUB) state matrices
+    sub_in: Real  # (J, 2) weights of Y and Y' in the velocity row
+    sub_force: Real  # (J, 2) K1, C1
+    sub_pos: Real  # (J,) fixed positions, m (riding: unused)
+    ride_v: Real  # (J,) speed of the load ridden, m/s
+    ride_t: Real  # (J,) its entry time, s
+    riding: NDArray[np.bool_]  # (J,)
+    mounted: NDArray[np.bool_]  # (J,) on the beam (riding: its load is on the beam)
+    two_way: bool
+
+
+class Gauss(NamedTuple):
+    """Gauss collocation coefficients: nodes c, matrix A, end weights d (see `_butcher`)."""
+
+    c: Real
+    A: Real
+    d: Real
+
+
+GAUSS = Gauss(NODES, BUTCHER, END)
+
+
+def system(lay: Layout, active: Int, ratio: float) -> System:
+    """The kernels' equations of a segment with loads `active` on the beam and inertia ratio
+    `ratio` (linear inertia's R, else 0)."""
+    riding = lay.sub_load >= 0
+    ridden = np.where(riding, lay.sub_load, 0)
+    on = np.isin(lay.sub_load, active) & riding
+    return System(
+        omega=lay.omega,
+        kappa=lay.kappa,
+        zeta=lay.zeta,
+        gain=lay.gain,
+        grav=lay.gravity,
+        inertia=1.0 + ratio,
+        inert_mass=lay.load_mass[active] if lay.full_mass else np.zeros(active.size),
+        load_mass=lay.load_mass[active],
+        load_v=lay.load_speed[active],
+        load_t=lay.load_entry[active],
+        sub_matrix=lay.sub_matrix,
+        sub_in=lay.sub_in,
+        sub_force=lay.sub_force,
+        sub_pos=np.nan_to_num(lay.sub_pos),
+        ride_v=np.where(riding, lay.load_speed[ridden] if ridden.size else 0.0, 0.0),
+        ride_t=np.where(riding, lay.load_entry[ridden] if ridden.size else 0.0, 0.0),
+        riding=riding,
+        mounted=~riding | on,
+        two_way=lay.two_way,
+    )
+
+
+@numba.njit(cache=True)
+def _mounts(t: float, sy: System) -> tuple[Real, Real]:  # pragma: no cover - compiled
+    """Per subsystem at time t: phi_m at its mount and ``v phi_m'`` (v its speed), (J, n)."""
+    J, n = sy.sub_pos.size, sy.kappa.size
+    phi = np.zeros((J, n))
+    vdphi = np.zeros((J, n))
+    for j in range(J):
+        if not sy.mounted[j]:
+            continue
+        x = sy.ride_v[j] * (t - sy.ride_t[j]) if sy.riding[j] else sy.sub_pos[j]
+        v = sy.ride_v[j] if sy.riding[j] else 0.0
+        for m in range(n):
+            phi[j, m] = math.sin(sy.kappa[m] * x)
+            vdphi[j, m] = v * sy.kappa[m] * math.cos(sy.kappa[m] * x)
+    return phi, vdphi
+
+
+@numba.njit(cache=True)
+def _low_rank(t: float, sy: System) -> tuple[Real, Real, Real]:  # pragma: no cover - compiled
+    """``F(t) - F0 = U W`` and ``b(t) = U beta`` at time t: U (N, r), W (r, N), beta (r,).
+
+    Columns: each load (its contact force on the modal accelerations), each subsystem's base
+    input (on its velocity row), and under two-way coupling each mount force on the beam.
+    A load's contact force is ``P = S^-1 M (g - phi^T D - 2 v phi'^T q' - v^2 phi''^T q)``,
+    D the modal accelerations without the loads and ``S = I + M phi^T (gain / inertia) phi``.
+    """
+    n, k, J = sy.omega.size, sy.load_mass.size, sy.sub_pos.size
+    N = 2 * n + SUB * J
+    r = k + J + (J if sy.two_way else 0)
+    U = np.zeros((N, r))
+    W = np.zeros((r, N))
+    beta = np.zeros(r)
+    g = sy.gain / sy.inertia
+    phi_s, vdphi_s = _mounts(t, sy)
+    for j in range(J):  # base input wy Y + wv Y' on the subsystem's velocity row
+        col = k + j
+        U[2 * n + SUB * j + 1, col] = 1.0
+        for m in range(n):
+            W[col, 2 * m] = sy.sub_in[j, 0] * phi_s[j, m] + sy.sub_in[j, 1] * vdphi_s[j, m]
+            W[col, 2 * m + 1] = sy.sub_in[j, 1] * phi_s[j, m]
+    WF = np.zeros((J, N))  # two-way: mount force K1 X + C1 X' - K1 Y - C1 Y' on the beam
+    if sy.two_way:
+        for j in range(J):
+            if not sy.mounted[j]:
+                continue
+            o = 2 * n + SUB * j
+            K1, C1 = sy.sub_force[j, 0], sy.sub_force[j, 1]
+            WF[j, o], WF[j, o + 1] = K1, C1
+            for m in range(n):
+                WF[j, 2 * m] = -K1 * phi_s[j, m] - C1 * vdphi_s[j, m]
+                WF[j, 2 * m + 1] = -C1 * phi_s[j, m]
+                U[2 * m + 1, k + J + j] = g * phi_s[j, m]
+            W[k + J + j] = WF[j]
+    if k == 0:
+        return U, W, beta
+    phi = np.zeros((k, n))
+    dphi = np.zeros((k, n))
+    for i in range(k):
+        x = sy.load_v[i] * (t - sy.load_t[i])
+        for m in range(n):
+            phi[i, m] = math.sin(sy.kappa[m] * x)
+            dphi[i, m] = sy.kappa[m] * math.cos(sy.kappa[m] * x)
+    S = np.eye(k)
+    rows = np.zeros((k, N))  # M (phi^T D + 2 v phi'^T q' + v^2 phi''^T q) as rows on the state
+    for i in range(k):
+        v = sy.load_v[i]
+        for i2 in range(k):
+            acc = 0.0
+            for m in range(n):
+                acc += phi[i, m] * phi[i2, m]
+            S[i, i2] += sy.inert_mass[i] * g * acc
+        for m in range(n):
+            w = sy.omega[m]
+            rows[i, 2 * m] += (
+                phi[i, m] * (-(w**2) / sy.inertia) - v * v * sy.kappa[m] ** 2 * phi[i, m]
+            )
+            rows[i, 2 * m + 1] += (
+                phi[i, m] * (-2.0 * sy.zeta * w / sy.inertia) + 2.0 * v * dphi[i, m]
+            )
+        if sy.two_way:
+            for j in range(J):
+                share = 0.0
+                for m in range(n):
+                    share += phi[i, m] * g * phi_s[j, m]
+                for c in range(N):
+                    rows[i, c] += share * WF[j, c]
+        for c in range(N):
+            rows[i, c] *= sy.inert_mass[i]
+    Sinv = np.linalg.inv(S)
+    for i in range(k):
+        for m in range(n):
+            U[2 * m + 1, i] = g * phi[i, m]
+        for i2 in range(k):
+            beta[i] += Sinv[i, i2] * sy.load_mass[i2] * sy.grav
+            for c in range(N):
+                W[i, c] -= Sinv[i, i2] * rows[i2, c]
+    return U, W, beta
+
+
+@numba.njit(cache=True)
+def _block_inverses(h: float, sy: System, A: Real) -> tuple[Real, Real]:  # pragma: no cover
+    """Inverses of ``I - h A (x) F0_b`` per block of F0, stage-major: modes (n, 2s, 2s) and
+    subsystems (J, SUB s, SUB s)."""
+    s, n, J = A.shape[0], sy.omega.size, sy.sub_matrix.shape[0]
+    modes = np.empty((n, 2 * s, 2 * s))
+    F = np.zeros((2, 2))
+    for m in range(n):
+        F[0, 1] = 1.0
+        F[1, 0] = -(sy.omega[m] ** 2) / sy.inertia
+        F[1, 1] = -2.0 * sy.zeta * sy.omega[m] / sy.inertia
+        M = np.eye(2 * s)
+        for st in range(s):
+            for q in range(s):
+                for a in range(2):
+                    for b in range(2):
+                        M[2 * st + a, 2 * q + b] -= h * A[st, q] * F[a, b]
+        modes[m] = np.linalg.inv(M)
+    subs = np.empty((J, SUB * s, SUB * s))
+    for j in range(J):
+        M = np.eye(SUB * s)
+        for st in range(s):
+            for q in range(s):
+                for a in range(SUB):
+                    for b in range(SUB):
+                        M[SUB * st + a, SUB * q + b] -= h * A[st, q] * sy.sub_matrix[j, a, b]
+        subs[j] = np.linalg.inv(M)
+    return modes, subs
+
+
+@numba.njit(cache=True)
+def _apply(modes: Real, subs: Real, Z: Real, out: Real) -> None:  # pragma: no cover - compiled
+    """``out = K^-1 Z`` for stage-stacked Z of shape (s, N) (loops: the blocks are a few rows,
+    below the size where a BLAS call pays)."""
+    s = Z.shape[0]
+    n, J = modes.shape[0], subs.shape[0]
+    for m in range(n):
+        B = modes[m]
+        for st in range(s):
+            for a in range(2):
+                acc = 0.0
+                for q in range(s):
+                    acc += (
+                        B[2 * st + a, 2 * q] * Z[q, 2 * m]
+                        + B[2 * st + a, 2 * q + 1] * Z[q, 2 * m + 1]
+                    )
+                out[st, 2 * m + a] = acc
+    for j in range(J):
+        o = 2 * n + SUB * j
+        B = subs[j]
+        for st in range(s):
+            for a in range(SUB):
+                acc = 0.0
+                for q in range(s):
+                    for b in range(SUB):
+                        acc += B[SUB * st + a, SUB * q + b] * Z[q, o + b]
+                out[st, o + a] = acc
+
+
+@numba.njit(cache=True)
+def _step(
+    y0: Real, t0: float, h: float, modes: Real, subs: Real, sy: System, gs: Gauss
+) -> Real:  # pragma: no cover - compiled
+    """One collocation step of length h (s) from state y0 at t0 (s): the state at t0 + h.
+
+    The stage equations ``(K - U W) Z = rhs`` are solved by the Woodbury identity, with ``K``
+    block-diagonal (its inverses `modes`, `subs` for this h) and ``U W`` of rank s r.
+    """
+    A, d = gs.A, gs.d
+    s, N = gs.c.size, y0.size
+    r = sy.load_mass.size + sy.sub_pos.size * (2 if sy.two_way else 1)
+    Us = np.empty((s, N, r))
+    Ws = np.empty((s, r, N))
+    rhs = np.empty((s, N))
+    for st in range(s):
+        rhs[st] = y0
+    for q in range(s):
+        U, W, beta = _low_rank(t0 + gs.c[q] * h, sy)
+        Us[q] = U
+        Ws[q] = W
+        for i in range(N):
+            b = 0.0
+            for j in range(r):
+                b += U[i, j] * beta[j]
+            if b != 0.0:
+                for st in range(s):
+                    rhs[st, i] += h * A[st, q] * b
+    X0 = np.empty((s, N))
+    _apply(modes, subs, rhs, X0)
+    Z = X0
+    if r > 0:
+        R = s * r
+        KU = np.empty((R, s, N))  # K^-1 of each column of h (A (x) I) blockdiag(U_q)
+        col = np.zeros((s, N))
+        for q in range(s):
+            for j in range(r):
+                for st in range(s):
+                    for i in range(N):
+                        col[st, i] = h * A[st, q] * Us[q, i, j]
+                _apply(modes, subs, col, KU[q * r + j])
+        C = np.eye(R)
+        wx = np.empty(R)
+        for q in range(s):
+            for j in range(r):
+                row = q * r + j
+                acc = 0.0
+                for i in range(N):
+                    acc += Ws[q, j, i] * X0[q, i]
+                wx[row] = acc
+                for p in range(R):
+                    acc = 0.0
+                    for i in range(N):
+                        acc += Ws[q, j, i] * KU[p, q, i]
+                    C[row, p] -= acc
+        alpha = np.linalg.solve(C, wx)
+        Z = X0.copy()
+        for p in range(R):
+            for st in range(s):
+                for i in range(N):
+                    Z[st, i] += alpha[p] * KU[p, st, i]
+    y1 = y0.copy()
+    for st in range(s):
+        for i in range(N):
+            y1[i] += d[st] * (Z[st, i] - y0[i])
+    return y1
+
+
+@numba.njit(cache=True)
+def _integrate(
+    y0: Real, t0: float, h: float, n_steps: int, sy: System, gs: Gauss
+) -> Real:  # pragma: no cover - compiled
+    """States at the n_steps + 1 step ends of ``[t0, t0 + n_steps h]`` (s) from y0."""
+    modes, subs = _block_inverses(h, sy, gs.A)
+    out = np.empty((n_steps + 1, y0.size))
+    out[0] = y0
+    for i in range(n_steps):
+        out[i + 1] = _step(out[i], t0 + i * h, h, modes, subs, sy, gs)
+    return out
+
+
+@numba.njit(cache=True)
+def _output(y: Real, t: float, sy: System) -> Real:  # pragma: no cover - compiled
+    """The output channels (`solver.channels`) of state y at time t (s)."""
+    n, J = sy.omega.size, sy.sub_pos.size
+    out = np.empty(1 + PER_SUBSYSTEM * J)
+    half = 0.5 * np.pi / sy.kappa[0]  # midspan
+    mid = 0.0
+    for m in range(n):
+        mid += math.sin(sy.kappa[m] * half) * y[2 * m]
+    out[0] = mid
+    phi, vdphi = _mounts(t, sy)
+    for j in range(J):
+        o = 2 * n + SUB * j
+        Y = 0.0
+        Yv = 0.0
+        for m in range(n):
+            Y += phi[j, m] * y[2 * m]
+            Yv += phi[j, m] * y[2 * m + 1] + vdphi[j, m] * y[2 * m]
+        acc = sy.sub_in[j, 0] * Y + sy.sub_in[j, 1] * Yv
+        for b in range(SUB):
+            acc += sy.sub_matrix[j, 1, b] * y[o + b]
+        base = 1 + PER_SUBSYSTEM * j  # QUANTITIES order
+        out[base] = y[o]
+        out[base + 1] = y[o + 1]
+        out[base + 2] = acc
+        out[base + 3] = y[o] - Y
+        out[base + 4] = y[o + 2] - y[o]
+        out[base + 5] = Y
+    return out
+
+
+@numba.njit(cache=True)
+def _outputs(states: Real, t: Real, sy: System) -> Real:  # pragma: no cover - compiled
+    """Output channels at each step end, shape (channels, steps + 1)."""
+    out = np.empty((1 + PER_SUBSYSTEM * sy.sub_pos.size, t.size))
+    for i in range(t.size):
+        out[:, i] = _output(states[i], t[i], sy)
+    return out
+
+
+@numba.njit(cache=True)
+def _value(
+    states: Real, t0: float, h: float, t: float, sy: System, gs: Gauss
+) -> Real:  # pragma: no cover - compiled
+    """Output channels at time t (s): one collocation step from the step end before it."""
+    i = min(max(int((t - t0) / h), 0), states.shape[0] - 1)
+    tau = t - (t0 + i * h)
+    y = states[i]
+    if tau > 1e-14 * max(1.0, abs(t)):
+        modes, subs = _block_inverses(tau, sy, gs.A)
+        y = _step(states[i], t0 + i * h, tau, modes, subs, sy, gs)
+    return _output(y, t, sy)
+
+
+@numba.njit(cache=True)
+def _dense(
+    states: Real, t0: float, h: float, t: Real, sy: System, gs: Gauss
+) -> Real:  # pragma: no cover - compiled
+    """Output channels at times t (s), shape (channels, T)."""
+    out = np.empty((1 + PER_SUBSYSTEM * sy.sub_pos.size, t.size))
+    for i in range(t.size):
+        out[:, i] = _value(states, t0, h, t[i], sy, gs)
+    return out
+
+
+@numba.njit(cache=True)
+def _brent(
+    states: Real, t0: float, h: float, channel: int, lo: float, hi: float, sy: System, gs: Gauss
+) -> tuple[float, float]:  # pragma: no cover - compiled
+    """Largest |channel| on [lo, hi] (s) and its time: Brent's search (golden sections and
+    parabolic steps, as `scipy.optimize.fminbound`), to `REFINE_XTOL` of the bracket."""
+    golden = 0.5 * (3.0 - math.sqrt(5.0))
+    a, b = lo, hi
+    x = w = v = a + golden * (b - a)
+    fx = fw = fv = -abs(_value(states, t0, h, x, sy, gs)[channel])
+    e = 0.0
+    step = 0.0
+    xtol = REFINE_XTOL * (hi - lo)
+    for _ in range(REFINE_STEPS):
+        mid = 0.5 * (a + b)
+        tol1 = 1.5e-8 * abs(x) + xtol / 3.0
+        tol2 = 2.0 * tol1
+        if abs(x - mid) <= tol2 - 0.5 * (b - a):
+            break
+        parabolic = False
+        if abs(e) > tol1:
+            r = (x - w) * (fx - fv)
+            q = (x - v) * (fx - fw)
+            p = (x - v) * q - (x - w) * r
+            q = 2.0 * (q - r)
+            if q > 0.0:
+                p = -p
+            q = abs(q)
+            if abs(p) < abs(0.5 * q * e) and q * (a - x) < p < q * (b - x):
+                e, step = step, p / q
+                parabolic = True
+                u = x + step
+                if u - a < tol2 or b - u < tol2:
+                    step = tol1 if mid >= x else -tol1
+        if not parabolic:
+            e = (b - x) if x < mid else (a - x)
+            step = golden * e
+        u = x + (step if abs(step) >= tol1 else (tol1 if step > 0 else -tol1))
+        fu = -abs(_value(states, t0, h, u, sy, gs)[channel])
+        if fu <= fx:
+            if u >= x:
+                a = x
+            else:
+                b = x
+            v, fv, w, fw, x, fx = w, fw, x, fx, u, fu
+        else:
+            if u < x:
+                a = u
+            else:
+                b = u
+            if fu <= fw or w == x:
+                v, fv, w, fw = w, fw, u, fu
+            elif fu <= fv or v == x or v == w:
+                v, fv = u, fu
+    return -fx, x
+
+
+@numba.njit(cache=True)
+def _base_rates(states: Real, t: Real, j: int, sy: System) -> Real:  # pragma: no cover
+    """Subsystem j's base motion Y and its first two derivatives at each step end, (3, T)."""
+    n = sy.omega.size
+    out = np.zeros((3, t.size))
+    for i in range(t.size):
+        y = states[i]
+        U, W, beta = _low_rank(t[i], sy)
+        wy = W @ y + beta
+        qdd = np.empty(n)
+        for m in range(n):
+            acc = -(sy.omega[m] ** 2) * y[2 * m] - 2.0 * sy.zeta * sy.omega[m] * y[2 * m + 1]
+            acc /= sy.inertia
+            for r in range(wy.size):
+                acc += U[2 * m + 1, r] * wy[r]
+            qdd[m] = acc
+        phi, vdphi = _mounts(t[i], sy)
+        v = sy.ride_v[j] if sy.riding[j] else 0.0
+        for m in range(n):
+            # Y = phi(x) q, x' = v: Y' = phi q' + v phi' q, Y'' = phi q'' + 2v phi' q' + v^2 phi'' q
+            out[0, i] += phi[j, m] * y[2 * m]
+            out[1, i] += phi[j, m] * y[2 * m + 1] + vdphi[j, m] * y[2 * m]
+            out[2, i] += (
+                phi[j, m] * qdd[m]
+                + 2.0 * vdphi[j, m] * y[2 * m + 1]
+                - v * v * sy.kappa[m] ** 2 * phi[j, m] * y[2 * m]
+            )
+    return out
