@@ -617,6 +617,13 @@ components:
             type: array
           - type: 'null'
           title: Front
+        model_check:
+          anyOf:
+          - $ref: '#/components/schemas/ModelCheck'
+          - type: 'null'
+          description: 'When a scenario uses linear_inertia or moving_force: the design
+            and the bare subsystem under moving_mass (null when every scenario already
+            uses it).'
         method:
           type: string
           enum:
@@ -626,6 +633,7 @@ components:
           - slp
           - pareto
           title: Method
+          description: The method that ran (it may differ from the asked).
         status:
           $ref: '#/components/schemas/Status'
         message:
@@ -798,6 +806,34 @@ components:
       - moving_mass
       title: LoadModel
       description: How a moving load acts on the beam.
+    ModelCheck:
+      properties:
+        load_model:
+          type: string
+          const: moving_mass
+          title: Load Model
+          default: moving_mass
+        objective:
+          type: number
+          title: Objective
+          description: Aggregated objective of the design under it.
+        no_absorber:
+          type: number
+          title: No Absorber
+          description: Aggregated objective of the bare subsystem.
+        difference:
+          type: number
+          title: Difference
+          description: objective under the full model / objective as optimised - 1.
+      additionalProperties: false
+      type: object
+      required:
+      - objective
+      - no_absorber
+      - difference
+      title: ModelCheck
+      description: The returned design and the bare subsystem re-evaluated under the
+        full load model.
     MovingLoad:
       properties:
         mass:
@@ -976,6 +1012,7 @@ components:
           type: string
           enum:
           - closed_form
+          - collocation
           - time_integration
           title: Method
         modes:

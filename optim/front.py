@@ -9,9 +9,14 @@ from optim.baselines import den_hartog
 from optim.evaluate import Evaluator, Progress, SharedStudy, Stop, Verified, absorber, evaluate
 from optim.methods import METHODS
 from optim.methods._base import Design, best_of, den_hartog_start, screened_starts
-from optim.problem import Baselines, DesignProblem, DesignResult, Status
-from optim.twin import supported
+from optim.problem import Baselines, DesignProblem, DesignResult, ModelCheck, Status
+from optim.twin import unsupported
 from solver.integrate import deadline
+from solver.models import LoadModel
+
+#: Relative difference between the optimised and the full load model's objective beyond which
+#: the result's message says the load model matters.
+MODEL_GAP = 0.05
 
 #: The whole call (search, then baselines and final verification) ends its time integrations
 #: within ``GRACE * time_limit + GRACE_SECONDS``; the search itself keeps ``time_limit``.
@@ -55,10 +60,9 @@ def _optimize(
 ) -> DesignResult:
     ev = Evaluator(problem, progress=progress, study=study)
     method = problem.method
-    if method in ("ipopt", "slp", "auto", "pareto") and not all(
-        supported(s) for s in problem.scenarios
-    ):
-        method = "optuna"  # the twin needs one-way coupling on the closed form
+    why_not = next((r for r in (unsupported(s) for s in problem.scenarios) if r), None)
+    if method in ("ipopt", "slp", "auto", "pareto") and why_not:
+        method = "optuna"
     status, message, front = Status.converged, "", None
     candidates: list[Design] = []
     starts = [dh_start(ev)]
@@ -73,7 +77,9 @@ def _optimize(
         elif not outcome.converged:
             status = Status.not_converged
         if method != problem.method:
-            message = f"{problem.method} needs the casadi twin; used optuna. {message}"
+            message = (
+                f"{problem.method} needs the casadi twin, which {why_not}; used optuna. {message}"
+            )
     except _Fixed:
         message = "every variable is fixed by its bounds; the design was evaluated"
     except Stop as stop:
@@ -102,6 +108,17 @@ def _optimize(
             status, message = Status.no_benefit, f"{why} {message}"
     dh = den_hartog(problem.scenarios[0].subsystems[problem.subsystem], best.design[0])
     dh_val = evaluate(problem, (dh.mass, dh.stiffness, dh.damping))
+    try:
+        check = model_check(problem, best)
+    except ValueError as exc:  # the full model's simulation refused (its bounds): say so
+        check = None
+        message = f"{message}; no moving-mass check: {exc}"
+    if check is not None and abs(check.difference) > MODEL_GAP:
+        message = (
+            f"{message}; under the full moving-mass model this design's objective is "
+            f"{check.objective:.6g} ({check.difference:+.1%}) and the bare subsystem's "
+            f"{check.no_absorber:.6g}: the load model matters here"
+        )
     return DesignResult(
         absorber=absorber(best.design),
         objective=best.objective,
@@ -111,7 +128,8 @@ def _optimize(
         feasible=feasible,
         scenarios=best.scenarios,
         front=front,
-        method=problem.method,
+        model_check=check,
+        method=method,
         status=status,
         message=message.strip() or status.value,
         evaluations=ev.evaluations,
@@ -119,6 +137,25 @@ def _optimize(
         seed=problem.seed,
         history=ev.history,
     )
+
+
+def model_check(problem: DesignProblem, best: Verified) -> ModelCheck | None:
+    """`best` and the bare subsystem re-evaluated with every scenario under ``moving_mass``;
+    None when they all use it already."""
+    if all(s.load_model == LoadModel.moving_mass for s in problem.scenarios):
+        return None
+    full = problem.model_copy(
+        update={
+            "scenarios": [
+                s.model_copy(update={"load_model": LoadModel.moving_mass})
+                for s in problem.scenarios
+            ]
+        }
+    )
+    objective = evaluate(full, best.design).objective
+    bare = evaluate(full, None).objective
+    difference = objective / best.objective - 1.0 if best.objective > 0 else 0.0
+    return ModelCheck(objective=objective, no_absorber=bare, difference=difference)
 
 
 class _Fixed(Exception):  # noqa: N818 (control flow, not an error)

@@ -118,6 +118,17 @@ class Baselines(_Model):
     den_hartog: float = Field(description="Den Hartog tuning with the optimum's absorber mass.")
 
 
+class ModelCheck(_Model):
+    """The returned design and the bare subsystem re-evaluated under the full load model."""
+
+    load_model: Literal["moving_mass"] = "moving_mass"
+    objective: float = Field(description="Aggregated objective of the design under it.")
+    no_absorber: float = Field(description="Aggregated objective of the bare subsystem.")
+    difference: float = Field(
+        description="objective under the full model / objective as optimised - 1."
+    )
+
+
 class FrontPoint(_Model):
     """One design of the mass-objective Pareto front."""
 
@@ -143,7 +154,12 @@ class DesignResult(_Model):
     feasible: bool
     scenarios: list[ScenarioValue]
     front: list[FrontPoint] | None = None
-    method: Method
+    model_check: ModelCheck | None = Field(
+        default=None,
+        description="When a scenario uses linear_inertia or moving_force: the design and the "
+        "bare subsystem under moving_mass (null when every scenario already uses it).",
+    )
+    method: Method = Field(description="The method that ran (it may differ from the asked).")
     status: Status
     message: str
     evaluations: int

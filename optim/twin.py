@@ -57,9 +57,14 @@ CHANNELS = (
 )
 
 
-def supported(scn: Scenario) -> bool:
-    """Whether the twin covers `scn`: one-way coupling on the closed-form path."""
-    return closed_form.applies(scn) and scn.coupling == Coupling.one_way
+def unsupported(scn: Scenario) -> str | None:
+    """Why the twin does not cover `scn` (None when it does): it needs one-way coupling and a
+    base motion in closed form."""
+    if scn.coupling != Coupling.one_way:
+        return "is coupled both ways"
+    if not closed_form.applies(scn):
+        return f"has no closed form (load_model {scn.load_model.value})"
+    return None
 
 
 @dataclass(frozen=True)
@@ -89,16 +94,15 @@ class Twin:
     Parameters
     ----------
     problem : DesignProblem
-        The design problem; every scenario must be `supported`.
+        The design problem; no scenario may be `unsupported`.
     """
 
     def __init__(self, problem: DesignProblem) -> None:
         self.problem = problem
         for i, scn in enumerate(problem.scenarios):
-            if not supported(scn):
-                raise OptimError(
-                    f"scenarios[{i}]: the casadi twin needs one-way coupling and the closed form"
-                )
+            why = unsupported(scn)
+            if why:
+                raise OptimError(f"scenarios[{i}]: the casadi twin needs a closed form; it {why}")
         j = problem.subsystem
         self.subs = [scn.subsystems[j] for scn in problem.scenarios]
         self.bases = [closed_form.base_motions(scn, j) for scn in problem.scenarios]

@@ -227,7 +227,7 @@ def _accepted(
 ) -> tuple[_Run, float]:
     """The pass whose step meets `COLLOCATION_RTOL` (or the finest the bounds allow), and its
     estimated error."""
-    deadline = end_time(time_limit)
+    deadline = _Clock(end_time(time_limit), time.perf_counter())
     lay = layout(scn, mats)
     t_ev = events(scn)
     spans = [(float(a), float(b)) for a, b in itertools.pairwise(t_ev) if b > a]
@@ -312,7 +312,7 @@ def _pass(
     plans: list[tuple[float, float, Int]],
     h_max: float,
     skip: NDArray[np.bool_],
-    deadline: float,
+    deadline: _Clock,
 ) -> _Run:
     """Collocate every segment that needs it at steps of at most `h_max` (s)."""
     ch = channels.count(len(mats))
@@ -401,16 +401,24 @@ def _assemble(
     return Collocated(values, times, series, run.steps, error)
 
 
-def _chunks(y: Real, t0: float, h: float, n: int, sy: System, end: float, scn: Scenario) -> Real:
+@dataclass(frozen=True)
+class _Clock:
+    """When a simulation must end (``time.perf_counter()``) and when it started."""
+
+    end: float
+    start: float
+
+
+def _chunks(y: Real, t0: float, h: float, n: int, sy: System, clock: _Clock, scn: Scenario) -> Real:
     """States at the n + 1 step ends from y at t0, by chunks, watching the clock."""
     states = np.empty((n + 1, y.size))
     states[0] = y
     for i in range(0, n, CHUNK):
-        if time.perf_counter() > end:
+        if time.perf_counter() > clock.end:
             raise TimeLimitError(
                 f"`modes`: the collocation of this scenario ({scn.load_model}, {scn.modes} "
-                f"modes over {scn.window:.3g} s) takes longer than the time allowed; use fewer "
-                "modes or a shorter duration"
+                f"modes over {scn.window:.3g} s) takes longer than the "
+                f"{clock.end - clock.start:.3g} s allowed; use fewer modes or a shorter duration"
             )
         m = min(CHUNK, n - i)
         states[i : i + m + 1] = _integrate(states[i], t0 + i * h, h, m, sy, GAUSS)

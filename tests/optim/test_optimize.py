@@ -255,15 +255,19 @@ def test_pareto_under_a_budget_reaches_every_mass() -> None:
     assert res.evaluations <= 120 + IPOPT_SLACK
 
 
-def test_slow_time_integration_cannot_hold_the_optimiser() -> None:
-    """A moving_mass problem (about 100 s per simulation) ends at its time bound, not hours on."""
-    from solver.integrate import TimeLimitError
-
+def test_moving_mass_search_keeps_its_time_bound() -> None:
+    """Under moving_mass a search runs on the collocation: a 1 s optuna search ends on its
+    budget with a design whose reported objective is its full-model value."""
     body = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
     body["scenarios"][0]["load_model"] = "moving_mass"
-    body.update(method="optuna", time_limit=0.1)
-    with pytest.raises(TimeLimitError, match="`modes`: the time integration"):
-        optimize(DesignProblem.model_validate(body))
+    body.update(method="optuna", time_limit=1.0)
+    p = DesignProblem.model_validate(body)
+    res = optimize(p)
+    assert res.status is Status.budget_exhausted and res.method == "optuna"
+    assert res.model_check is None  # already the full model
+    design = (res.absorber.mass, res.absorber.stiffness, res.absorber.damping)
+    assert res.objective == pytest.approx(evaluate(p, design).objective, rel=1e-12)
+    assert res.objective < res.baselines.no_absorber
 
 
 def test_time_limit_stops_ipopt_mid_solve() -> None:
@@ -275,3 +279,20 @@ def test_time_limit_stops_ipopt_mid_solve() -> None:
     assert res.status is Status.budget_exhausted
     assert res.objective < res.baselines.no_absorber
     assert res.wall_time < 5.0  # unbounded, the same problem takes several seconds
+
+
+def test_model_check_is_the_full_model_simulation() -> None:
+    """Tuned under linear inertia, the crane cab's design and bare subsystem are re-simulated
+    under moving_mass; a difference beyond 5 % is said in the message."""
+    from solver import simulate
+
+    res = optimize(crane_cab(max_evaluations=60))
+    check = res.model_check
+    assert check is not None and check.load_model == "moving_mass"
+    scn = crane_cab().scenarios[0].model_copy(update={"load_model": "moving_mass"})
+    full = simulate(scn.with_absorber(0, res.absorber)).subsystems[0].peaks
+    bare = simulate(scn.without_absorbers()).subsystems[0].peaks
+    assert check.objective == full.relative_displacement.value
+    assert check.no_absorber == bare.relative_displacement.value
+    assert check.difference == pytest.approx(check.objective / res.objective - 1, rel=1e-12)
+    assert abs(check.difference) > 0.05 and "moving-mass model" in res.message

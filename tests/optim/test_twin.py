@@ -61,7 +61,7 @@ def test_gradients_match_finite_differences(
 def test_twin_rejects_two_way() -> None:
     p = crane_cab()
     scn = p.scenarios[0].model_copy(update={"coupling": "two_way"})
-    with pytest.raises(ValueError, match="one-way"):
+    with pytest.raises(ValueError, match="coupled both ways"):
         Twin(p.model_copy(update={"scenarios": [scn]}))
 
 

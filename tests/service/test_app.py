@@ -77,14 +77,18 @@ def test_bad_query_and_malformed_json(client: TestClient) -> None:
 
 
 def test_solver_refusal_is_a_422(client: TestClient) -> None:
+    """A subsystem of 16 kHz under moving_mass would need a million collocation steps."""
     body = json.loads(json.dumps(SCENARIO))
-    body.update(load_model="moving_mass", modes=400)
-    assert "time integration" in _problem(client.post("/v1/simulate", json=body), 422)["detail"]
+    body["load_model"] = "moving_mass"
+    body["subsystems"][0].update(mass=1.0, stiffness=1e10)
+    detail = _problem(client.post("/v1/simulate", json=body), 422)["detail"]
+    assert "`duration`: the collocation would take" in detail
 
 
-def test_long_time_integration_is_cut_short_with_a_422() -> None:
+def test_long_simulation_is_cut_short_with_a_422() -> None:
     body = json.loads(json.dumps(SCENARIO))
-    body.update(load_model="moving_mass", modes=20)  # about 100 s of time integration
+    body.update(load_model="moving_mass", modes=150)  # about 2 s of collocation
+    body["subsystems"][0]["stiffness"] = 6.2e6
     settings = Settings(workers=1, job_workers=0, max_simulate_time=0.5)
     with TestClient(create_app(settings)) as http:
         detail = _problem(http.post("/v1/simulate", json=body), 422)["detail"]
