@@ -18,7 +18,8 @@ parameters (the ``exp(s_k t)`` rows and the ladder's bits), so one casadi Functi
 built on it, serves any sample set that fits its slots.
 
 Under one-way coupling the base motion does not depend on the absorber, so it is computed once
-by `solver.closed_form.base_motions`. Values match the numpy path to about 1e-12 relative and
+by `solver.front.base_motions` (exact, or fitted under moving_mass). Values match the numpy
+path to about 1e-12 relative (on the same base motion) and
 derivatives come from casadi's automatic differentiation.
 """
 
@@ -36,6 +37,7 @@ from optim.errors import OptimError
 from optim.problem import DesignProblem, log_box
 from solver import closed_form, dva
 from solver.expsum import ExpSum, concat
+from solver.front import base_motions
 from solver.models import Coupling, Scenario
 from solver.peaks import cut_rate
 from solver.tolerances import TWIN_SAMPLES_PER_PERIOD, TWIN_TAIL, samples
@@ -47,6 +49,10 @@ Layout = tuple[tuple[int, ...], ...]
 #: Bits of a sample's local time: the quantum is 2^-LEVELS of the longest segment (8e-8 s for a
 #: 21 s window; a sample moves at most half of it).
 LEVELS = 28
+#: Relative error of the twin's peaks on a base motion fitted within
+#: `solver.collocation.FIT_RTOL` of its own peak (moving mass): the subsystem's quantities are
+#: smaller than the base motion, and the fit's error a larger share of them.
+FITTED_AGREEMENT = 1e-4
 #: Channels the twin can produce.
 CHANNELS = (
     "displacement",
@@ -58,12 +64,11 @@ CHANNELS = (
 
 
 def unsupported(scn: Scenario) -> str | None:
-    """Why the twin does not cover `scn` (None when it does): it needs one-way coupling and a
-    base motion in closed form."""
+    """Why the twin does not cover `scn` (None when it does): it needs one-way coupling (the
+    base motion apart from the absorber; exact, or under moving_mass fitted within
+    `solver.collocation.FIT_RTOL`)."""
     if scn.coupling != Coupling.one_way:
         return "is coupled both ways"
-    if not closed_form.applies(scn):
-        return f"has no closed form (load_model {scn.load_model.value})"
     return None
 
 
@@ -102,10 +107,16 @@ class Twin:
         for i, scn in enumerate(problem.scenarios):
             why = unsupported(scn)
             if why:
-                raise OptimError(f"scenarios[{i}]: the casadi twin needs a closed form; it {why}")
+                raise OptimError(
+                    f"scenarios[{i}]: the casadi twin needs one-way coupling; it {why}"
+                )
         j = problem.subsystem
         self.subs = [scn.subsystems[j] for scn in problem.scenarios]
-        self.bases = [closed_form.base_motions(scn, j) for scn in problem.scenarios]
+        self.bases = [base_motions(scn, j) for scn in problem.scenarios]
+        exact = all(closed_form.applies(scn) for scn in problem.scenarios)
+        #: relative agreement with the verified peak the twin can promise: near exact on a
+        #: closed form; with a fitted base motion its error (`FITTED_AGREEMENT`)
+        self.agreement = 0.0 if exact else FITTED_AGREEMENT
         for i, segs in enumerate(self.bases):
             if any(y.q.any() for _, _, y in segs):
                 raise OptimError(

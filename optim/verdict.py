@@ -17,7 +17,7 @@ import numpy as np
 
 from optim.baselines import den_hartog
 from optim.problem import DesignProblem
-from solver import closed_form
+from solver.front import base_motions
 from solver.system import beam_omegas
 
 #: A design must lower the bare subsystem's objective by at least this fraction to count as
@@ -36,16 +36,16 @@ def dominant_frequency(problem: DesignProblem) -> tuple[float, str]:
     """Frequency (Hz) of the base-motion term that drives the largest part of the bare
     subsystem's objective quantity in `problem`'s first scenario (each term of the base motion
     at its mount weighted by the subsystem's transfer function to that quantity), and what it
-    is: a beam mode or the load's passage. Under time integration: the slowest load's passage.
+    is: a beam mode or the load's passage. Coupled both ways: the slowest load's passage.
     """
     scn = problem.scenarios[0]
     sub = scn.subsystems[problem.subsystem]
     passage = min(ld.speed for ld in scn.loads) / (2.0 * scn.beam.length)  # sin(pi v t / l)
-    if not (closed_form.applies(scn) and scn.coupling.value == "one_way"):
+    if scn.coupling.value != "one_way":
         return passage, "the load's passage"
     m1, k1, c1 = sub.mass, sub.stiffness, sub.damping
     best, w_best = -1.0, 2.0 * math.pi * passage
-    for _, _, y in closed_form.base_motions(scn, problem.subsystem):
+    for _, _, y in base_motions(scn, problem.subsystem):
         if y.s.size == 0:
             continue
         s = y.s

@@ -16,6 +16,7 @@ step end before it. Every load model, coupling and mount is covered; the time-in
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 import time
@@ -55,6 +56,8 @@ STAGES = 3
 MAX_WORK = 10_000_000
 #: Steps integrated between two looks at the clock.
 CHUNK = 512
+#: One-way scenarios whose accepted pass is kept for their base motions.
+TRACES = 8
 #: Halvings of the step at most (each doubles the work).
 MAX_HALVINGS = 6
 #: Samples of each closed-form segment compared between passes.
@@ -262,10 +265,27 @@ def base_trace(scn: Scenario, j: int) -> tuple[Trace, float]:
     """Subsystem j's base motion under one-way coupling, step by step (for `solver.batch`):
     a quintic per step of the accepted collocation (closed-form segments cut to the same
     step), and the peak of |Y| (m)."""
+    mats, run = _one_way(scn)
+    return _trace(scn, j, mats, run)
+
+
+def _one_way(scn: Scenario) -> tuple[list[SubsystemMatrices], _Run]:
+    """The subsystems' matrices and the accepted pass of a one-way scenario (the last
+    `TRACES` scenarios' are kept: a search asks for the same beam again and again)."""
     if scn.coupling == Coupling.two_way:
         raise SolverError("`scn`: a base motion apart from the absorber exists only one-way")
+    return _one_way_of(scn.model_dump_json(warnings=False))
+
+
+@functools.lru_cache(maxsize=TRACES)
+def _one_way_of(body: str) -> tuple[list[SubsystemMatrices], _Run]:
+    scn = Scenario.model_validate_json(body)
     mats = [subsystem_matrices(s) for s in scn.subsystems]
-    run, _ = _accepted(scn, mats, None)
+    return mats, _accepted(scn, mats, None)[0]
+
+
+def _trace(scn: Scenario, j: int, mats: list[SubsystemMatrices], run: _Run) -> tuple[Trace, float]:
+    """`base_trace` from an accepted pass."""
     row = channels.channel(j, "beam_deflection")
     h_last = step_length(scn, mats)
     t0s, hs, coefs = [], [], []
@@ -946,3 +966,98 @@ def _base_rates(states: Real, t: Real, j: int, sy: System) -> Real:  # pragma: n
                 - v * v * sy.kappa[m] ** 2 * phi[j, m] * y[2 * m]
             )
     return out
+
+
+def base_motions(scn: Scenario, j: int) -> list[tuple[float, float, ExpSum]]:
+    """``(start, length, Y)`` windows of subsystem j's base motion under one-way coupling, each
+    an exponential sum: exact on the closed-form segments, a matrix-pencil fit of the
+    collocation's trace on the others, within `FIT_RTOL` of the peak of |Y| (checked on a grid
+    four times as dense as the fit's; a window that misses it is halved, down to `FIT_MIN`
+    of a collocation step's count).
+
+    For `optim.twin`, which needs plain exponentials; `solver.batch` uses the trace itself.
+    """
+    mats, run = _one_way(scn)
+    trace, y_peak = _trace(scn, j, mats, run)
+    row = channels.channel(j, "beam_deflection")
+    ends = np.concatenate([trace.t0, [trace.t0[-1] + trace.h[-1]]])
+    scale = max(y_peak, 1e-300)
+    out: list[tuple[float, float, ExpSum]] = []
+    for k, (t0, _, piece) in enumerate(run.pieces):
+        t1 = run.pieces[k + 1][0] if k + 1 < len(run.pieces) else scn.window
+        if isinstance(piece, ExpSum):
+            out.append((t0, t1 - t0, piece.project(np.eye(piece.channels)[row : row + 1])))
+            continue
+        width = FIT_WINDOW * 2.0 * np.pi / (COLLOCATION_STEP / step_length(scn, mats))
+        todo = list(_windows(t0, t1, width))
+        while todo:
+            a, b = todo.pop(0)
+            fit = _fit(trace, ends, a, b, scale)
+            if fit is None:
+                if b - a < FIT_MIN * float(trace.h.min()):
+                    raise SolverError(
+                        "`load_model`: the moving-mass base motion has no exponential-sum fit "
+                        f"within {FIT_RTOL:g} on [{a:.6g}, {b:.6g}] s"
+                    )
+                todo[:0] = [(a, 0.5 * (a + b)), (0.5 * (a + b), b)]
+                continue
+            out.append((a, b - a, fit))
+    return out
+
+
+#: Relative accuracy (to the peak of |Y|) of a base motion's exponential-sum fit.
+FIT_RTOL = 1e-6
+#: A fit window spans this many periods of the fastest significant frequency at first.
+FIT_WINDOW = 2.0
+#: Samples of a fit window; singular values below `FIT_RTOL` / 100 of the largest are noise.
+FIT_SAMPLES = 240
+#: A window shorter than this many collocation steps is not halved again.
+FIT_MIN = 4.0
+
+
+def _windows(t0: float, t1: float, width: float) -> list[tuple[float, float]]:
+    n = max(1, math.ceil((t1 - t0) / width))
+    edges = np.linspace(t0, t1, n + 1)
+    return list(itertools.pairwise(edges.tolist()))
+
+
+def _trace_at(trace: Trace, ends: Real, t: Real) -> Real:
+    """Y (m) of a trace at global times t (s)."""
+    k = np.clip(np.searchsorted(ends, t, side="right") - 1, 0, trace.h.size - 1)
+    tau = t - ends[k]
+    c = trace.y[k]
+    out = c[:, DEGREE].copy()
+    for p in range(DEGREE - 1, -1, -1):
+        out = out * tau + c[:, p]
+    return out
+
+
+def _fit(trace: Trace, ends: Real, a: float, b: float, scale: float) -> ExpSum | None:
+    """Matrix-pencil fit of the trace on [a, b] (s) as an exponential sum in ``t - a``; None
+    when it misses `FIT_RTOL` of `scale` on the check grid."""
+    t = np.linspace(a, b, FIT_SAMPLES)
+    y = _trace_at(trace, ends, t)
+    dt = t[1] - t[0]
+    L = FIT_SAMPLES // 2
+    H = np.lib.stride_tricks.sliding_window_view(y, L + 1)
+    _, S, Vh = np.linalg.svd(H, full_matrices=False)
+    order = int((S > FIT_RTOL * 1e-2 * S[0]).sum()) if S[0] > 0 else 0
+    if order == 0:
+        return ExpSum.zero(1)
+    V = Vh[:order].T
+    z = np.linalg.eigvals(np.linalg.pinv(V[:-1]) @ V[1:])
+    z = z[np.abs(z) > 0]
+    s = np.log(z.astype(complex)) / dt
+    basis = np.exp(np.outer(t - a, s))
+    c = np.linalg.lstsq(basis, y.astype(complex), rcond=None)[0]
+    check = np.linspace(a, b, 4 * FIT_SAMPLES)
+    fitted = (np.exp(np.outer(check - a, s)) @ c).real
+    if not np.isfinite(fitted).all():
+        return None
+    if np.abs(fitted - _trace_at(trace, ends, check)).max() > FIT_RTOL * scale:
+        return None
+    # the real signal as Re of one term per conjugate pair (doubled), real exponents once
+    keep = s.imag >= 0
+    weight = np.where(s.imag > 0, 2.0, 1.0)
+    coef = np.where(keep, c * weight, 0.0)[keep]
+    return ExpSum(s[keep], np.zeros(int(keep.sum()), np.int64), coef[None, :]).merged()

@@ -7,10 +7,10 @@ from typing import Literal
 
 import numpy as np
 
-from solver import channels, closed_form
+from solver import channels, closed_form, collocation
 from solver.collocation import collocate
 from solver.errors import SolverError
-from solver.expsum import DefectiveError, Real
+from solver.expsum import DefectiveError, ExpSum, Real
 from solver.integrate import integrate
 from solver.models import (
     MAX_SAMPLES,
@@ -88,6 +88,15 @@ def simulate(
         )
     wall = time.perf_counter() - start
     return _result(scenario, mats, method, values, times, t_series, series, wall)
+
+
+def base_motions(scenario: Scenario, subsystem: int) -> list[tuple[float, float, ExpSum]]:
+    """``(start, length, Y)`` windows of a one-way subsystem's base motion (m) as exponential
+    sums: exact where the closed form applies, else fitted to the collocation within
+    `solver.collocation.FIT_RTOL` (`solver.collocation.base_motions`)."""
+    if closed_form.applies(scenario):
+        return closed_form.base_motions(scenario, subsystem)
+    return collocation.base_motions(scenario, subsystem)
 
 
 def _result(

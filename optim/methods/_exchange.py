@@ -10,6 +10,7 @@ the samples outgrow the slots.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 from typing import Any, TypeVar
@@ -79,6 +80,7 @@ class Exchange:
         self._layout: Layout | None = None
         self._fun: ca.Function | None = None
         self._derived: dict[Hashable, Any] = {}
+        self._grid_fun: ca.Function | None = None
 
     def add(self, z: np.ndarray, at: Verified) -> None:
         """Add the local maxima of the grid samples within `KEEP` of their peak at `z` (log of
@@ -110,7 +112,13 @@ class Exchange:
         d = ev.to_design(np.asarray(z, float).reshape(1, -1))[0]
         rows = [channels.channel(j, c) for c in self.channels]
         out = []
+        fitted = None
         for i, scn in enumerate(p.scenarios):
+            if not closed_form.applies(scn):  # a fitted base motion: the twin's own values
+                if fitted is None:
+                    fitted = self._twin_grid(d)
+                out.append(fitted[i])
+                continue
             try:
                 segs = closed_form.segments(with_absorber(scn, j, (d[0], d[1], d[2])))
             except DefectiveError:  # (nearly) repeated modes: only the peak times join
@@ -128,6 +136,18 @@ class Exchange:
                 )
             )
         return out
+
+    def _twin_grid(self, d: np.ndarray) -> list[np.ndarray]:
+        """Per scenario, ``|channel|`` on the grid of design `d` from the twin (for base
+        motions without a closed form, fitted ones)."""
+        if self._grid_fun is None:
+            grids = [self.twin.grid(i) for i in range(len(self.ev.problem.scenarios))]
+            self._grid_fun = self.twin.function(self.channels, grids)
+        with np.errstate(divide="ignore"):
+            z = np.log(np.asarray(d, float))
+        cols = [np.array(v).ravel() for v in self._grid_fun.call([z])]
+        edges = np.cumsum([0] + [t.size for t in self.grid_times])
+        return [np.abs(np.stack([c[a:b] for c in cols])) for a, b in itertools.pairwise(edges)]
 
     def place(self) -> Placed:
         """The samples in the slots of the current layout (a larger one when they outgrow

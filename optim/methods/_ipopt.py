@@ -33,7 +33,8 @@ ROUNDS = 12
 #: `FAITHFUL` of the truth, it doubles.
 RADIUS_MIN, RADIUS_MAX = 1e-3, 16.0
 FAITHFUL = 1e-2
-#: Relative agreement of the epigraph with the verified peak that ends the rounds.
+#: Relative agreement of the epigraph with the verified peak that ends the rounds; on a twin
+#: whose base motion is fitted (moving mass) the twin's own error, `Twin.agreement`, if larger.
 AGREEMENT = 1e-6
 #: IPOPT iterations per solve at most.
 MAX_ITER = 150
@@ -88,7 +89,7 @@ def solve_from(
         if epi.budget.spent:
             ev.out_of_budget()  # the budget, not IPOPT, ended the solve
         gap = abs(v.objective - epigraph) / max(v.objective, 1e-300)
-        close = gap <= AGREEMENT
+        close = gap <= max(AGREEMENT, twin.agreement)
         if _succeeded(status) and not v.feasible(limit):
             close = False  # the stroke peaked where no sample was
         # a design on the trust region's edge (not the box's) may improve further out

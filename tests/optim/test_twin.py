@@ -118,3 +118,57 @@ def test_scenarios_sharing_a_subsystem_share_one_ladder() -> None:
             np.testing.assert_allclose(
                 g[rows], r, rtol=0, atol=1e-9 * np.abs(r).max(), err_msg=f"{i} {name}"
             )
+
+
+@pytest.fixture(scope="module")
+def moving_mass() -> tuple[object, Twin, ca.Function, np.ndarray]:
+    """The crane cab under moving_mass: the twin on the fitted base motion."""
+    p = crane_cab()
+    p = p.model_copy(
+        update={"scenarios": [p.scenarios[0].model_copy(update={"load_model": "moving_mass"})]}
+    )
+    tw = Twin(p)
+    smp = [tw.grid(0, extra=[3.3, 11.7])]
+    return p, tw, tw.function(list(CHANNELS), smp), smp[0].global_times()
+
+
+def test_moving_mass_twin_matches_the_collocation(
+    moving_mass: tuple[object, Twin, ca.Function, np.ndarray],
+) -> None:
+    """On the fitted base motion the twin's histories are the full model's within its
+    promise: the fit's 1e-6 of the base motion's peak, on the collocation's series."""
+    from solver import Absorber, simulate
+
+    p, tw, fun, times = moving_mass
+    scn = p.scenarios[0].with_absorber(0, Absorber(mass=15.0, stiffness=2500.0, damping=60.0))  # type: ignore[attr-defined]
+    res = simulate(scn, samples=2001)
+    assert res.series is not None
+    got = np.array(fun(np.log(DESIGN))[3]).ravel()  # relative displacement
+    ref = np.interp(times, res.series.time, res.series.subsystems[0].relative_displacement)
+    y_peak = res.subsystems[0].peaks.beam_deflection.value
+    # the series are sampled (2001 points): compare where both are, to the fit's promise
+    on = np.isin(np.round(times, 9), np.round(res.series.time, 9))
+    assert on.sum() >= 2
+    np.testing.assert_allclose(got[on], ref[on], rtol=0, atol=4e-6 * y_peak)
+    assert tw.agreement > 0
+
+
+def test_moving_mass_twin_gradients_match_finite_differences(
+    moving_mass: tuple[object, Twin, ca.Function, np.ndarray],
+) -> None:
+    _, _, fun, _ = moving_mass
+    z = ca.MX.sym("z", 3)
+    jac = ca.Function("J", [z], [ca.jacobian(o, z) for o in fun(z)])
+    z0 = np.log(DESIGN)
+    J = [np.array(j) for j in jac(z0)]
+    h = 1e-6
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = h
+        up = [np.array(v).ravel() for v in fun(z0 + e)]
+        down = [np.array(v).ravel() for v in fun(z0 - e)]
+        for name, jk, u, d in zip(CHANNELS, J, up, down, strict=True):
+            fd = (u - d) / (2 * h)
+            np.testing.assert_allclose(
+                jk[:, k], fd, rtol=0, atol=1e-5 * np.abs(fd).max(), err_msg=name
+            )
