@@ -805,7 +805,16 @@ components:
       - linear_inertia
       - moving_mass
       title: LoadModel
-      description: How a moving load acts on the beam.
+      description: 'How a moving load acts on the beam: ``moving_mass`` is the complete
+        model (the load''s
+
+        full inertia, Coriolis and centripetal terms), the default; ``linear_inertia``
+        is the
+
+        paper''s approximation (the loads'' mass smeared over the span); ``moving_force``
+        its
+
+        weight alone.'
     ModelCheck:
       properties:
         load_model:
@@ -892,7 +901,9 @@ components:
           title: Loads
         load_model:
           $ref: '#/components/schemas/LoadModel'
-          default: linear_inertia
+          description: 'moving_mass (default: the complete model), linear_inertia
+            (the paper''s approximation) or moving_force.'
+          default: moving_mass
         coupling:
           $ref: '#/components/schemas/Coupling'
           default: one_way

@@ -17,7 +17,7 @@ from threadpoolctl import threadpool_limits
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bench.scenarios import crane_bench
-from solver import QUANTITIES, Absorber, simulate
+from solver import QUANTITIES, Absorber, Scenario, simulate
 from solver.batch import batch_peaks
 from solver.integrate import integrate
 
@@ -43,6 +43,19 @@ def main() -> None:
     threadpool_limits(1)  # one core, as the targets say (and as the service's solver processes)
     scn = crane_bench()
     print("scenario: paper Table 3 crane, zeta 2 %, 20 modes, 20 s, cab with absorber")
+    run(scn)
+    print(
+        "\nscenario: the same, its absorber lightly damped near resonance "
+        "(15 kg, Den Hartog's stiffness, 0.5 N s/m)"
+    )
+    sub = scn.subsystems[0]
+    assert sub.absorber is not None
+    light = sub.absorber.model_copy(update={"damping": 0.5})
+    run(scn.with_absorber(0, light))
+
+
+def run(scn: Scenario) -> None:
+    """The closed form's targets on `scn`: time against solve_ivp, batch throughput."""
     fast = simulate(scn)
     # the reference: rtol 1e-8 and atol 1e-8 of the static midspan deflection
     ref = integrate(scn, method="DOP853", rtol=1e-8, atol_scale=1e-8)

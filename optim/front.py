@@ -10,7 +10,7 @@ from optim.evaluate import Evaluator, Progress, SharedStudy, Stop, Verified, abs
 from optim.methods import METHODS
 from optim.methods._base import Design, best_of, den_hartog_start, screened_starts
 from optim.problem import Baselines, DesignProblem, DesignResult, ModelCheck, Status
-from optim.twin import unsupported
+from optim.twin import TwinUnavailableError, unsupported
 from solver.integrate import deadline
 from solver.models import LoadModel
 
@@ -70,7 +70,11 @@ def _optimize(
         if ev.dim == 0:  # every variable fixed: nothing to search, only to evaluate
             raise _Fixed
         starts += screened_starts(ev, problem.seed, SCREENED_STARTS)
-        outcome = METHODS[method](ev, starts)
+        try:
+            outcome = METHODS[method](ev, starts)
+        except TwinUnavailableError as exc:  # found only when the twin is built
+            why_not, method = str(exc), "optuna"
+            outcome = METHODS[method](ev, starts)
         candidates, front, message = outcome.candidates, outcome.front, outcome.message
         if outcome.exhausted:
             status = Status.budget_exhausted
@@ -78,7 +82,8 @@ def _optimize(
             status = Status.not_converged
         if method != problem.method:
             message = (
-                f"{problem.method} needs the casadi twin, which {why_not}; used optuna. {message}"
+                f"{problem.method} needs the casadi twin, but a scenario {why_not}; "
+                f"used optuna. {message}"
             )
     except _Fixed:
         message = "every variable is fixed by its bounds; the design was evaluated"

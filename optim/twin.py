@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 from optim.errors import OptimError
 from optim.problem import DesignProblem, log_box
 from solver import closed_form, dva
+from solver.errors import SolverError
 from solver.expsum import ExpSum, concat
 from solver.front import base_motions
 from solver.models import Coupling, Scenario
@@ -61,6 +62,10 @@ CHANNELS = (
     "relative_displacement",
     "absorber_stroke",
 )
+
+
+class TwinUnavailableError(OptimError):
+    """The twin cannot be built for a problem; its message says why, as `unsupported` does."""
 
 
 def unsupported(scn: Scenario) -> str | None:
@@ -112,7 +117,10 @@ class Twin:
                 )
         j = problem.subsystem
         self.subs = [scn.subsystems[j] for scn in problem.scenarios]
-        self.bases = [base_motions(scn, j) for scn in problem.scenarios]
+        try:
+            self.bases = [base_motions(scn, j) for scn in problem.scenarios]
+        except SolverError as exc:  # no exponential-sum fit of a moving-mass base motion
+            raise TwinUnavailableError(f"has a base motion the twin cannot fit ({exc})") from exc
         exact = all(closed_form.applies(scn) for scn in problem.scenarios)
         #: relative agreement with the verified peak the twin can promise: near exact on a
         #: closed form; with a fitted base motion its error (`FITTED_AGREEMENT`)

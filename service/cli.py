@@ -209,7 +209,7 @@ def _progress(limit: float) -> Callable[[int, float], bool]:
 
 def _main_job(args: argparse.Namespace) -> int:
     from optim import optimize
-    from service import plots
+    from service import load_models, plots
     from solver import simulate
 
     out = Path(args.out)
@@ -222,12 +222,32 @@ def _main_job(args: argparse.Namespace) -> int:
     print("Paper parametric case (Hamza et al. 2020, Table 4): subsystem at 10 m")
     print(peak_table(results))
     plots.save(plots.histories(results, "Paper parametric case, 10 m"), str(out / "paper_case.png"))
+    crane = _load_problem(str(EXAMPLES / "crane_cab.json"))
+    study = load_models.cross(crane)  # the crane cab tuned under each load model
     for name in ("parametric_problem", "crane_cab"):
         problem = _load_problem(str(EXAMPLES / f"{name}.json"))
-        res = optimize(problem)
+        model = problem.scenarios[0].load_model
+        res = study.tuned[load_models.MODELS.index(model)] if name == "crane_cab" else None
+        res = res or optimize(problem)
         print(f"\nOptimised absorber: examples/{name}.json ({problem.objective}, {res.method})")
         print(design_table(res, problem.objective))
         plots.save(plots.design(problem, res, name), str(out / f"{name}.png"))
+    print("\nThe crane cab (load 1.2 x the girder) tuned under each load model, each design")
+    print(f"evaluated under every model ({crane.objective}):")
+    print(load_models.cross_table(study, crane.objective))
+    title = "Crane cab: tuned under each load model, evaluated under each"
+    plots.save(
+        load_models.cross_figure(study, crane.objective, title),
+        str(out / "crane_cab_load_models.png"),
+    )
+    ratio = load_models.threshold(crane.scenarios[0].model_copy(update={"modes": 8}), lo=1e-3)
+    gap = f"{100 * load_models.GAP:g} %"
+    print(
+        f"linear inertia is within {gap} of the full model on this cab only below a load of "
+        f"{ratio:.3g} x the girder's mass"
+        if ratio is not None
+        else f"linear inertia stays within {gap} of the full model on this cab up to 10 x"
+    )
     print(f"\nplots written to {out}/")
     return 0
 

@@ -20,7 +20,8 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from service import text
+from optim import DesignProblem
+from service import load_models, text
 from solver import Scenario, SimulationResult, simulate
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -290,7 +291,53 @@ def reproduce(out: Path) -> list[Value]:
         out / "coupling.png",
     )
 
+    values += _load_model_study(out)
     _write(out, values)
+    return values
+
+
+#: The paper's beams, each with its own subsystem, for the mass ratio where linear inertia
+#: parts from the full model (8 modes: the threshold moves by under 1 % beyond on two of
+#: them, by 8 % on the light test beam).
+BEAMS = {"Table 1 test beam": "table2_beam", "parametric beam": "parametric_10m"}
+THRESHOLD_MODES = 8
+
+
+def _load_model_study(out: Path) -> list[Value]:
+    """The crane cab tuned under each load model and cross-evaluated (a 3 x 3 table and a
+    figure), and per beam of the paper the mass ratio beyond which linear inertia's
+    subsystem response differs from the full model's by more than 5 %."""
+    crane_problem = DesignProblem.model_validate_json((EXAMPLES / "crane_cab.json").read_text())
+    study = load_models.cross(crane_problem)
+    objective = crane_problem.objective
+    fig = load_models.cross_figure(
+        study, objective, "Crane cab: tuned and evaluated per load model"
+    )
+    fig.savefig(out / "load_model_cross.png", dpi=110)
+    values = []
+    for tuned, row, vals in zip(load_models.MODELS, study.tuned, study.values, strict=True):
+        for evaluated, v in zip(load_models.MODELS, vals, strict=True):
+            values.append(
+                Value(
+                    f"Crane cab tuned under {tuned.value}, evaluated under {evaluated.value}",
+                    v,
+                    None,
+                    text.unit(objective),
+                    f"beyond the paper ({row.method})",
+                )
+            )
+    beams = {**BEAMS, "Table 3 crane girder": "table3_crane"}
+    for label, name in beams.items():
+        ratio = load_models.threshold(example(name, modes=THRESHOLD_MODES), lo=1e-3)
+        values.append(
+            Value(
+                f"{label}: load mass ratio beyond which linear inertia is off by > 5 %",
+                float("nan") if ratio is None else ratio,
+                None,
+                "-",
+                "beyond the paper (bare subsystem's relative displacement)",
+            )
+        )
     return values
 
 
@@ -325,6 +372,7 @@ FIGURES = [
     "fig11_load_masses.png",
     "load_models.png",
     "coupling.png",
+    "load_model_cross.png",
 ]
 
 

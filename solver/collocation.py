@@ -8,10 +8,14 @@ form, and its highest modes are stiff. It is integrated by Gauss-Legendre colloc
 mode): ``F(t) = F0 + U(t) W(t)`` with ``F0`` block-diagonal (one 2 x 2 block per mode, one
 block per subsystem) and ``U W`` of rank ``loads + subsystems`` (``+ subsystems`` again under
 two-way coupling), so each step solves its stage equations by the Woodbury identity: block
-inverses fixed per step length, and one small dense system. Peaks come from the step ends,
-refined by a golden-section search in which every value is one collocation step from the
-step end before it. Every load model, coupling and mount is covered; the time-integration path
-(`solver.integrate`) is its independent check.
+inverses fixed per step length, and one small dense system. The step is halved until a
+Richardson estimate of the peaks' error meets `COLLOCATION_RTOL`; segments without a load on
+the beam take the closed form. Peaks come from the step ends, refined by Brent's search in
+which every value is one collocation step from the step end before it. Every load model,
+coupling and mount is covered; the time-integration path (`solver.integrate`) is its
+independent check. For one-way subsystems the accepted pass also gives the base motion, step
+by step (`base_trace`, for `solver.batch`) or fitted as exponential sums (`base_motions`, for
+`optim.twin`).
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ from solver.channels import PER_SUBSYSTEM
 from solver.errors import SolverError
 from solver.expsum import DefectiveError, ExpSum
 from solver.integrate import TimeLimitError, end_time
-from solver.models import Coupling, LoadModel, Scenario
+from solver.models import QUANTITIES, Coupling, LoadModel, Scenario
 from solver.peaks import segment_peaks
 from solver.system import (
     SubsystemMatrices,
@@ -59,7 +63,13 @@ CHUNK = 512
 #: One-way scenarios whose accepted pass is kept for their base motions.
 TRACES = 8
 #: Halvings of the step at most (each doubles the work).
-MAX_HALVINGS = 6
+MAX_HALVINGS = 8
+#: A pass is accepted when its change from the last has fallen by this factor at least since
+#: the halving before (order 3 or more seen: the asymptotic range, where the estimate holds)...
+CONVERGING = 8.0
+#: ... or when the change is this small (relative): at rounding level, where it no longer
+#: falls, or so far below the tolerance that no plausible order hides a larger error.
+ROUNDING = 1e-9
 #: Samples of each closed-form segment compared between passes.
 PROBES = 64
 #: Iterations at most of the search refining a peak's time.
@@ -68,6 +78,11 @@ REFINE_STEPS = 60
 REFINE_XTOL = 1e-7
 #: State slots per subsystem (two-state subsystems leave the absorber's pair at zero).
 SUB = 4
+#: A collocated peak below this fraction of its channel's largest value is not the peak.
+CONTENDER = 0.99
+#: Phase error of a mode a Gauss step, over ``(h omega)^7``: the 3-stage stability function
+#: (Pade 3/3) errs from ``exp(z)`` by ``(3!)^2 / (6! 7!) z^7``.
+PHASE = 36.0 / (720.0 * 5040.0)
 
 
 def _butcher(s: int) -> tuple[Real, Real, Real]:
@@ -86,11 +101,6 @@ def _butcher(s: int) -> tuple[Real, Real, Real]:
 
 
 NODES, BUTCHER, END = _butcher(STAGES)
-
-
-def applies(scn: Scenario) -> bool:
-    """Whether this path covers `scn`: every scenario (it is the general path)."""
-    return scn.modes >= 1
 
 
 @dataclass(frozen=True)
@@ -112,7 +122,6 @@ class Layout:
     sub_load: Int  # (J,): the load it rides, or -1
     two_way: bool
     full_mass: bool  # moving_mass: inertia, Coriolis and centripetal terms of each load
-    length: float
 
     @property
     def size(self) -> int:
@@ -151,7 +160,6 @@ def layout(scn: Scenario, mats: list[SubsystemMatrices]) -> Layout:
         sub_load=ride,
         two_way=scn.coupling == Coupling.two_way,
         full_mass=scn.load_model == LoadModel.moving_mass,
-        length=scn.beam.length,
     )
 
 
@@ -239,6 +247,7 @@ def _accepted(
     skip = _unused(scn)
     prev: _Run | None = None
     error = math.inf
+    last: float | None = None
     for _ in range(MAX_HALVINGS + 1):
         total = sum(math.ceil((b - a) / h) for a, b, act in plans if _stepped(scn, act))
         if total * lay.size > MAX_WORK:
@@ -251,10 +260,16 @@ def _accepted(
             )
         run = _pass(scn, mats, lay, plans, h, skip, deadline)
         if prev is not None:
-            error = _change(prev, run, scn) / (2.0 ** (2 * STAGES) - 1.0)
-            if error <= COLLOCATION_RTOL:
+            change = _change(prev, run, scn)
+            error = change / (2.0 ** (2 * STAGES) - 1.0)
+            # the estimate holds in the asymptotic range only: the change must also have
+            # fallen by `CONVERGING` since the last halving (or be at rounding level)
+            settled = last is not None and change <= last / CONVERGING
+            error = max(error, _unresolved(run))
+            if error <= COLLOCATION_RTOL and (settled or change <= ROUNDING):
                 prev = run
                 break
+            last = change
         prev = run
         h /= 2.0
     assert prev is not None
@@ -353,6 +368,11 @@ def _pass(
             h = (t1 - t0) / n
             sy = system(lay, active, inertia_ratio(scn, list(active)))
             states = _chunks(y, t0, h, n, sy, deadline, scn)
+            if not np.isfinite(states[-1]).all():
+                raise SolverError(
+                    "`loads`: the response is not finite (the loads' masses, speeds or the "
+                    "beam's properties overflow floating point); check their magnitudes"
+                )
             t: Real = t0 + h * np.arange(n + 1.0)
             x = np.abs(_outputs(states, t, sy))
             x[skip] = 0.0
@@ -374,16 +394,21 @@ def _change(a: _Run, b: _Run, scn: Scenario) -> float:
     among the channels of the same unit (a channel that is zero up to rounding has no digits
     to converge).
     """
-    scale = b.values.copy()
-    for p in b.probes:
-        scale = np.maximum(scale, np.abs(p).max(axis=1))
-    unit = _units(len(scn.subsystems))
-    floor = np.array([1e-9 * scale[unit == u].max() for u in unit])
-    scale = np.maximum(np.maximum(scale, floor), 1e-300)
+    scale = _scale(b, _units(len(scn.subsystems)))
     worst = float((np.abs(a.values - b.values) / scale).max())
     for pa, pb in zip(a.probes, b.probes, strict=True):
         worst = max(worst, float((np.abs(pa - pb).max(axis=1) / scale).max()))
     return worst
+
+
+def _scale(run: _Run, unit: Real | Int) -> Real:
+    """Per channel its largest value over a pass (collocated peaks and closed-form probes),
+    with a floor of 1e-9 of the largest of the same `unit` (inf: none)."""
+    scale = run.values.copy()
+    for p in run.probes:
+        scale = np.maximum(scale, np.abs(p).max(axis=1))
+    floor = np.array([1e-9 * scale[unit == u].max() if np.isfinite(u) else 0.0 for u in unit])
+    return np.maximum(np.maximum(scale, floor), 1e-300)
 
 
 def _units(subsystems: int) -> Int:
@@ -490,7 +515,8 @@ def _fold(
 
     A local maximum can exceed its best step end by ``1 - cos(theta / 2)`` for content at the
     step's resolved frequency (theta = `COLLOCATION_STEP`): every local maximum within twice
-    that of the best is refined, the `INTEGRATE_CANDIDATES` highest per channel.
+    that of the best is refined, the `INTEGRATE_CANDIDATES` highest per channel. (Modes the
+    step does not resolve are too small to move a peak: `_unresolved`.)
     """
     margin = 1.0 - 2.0 * (1.0 - np.cos(0.5 * COLLOCATION_STEP))
     padded = np.pad(x, ((0, 0), (1, 1)), constant_values=-1.0)
@@ -507,6 +533,60 @@ def _fold(
                 v, tv = x[c, i], t[i]
             if v > values[c]:
                 values[c], times[c] = v, tv
+
+
+def _unresolved(run: _Run) -> float:
+    """Largest relative error that the beam modes' phase errors may leave in a peak.
+
+    Gauss collocation keeps every mode's amplitude and errs in its phase by about
+    ``PHASE (h omega)^7`` a step (at most a half turn). Near each collocated peak (one period
+    of the first mode either side) a mode's free oscillation is bounded by
+    ``max |q_m''| / omega_m^2`` (its slow, forced part hardly accelerates); it reaches the
+    channel through `_weights`. The sum over the modes of oscillation times accumulated phase
+    error (since the segment began), over the channel's largest value anywhere, is the bound.
+    """
+    worst = 0.0
+    scale = _scale(run, np.full(run.values.size, np.inf))
+    for t0, h, piece in run.pieces:
+        if isinstance(piece, ExpSum):
+            continue
+        states, sy = piece
+        t = t0 + h * np.arange(states.shape[0], dtype=float)
+        osc = np.abs(_modal_accelerations(states, t, sy)) / sy.omega**2  # (steps + 1, n)
+        weights = _weights(sy)
+        reach = max(1, math.ceil(2.0 * np.pi / (sy.omega[0] * h)))
+        # a collocated peak far below the channel's largest value cannot become the peak
+        for c in np.flatnonzero(run.values >= CONTENDER * scale):
+            k = round((run.times[c] - t0) / h)
+            if not 0 <= k < states.shape[0]:
+                continue
+            near = osc[max(0, k - reach) : k + reach + 1].max(axis=0)
+            phase = np.minimum(np.pi, max(k, 1) * PHASE * (h * sy.omega) ** 7)
+            worst = max(worst, float(weights[c] @ (near * phase)) / scale[c])
+    return worst
+
+
+def _weights(sy: System) -> Real:
+    """Per output channel and beam mode, how a unit modal oscillation reaches the channel:
+    the mode shape at its point (1 for a riding mount); a subsystem's acceleration through its
+    base input's weights, its displacement, velocity and stroke filtered by the subsystem."""
+    n, J = sy.omega.size, sy.sub_pos.size
+    weights = np.zeros((channels.count(J), n))
+    weights[channels.MIDSPAN] = np.abs(np.sin(sy.kappa * 0.5 * np.pi / sy.kappa[0]))
+    for j in range(J):
+        shape = np.ones(n) if sy.riding[j] else np.abs(np.sin(sy.kappa * sy.sub_pos[j]))
+        shape = shape if sy.mounted[j] else np.zeros(n)
+        # the base input ``wy Y + wv Y'`` drives the velocity row: at omega_m above the
+        # subsystem X follows Y by about |wy + i omega_m wv| / omega_m^2
+        drive = np.hypot(sy.sub_in[j, 0], sy.omega * sy.sub_in[j, 1])
+        filtered = shape * np.minimum(1.0, drive / sy.omega**2)
+        for q, w in zip(
+            QUANTITIES,
+            (filtered, filtered * sy.omega, shape * drive, shape, filtered, shape),
+            strict=True,
+        ):
+            weights[channels.channel(j, q)] = w
+    return weights
 
 
 # ---------------------------------------------------------------------------------------------
@@ -943,17 +1023,10 @@ def _base_rates(states: Real, t: Real, j: int, sy: System) -> Real:  # pragma: n
     """Subsystem j's base motion Y and its first two derivatives at each step end, (3, T)."""
     n = sy.omega.size
     out = np.zeros((3, t.size))
+    accelerations = _modal_accelerations(states, t, sy)
     for i in range(t.size):
         y = states[i]
-        U, W, beta = _low_rank(t[i], sy)
-        wy = W @ y + beta
-        qdd = np.empty(n)
-        for m in range(n):
-            acc = -(sy.omega[m] ** 2) * y[2 * m] - 2.0 * sy.zeta * sy.omega[m] * y[2 * m + 1]
-            acc /= sy.inertia
-            for r in range(wy.size):
-                acc += U[2 * m + 1, r] * wy[r]
-            qdd[m] = acc
+        qdd = accelerations[i]
         phi, vdphi = _mounts(t[i], sy)
         v = sy.ride_v[j] if sy.riding[j] else 0.0
         for m in range(n):
@@ -1061,3 +1134,21 @@ def _fit(trace: Trace, ends: Real, a: float, b: float, scale: float) -> ExpSum |
     weight = np.where(s.imag > 0, 2.0, 1.0)
     coef = np.where(keep, c * weight, 0.0)[keep]
     return ExpSum(s[keep], np.zeros(int(keep.sum()), np.int64), coef[None, :]).merged()
+
+
+@numba.njit(cache=True)
+def _modal_accelerations(states: Real, t: Real, sy: System) -> Real:  # pragma: no cover
+    """``q_m''`` at each step end from the equations of motion, shape (T, n)."""
+    n = sy.omega.size
+    out = np.empty((t.size, n))
+    for i in range(t.size):
+        y = states[i]
+        U, W, beta = _low_rank(t[i], sy)
+        wy = W @ y + beta
+        for m in range(n):
+            acc = -(sy.omega[m] ** 2) * y[2 * m] - 2.0 * sy.zeta * sy.omega[m] * y[2 * m + 1]
+            acc /= sy.inertia
+            for r in range(wy.size):
+                acc += U[2 * m + 1, r] * wy[r]
+            out[i, m] = acc
+    return out

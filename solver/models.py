@@ -61,7 +61,10 @@ class _Model(BaseModel):
 
 
 class LoadModel(StrEnum):
-    """How a moving load acts on the beam."""
+    """How a moving load acts on the beam: ``moving_mass`` is the complete model (the load's
+    full inertia, Coriolis and centripetal terms), the default; ``linear_inertia`` is the
+    paper's approximation (the loads' mass smeared over the span); ``moving_force`` its
+    weight alone."""
 
     moving_force = "moving_force"
     linear_inertia = "linear_inertia"
@@ -138,7 +141,11 @@ class Scenario(_Model):
 
     beam: Beam
     loads: list[MovingLoad] = Field(min_length=1, max_length=MAX_LOADS)
-    load_model: LoadModel = LoadModel.linear_inertia
+    load_model: LoadModel = Field(
+        LoadModel.moving_mass,
+        description="moving_mass (default: the complete model), linear_inertia (the paper's "
+        "approximation) or moving_force.",
+    )
     coupling: Coupling = Coupling.one_way
     subsystems: list[Subsystem] = Field(min_length=1, max_length=MAX_SUBSYSTEMS)
     duration: float | None = Field(

@@ -296,3 +296,14 @@ def test_model_check_is_the_full_model_simulation() -> None:
     assert check.no_absorber == bare.relative_displacement.value
     assert check.difference == pytest.approx(check.objective / res.objective - 1, rel=1e-12)
     assert abs(check.difference) > 0.05 and "moving-mass model" in res.message
+
+
+def test_two_way_moving_mass_runs_optuna_and_says_so() -> None:
+    """The twin needs one-way coupling: `auto` on a two-way problem runs optuna on the
+    collocation, and `method` and `message` say so."""
+    p = crane_cab(max_evaluations=24)
+    scn = p.scenarios[0].model_copy(update={"load_model": "moving_mass", "coupling": "two_way"})
+    res = optimize(p.model_copy(update={"scenarios": [scn]}))
+    assert res.method == "optuna" and res.objective < res.baselines.no_absorber
+    assert "auto needs the casadi twin, but a scenario is coupled both ways" in res.message
+    assert res.model_check is None

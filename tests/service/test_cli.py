@@ -36,7 +36,16 @@ def test_main_job(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = capsys.readouterr().out
     assert "no absorber" in out and "paper absorber" in out
     assert out.count("reduction vs no absorber") == 2
-    for name in ("paper_case", "parametric_problem", "crane_cab"):
+    # the crane cab tuned under each load model, each design under every model
+    table = out[out.index("tuned under \\ evaluated under") :].splitlines()
+    assert [r.split()[0] for r in table[1:5]] == [
+        "moving_force",
+        "linear_inertia",
+        "moving_mass",
+        "no",
+    ]
+    assert "linear inertia is within 5 % of the full model on this cab only below" in out
+    for name in ("paper_case", "parametric_problem", "crane_cab", "crane_cab_load_models"):
         assert (tmp_path / f"{name}.png").stat().st_size > 10_000
 
 

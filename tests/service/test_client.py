@@ -38,6 +38,16 @@ def test_simulate_returns_the_model(in_process: Client) -> None:
     assert res.subsystems == simulate(SCENARIO, samples=5).subsystems
 
 
+def test_the_client_sends_the_default_load_model(in_process: Client) -> None:
+    """A scenario built without load_model is the full moving-mass model over HTTP too."""
+    body = json.loads((ROOT / "examples" / "parametric_5m.json").read_text())
+    del body["load_model"]
+    scn = Scenario.model_validate(body)
+    res = in_process.simulate(scn)
+    assert res.solver.method == "collocation"
+    assert res.subsystems == simulate(scn).subsystems
+
+
 def test_invalid_request_carries_the_problem(in_process: Client) -> None:
     body = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
     with pytest.raises(InvalidRequestError) as info:

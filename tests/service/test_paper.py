@@ -46,6 +46,21 @@ def test_paper_reproduces_printed_values(
     )
     assert two < 0.5 * one  # the cab is tuned near the girder: two-way coupling matters there
 
+    # the crane cab tuned under each load model: each design is best under its own model,
+    # and the design tuned to the approximation is far from it under the full model
+    def cross(tuned: str, evaluated: str) -> float:
+        return float(rows[f"Crane cab tuned under {tuned}, evaluated under {evaluated}"]["dvatune"])
+
+    models = ("moving_force", "linear_inertia", "moving_mass")
+    for m in models:
+        assert cross(m, m) == min(cross(t, m) for t in models), m
+    assert cross("linear_inertia", "moving_mass") > 1.2 * cross("moving_mass", "moving_mass")
+    for beam in ("Table 1 test beam", "parametric beam", "Table 3 crane girder"):
+        ratio = float(
+            rows[f"{beam}: load mass ratio beyond which linear inertia is off by > 5 %"]["dvatune"]
+        )
+        assert 1e-3 <= ratio <= 10.0, beam
+
     for name in FIGURES:
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
     page = parse((out / "paper.html").read_text())

@@ -29,13 +29,30 @@ def test_defaults() -> None:
     del body["loads"][0]["entry_time"]
     scn = Scenario.model_validate(body)
     assert (scn.load_model.value, scn.coupling.value, scn.duration, scn.modes, scn.gravity) == (
-        "linear_inertia",
+        "moving_mass",
         "one_way",
         None,
         20,
         9.81,
     )
     assert scn.window == pytest.approx(20.0 / 4.0)
+
+
+def test_the_default_load_model_is_the_full_one() -> None:
+    """moving_mass by default in Python and in the committed HTTP contract; the paper's
+    reproductions name linear_inertia."""
+    import yaml
+
+    body = {k: v for k, v in CONTRACT.items() if k != "load_model"}
+    scn = Scenario.model_validate(body)
+    assert scn.load_model == "moving_mass" and simulate(scn).solver.method == "collocation"
+    spec = yaml.safe_load((ROOT / "openapi.yaml").read_text())
+    assert spec["components"]["schemas"]["Scenario"]["properties"]["load_model"]["default"] == (
+        "moving_mass"
+    )
+    for name in ("parametric_10m", "parametric_5m", "table3_crane"):
+        paper = json.loads((ROOT / "examples" / f"{name}.json").read_text())
+        assert paper["load_model"] == "linear_inertia", name
 
 
 def test_result_contract_names() -> None:

@@ -16,8 +16,21 @@ from tests.solver.moving_mass_cases import moving_mass_scenario
 
 #: Relative agreement of every peak with the time integration (DOP853, rtol 1e-10).
 RTOL = 1e-6
-#: Absolute floor: channels that are zero up to rounding (a subsystem on a support).
+#: Absolute floor: channels that are zero up to rounding (a subsystem on a support), and
+#: that floor relative to the largest peak of the same unit.
 ATOL = 1e-15
+FLOOR = 1e-9
+
+
+def _by_unit(res: Any) -> dict[str, list[float]]:
+    """Every peak of a result grouped by unit: metres, metres per second, per second squared."""
+    out: dict[str, list[float]] = {"m": [res.beam.midspan_deflection.value], "m/s": [], "m/s2": []}
+    unit = {"velocity": "m/s", "acceleration": "m/s2"}
+    for sub in res.subsystems:
+        for q in QUANTITIES:
+            if getattr(sub.peaks, q) is not None:
+                out[unit.get(q, "m")].append(getattr(sub.peaks, q).value)
+    return out
 
 
 def _crane() -> dict[str, Any]:
@@ -42,7 +55,10 @@ def test_random_moving_mass_scenarios_against_time_integration(seed: int) -> Non
     fast = simulate(scn)
     ref = simulate(scn, method="time_integration")
     assert fast.solver.method == "collocation"
-    assert _peaks(fast) == pytest.approx(_peaks(ref), rel=RTOL, abs=ATOL)
+    got, want = _by_unit(fast), _by_unit(ref)
+    for unit in want:  # a subsystem on a support moves by rounding: 1e-9 of the unit's largest
+        floor = max(ATOL, FLOOR * max(want[unit]))
+        assert got[unit] == pytest.approx(want[unit], rel=RTOL, abs=floor), unit
 
 
 @pytest.mark.parametrize("model", ["moving_force", "linear_inertia"])

@@ -94,6 +94,7 @@ def critically_damped(scale: float = 1.0) -> Scenario:
     return Scenario(
         beam=BEAM.model_copy(update={"damping_ratio": 0.03}),
         loads=[MovingLoad(mass=40.0, speed=5.0)],
+        load_model="linear_inertia",  # the closed form's case
         subsystems=[
             Subsystem(mass=m, stiffness=k, damping=scale * 2 * math.sqrt(k * m), position=6.0)
         ],
