@@ -117,12 +117,13 @@ def _optimize(
         check = model_check(problem, best)
     except ValueError as exc:  # the full model's simulation refused (its bounds): say so
         check = None
-        message = f"{message}; no moving-mass check: {exc}"
+        message = _joined(message, f"no moving-mass check: {exc}")
     if check is not None and abs(check.difference) > MODEL_GAP:
-        message = (
-            f"{message}; under the full moving-mass model this design's objective is "
+        message = _joined(
+            message,
+            f"under the full moving-mass model this design's objective is "
             f"{check.objective:.6g} ({check.difference:+.1%}) and the bare subsystem's "
-            f"{check.no_absorber:.6g}: the load model matters here"
+            f"{check.no_absorber:.6g}: the load model matters here",
         )
     return DesignResult(
         absorber=absorber(best.design),
@@ -149,18 +150,16 @@ def model_check(problem: DesignProblem, best: Verified) -> ModelCheck | None:
     None when they all use it already."""
     if all(s.load_model == LoadModel.moving_mass for s in problem.scenarios):
         return None
-    full = problem.model_copy(
-        update={
-            "scenarios": [
-                s.model_copy(update={"load_model": LoadModel.moving_mass})
-                for s in problem.scenarios
-            ]
-        }
-    )
+    full = problem.under(LoadModel.moving_mass)
     objective = evaluate(full, best.design).objective
     bare = evaluate(full, None).objective
     difference = objective / best.objective - 1.0 if best.objective > 0 else 0.0
     return ModelCheck(objective=objective, no_absorber=bare, difference=difference)
+
+
+def _joined(*parts: str) -> str:
+    """Message parts joined by semicolons, empty ones left out."""
+    return "; ".join(p.strip() for p in parts if p.strip())
 
 
 class _Fixed(Exception):  # noqa: N818 (control flow, not an error)

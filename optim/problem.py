@@ -8,7 +8,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
-from solver.models import TINY, Absorber, Integer, NonNegative, Scenario
+from solver.models import TINY, Absorber, Integer, LoadModel, NonNegative, Scenario
 
 #: Largest number of scenarios in one problem.
 MAX_SCENARIOS = 64
@@ -88,6 +88,11 @@ class DesignProblem(_Model):
                     f"scenarios[{i}] has {len(scn.subsystems)} subsystems; no index {j}"
                 )
         return j
+
+    def under(self, load_model: LoadModel) -> DesignProblem:
+        """The same problem with every scenario under `load_model`."""
+        scenarios = [s.model_copy(update={"load_model": load_model}) for s in self.scenarios]
+        return self.model_copy(update={"scenarios": scenarios})
 
 
 class Status(StrEnum):

@@ -20,12 +20,6 @@ MODELS = (LoadModel.moving_force, LoadModel.linear_inertia, LoadModel.moving_mas
 GAP = 0.05
 
 
-def under(problem: DesignProblem, model: LoadModel) -> DesignProblem:
-    """`problem` with every scenario under `model`."""
-    scenarios = [s.model_copy(update={"load_model": model}) for s in problem.scenarios]
-    return problem.model_copy(update={"scenarios": scenarios})
-
-
 @dataclass(frozen=True)
 class Cross:
     """Designs tuned under each model (`tuned`) and every design's objective under every
@@ -39,17 +33,17 @@ class Cross:
 
 def cross(problem: DesignProblem) -> Cross:
     """Tune `problem` under each load model, then evaluate each design under all three."""
-    tuned = [optimize(under(problem, m)) for m in MODELS]
+    tuned = [optimize(problem.under(m)) for m in MODELS]
     values = [
         [
             evaluate(
-                under(problem, m), (r.absorber.mass, r.absorber.stiffness, r.absorber.damping)
+                problem.under(m), (r.absorber.mass, r.absorber.stiffness, r.absorber.damping)
             ).objective
             for m in MODELS
         ]
         for r in tuned
     ]
-    bare = [evaluate(under(problem, m), None).objective for m in MODELS]
+    bare = [evaluate(problem.under(m), None).objective for m in MODELS]
     return Cross(tuned, values, bare)
 
 

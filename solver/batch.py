@@ -13,6 +13,9 @@ design's 4 x 4 eigen-decomposition. The work is in three private modules:
   intervals whose bound reaches the best sample; every local maximum of the fine samples that
   may be the peak is refined on the exact derivatives.
 
+Under ``moving_mass`` (no closed form) the beam is collocated once and its base motion kept
+step by step; each design's subsystem answers it exactly (`solver._batch_stepped`).
+
 No design's true peak is left out by a bound; the refinement's quadratic model leaves about
 1e-9 (the benchmark's designs agree with the full-accuracy `solver.simulate` peaks to about
 1e-9; the tests hold them to 1e-4). The kernels compile when first imported after an install
@@ -175,7 +178,7 @@ def _stepped(scn: Scenario, d: Real, j: int, names: list[str]) -> dict[str, Real
 
 
 def _one_by_one(scn: Scenario, d: Real, j: int, names: list[str]) -> dict[str, Real]:
-    """Fallback for two-way coupling and time integration: one simulation per design."""
+    """Fallback for two-way coupling and (nearly) defective designs: one simulation each."""
     from solver.front import simulate
 
     out = {k: np.zeros(d.shape[0]) for k in names}
