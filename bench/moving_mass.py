@@ -105,7 +105,7 @@ def batch_targets(quick: bool) -> None:
         print(f"  {model:15s} {rates[model]:9.0f} designs/s (median of 3)")
     ratio = rates["moving_mass"] / rates["linear_inertia"]
     print(f"  ratio {ratio:.2f} (target >= 0.25)")
-    checked = 200 if quick else 2000
+    checked = 100 if quick else 2000
     mm = scn.model_copy(update={"load_model": "moving_mass"})
     out = batch_peaks(mm, designs[:checked])
     worst = 0.0

@@ -78,6 +78,9 @@ REFINE_STEPS = 60
 REFINE_XTOL = 1e-7
 #: State slots per subsystem (two-state subsystems leave the absorber's pair at zero).
 SUB = 4
+#: Bound (relative) on what the modes a step leaves unresolved may do to a peak
+#: (`_unresolved`, a pessimistic bound: it takes every such mode's phase as lost).
+UNRESOLVED_RTOL = 1e-6
 #: A collocated peak below this fraction of its channel's largest value is not the peak.
 CONTENDER = 0.99
 #: Phase error of a mode a Gauss step, over ``(h omega)^7``: the 3-stage stability function
@@ -265,8 +268,13 @@ def _accepted(
             # the estimate holds in the asymptotic range only: the change must also have
             # fallen by `CONVERGING` since the last halving (or be at rounding level)
             settled = last is not None and change <= last / CONVERGING
-            error = max(error, _unresolved(run))
-            if error <= COLLOCATION_RTOL and (settled or change <= ROUNDING):
+            unresolved = _unresolved(run)
+            error = max(error, unresolved)
+            if (
+                change / (2.0 ** (2 * STAGES) - 1.0) <= COLLOCATION_RTOL
+                and unresolved <= UNRESOLVED_RTOL
+                and (settled or change <= ROUNDING)
+            ):
                 prev = run
                 break
             last = change
