@@ -239,8 +239,8 @@ def collocate(
 def _accepted(
     scn: Scenario, mats: list[SubsystemMatrices], time_limit: float | None
 ) -> tuple[_Run, float]:
-    """The pass whose step meets `COLLOCATION_RTOL` (or the finest the bounds allow), and its
-    estimated error."""
+    """The pass whose step meets `COLLOCATION_RTOL` and `UNRESOLVED_RTOL` (or the finest that
+    `MAX_HALVINGS` and `MAX_WORK` allow), and its estimated error."""
     deadline = _Clock(end_time(time_limit), time.perf_counter())
     lay = layout(scn, mats)
     t_ev = events(scn)
@@ -264,14 +264,14 @@ def _accepted(
         run = _pass(scn, mats, lay, plans, h, skip, deadline)
         if prev is not None:
             change = _change(prev, run, scn)
-            error = change / (2.0 ** (2 * STAGES) - 1.0)
+            richardson = change / (2.0 ** (2 * STAGES) - 1.0)
             # the estimate holds in the asymptotic range only: the change must also have
             # fallen by `CONVERGING` since the last halving (or be at rounding level)
             settled = last is not None and change <= last / CONVERGING
             unresolved = _unresolved(run)
-            error = max(error, unresolved)
+            error = max(richardson, unresolved)
             if (
-                change / (2.0 ** (2 * STAGES) - 1.0) <= COLLOCATION_RTOL
+                richardson <= COLLOCATION_RTOL
                 and unresolved <= UNRESOLVED_RTOL
                 and (settled or change <= ROUNDING)
             ):
