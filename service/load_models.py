@@ -16,7 +16,8 @@ from solver import LoadModel, Scenario, simulate
 
 #: The load models, the full one last.
 MODELS = (LoadModel.moving_force, LoadModel.linear_inertia, LoadModel.moving_mass)
-#: Relative difference of the midspan peak beyond which linear inertia is no longer close.
+#: Relative difference of the bare subsystem's relative-displacement peak beyond which linear
+#: inertia is no longer close to the full model.
 GAP = 0.05
 
 

@@ -27,9 +27,9 @@ from solver import Scenario, SimulationResult, simulate
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 #: Series samples of every history drawn.
 SAMPLES = 3000
-#: Modes of the load-model comparison: `moving_mass` takes the time-integration path, whose
-#: cost grows with the highest mode's frequency; the midspan peak under `linear_inertia`
-#: moves by 0.07 % from 5 to 20 modes, far less than the differences the comparison shows.
+#: Modes of the load-model comparison (as in earlier reproductions, to compare with them): the
+#: midspan peak under `linear_inertia` moves by 0.07 % from 5 to 20 modes, far less than the
+#: differences the comparison shows.
 MODEL_MODES = 5
 
 
@@ -299,7 +299,11 @@ def reproduce(out: Path) -> list[Value]:
 #: The paper's beams, each with its own subsystem, for the mass ratio where linear inertia
 #: parts from the full model (8 modes: the threshold moves by under 1 % beyond on two of
 #: them, by 8 % on the light test beam).
-BEAMS = {"Table 1 test beam": "table2_beam", "parametric beam": "parametric_10m"}
+BEAMS = {
+    "Table 1 test beam": "table2_beam",
+    "parametric beam": "parametric_10m",
+    "Table 3 crane girder": "table3_crane",
+}
 THRESHOLD_MODES = 8
 
 
@@ -326,8 +330,7 @@ def _load_model_study(out: Path) -> list[Value]:
                     f"beyond the paper ({row.method})",
                 )
             )
-    beams = {**BEAMS, "Table 3 crane girder": "table3_crane"}
-    for label, name in beams.items():
+    for label, name in BEAMS.items():
         ratio = load_models.threshold(example(name, modes=THRESHOLD_MODES), lo=1e-3)
         values.append(
             Value(
