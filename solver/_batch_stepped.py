@@ -152,28 +152,6 @@ def _propagators(
 
 
 @numba.njit(cache=True)
-def _channels(
-    x: Real, A: Real, ycoef: Real, ucoef: Real, tau: float, out: Real
-) -> None:  # pragma: no cover - compiled
-    """The `CHANNELS` of state x at local time tau of a step with base motion `ycoef`."""
-    Y = 0.0
-    u = 0.0
-    tp = 1.0
-    for p in range(DEGREE + 1):
-        Y += ycoef[p] * tp
-        u += ucoef[p] * tp
-        tp *= tau
-    acc = u
-    for b in range(4):
-        acc += A[1, b] * x[b]
-    out[0] = x[0]
-    out[1] = x[1]
-    out[2] = acc
-    out[3] = x[0] - Y
-    out[4] = x[2] - x[0]
-
-
-@numba.njit(cache=True)
 def _state(
     x0: Real, E: Real, T: Real, ucoef: Real, out: Real
 ) -> None:  # pragma: no cover - compiled
@@ -310,7 +288,7 @@ def _designs(
                     _propagators(lam[d], V[d], Vinv[d], taus[i], E[i], T[i])
             uc = ucoef[k]
             yc = ycoef[k]
-            for i in range(M):
+            for i in range(M):  # `_state` and the channels of `_jets`, inlined: the hot loop
                 Ei, Ti = E[i], T[i]
                 for a in range(4):
                     acc = Ei[a, 0] * x[0] + Ei[a, 1] * x[1] + Ei[a, 2] * x[2] + Ei[a, 3] * x[3]
