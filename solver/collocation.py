@@ -36,7 +36,7 @@ from solver._batch_stepped import DEGREE, Trace, hermite
 from solver.channels import PER_SUBSYSTEM
 from solver.errors import SolverError
 from solver.expsum import DefectiveError, ExpSum
-from solver.integrate import TimeLimitError, end_time
+from solver.integrate import TimeLimitError, end_time, fold_samples
 from solver.models import QUANTITIES, Coupling, LoadModel, Scenario
 from solver.peaks import segment_peaks
 from solver.system import (
@@ -48,7 +48,7 @@ from solver.system import (
     subsystem_matrices,
     wavenumbers,
 )
-from solver.tolerances import COLLOCATION_RTOL, COLLOCATION_STEP, INTEGRATE_CANDIDATES
+from solver.tolerances import COLLOCATION_RTOL, COLLOCATION_STEP
 
 Real = NDArray[np.float64]
 Int = NDArray[np.int64]
@@ -60,7 +60,7 @@ STAGES = 3
 MAX_WORK = 10_000_000
 #: Steps integrated between two looks at the clock.
 CHUNK = 512
-#: One-way scenarios whose accepted pass is kept for their base motions.
+#: One-way scenarios whose accepted pass (and base-motion trace) is kept for their base motions.
 TRACES = 8
 #: Halvings of the step at most (each doubles the work).
 MAX_HALVINGS = 8
@@ -288,7 +288,15 @@ def base_trace(scn: Scenario, j: int) -> tuple[Trace, float]:
     """Subsystem j's base motion under one-way coupling, step by step (for `solver.batch`):
     a quintic per step of the accepted collocation (closed-form segments cut to the same
     step), and the peak of |Y| (m)."""
-    mats, run = _one_way(scn)
+    if scn.coupling == Coupling.two_way:
+        raise SolverError("`scn`: a base motion apart from the absorber exists only one-way")
+    return _trace_of(scn.model_dump_json(warnings=False), j)
+
+
+@functools.lru_cache(maxsize=TRACES)
+def _trace_of(body: str, j: int) -> tuple[Trace, float]:
+    scn = Scenario.model_validate_json(body)
+    mats, run = _one_way_of(body)
     return _trace(scn, j, mats, run)
 
 
@@ -527,20 +535,12 @@ def _fold(
     step does not resolve are too small to move a peak: `_unresolved`.)
     """
     margin = 1.0 - 2.0 * (1.0 - np.cos(0.5 * COLLOCATION_STEP))
-    padded = np.pad(x, ((0, 0), (1, 1)), constant_values=-1.0)
-    local = (padded[:, 1:-1] >= padded[:, :-2]) & (padded[:, 1:-1] >= padded[:, 2:])
-    for c in range(x.shape[0]):
-        top = x[c].max()
-        if top == 0.0 or top < values[c] * margin:
-            continue
-        idx = np.flatnonzero(local[c] & (x[c] >= margin * top))
-        for i in idx[np.argsort(x[c, idx])[::-1][:INTEGRATE_CANDIDATES]]:
-            lo, hi = t[max(i - 1, 0)], t[min(i + 1, t.size - 1)]
-            v, tv = _brent(states, t0, h, c, float(lo), float(hi), sy, GAUSS)
-            if x[c, i] > v:
-                v, tv = x[c, i], t[i]
-            if v > values[c]:
-                values[c], times[c] = v, tv
+
+    def brent(c: int, lo: float, hi: float) -> tuple[float, float]:
+        v, tv = _brent(states, t0, h, c, lo, hi, sy, GAUSS)
+        return float(v), float(tv)
+
+    fold_samples(values, times, x, t, margin, brent)
 
 
 def _unresolved(run: _Run) -> float:
@@ -1059,7 +1059,7 @@ def base_motions(scn: Scenario, j: int) -> list[tuple[float, float, ExpSum]]:
     For `optim.twin`, which needs plain exponentials; `solver.batch` uses the trace itself.
     """
     mats, run = _one_way(scn)
-    trace, y_peak = _trace(scn, j, mats, run)
+    trace, y_peak = base_trace(scn, j)
     row = channels.channel(j, "beam_deflection")
     ends = np.concatenate([trace.t0, [trace.t0[-1] + trace.h[-1]]])
     scale = max(y_peak, 1e-300)

@@ -299,22 +299,47 @@ def _update(
     every local maximum within that margin of the best may hold the peak.
     """
     margin = 1.0 - 2.0 * (1.0 - np.cos(np.pi / SAMPLES_PER_PERIOD))
+
+    def bounded(c: int, lo: float, hi: float) -> tuple[float, float]:
+        r = minimize_scalar(
+            lambda s: -abs(out(np.array([s]))[c, 0]),
+            bounds=(lo, hi),
+            method="bounded",
+            options={"xatol": 1e-13 * max(1.0, hi)},
+        )
+        return -float(r.fun), float(r.x)
+
+    fold_samples(values, times, x, t, margin, bounded if refine else None)
+
+
+def fold_samples(
+    values: Real,
+    times: Real,
+    x: Real,
+    t: Real,
+    margin: float,
+    refine: Callable[[int, float, float], tuple[float, float]] | None,
+) -> None:
+    """Fold sampled |outputs| `x` (channels, T) at times `t` into the peaks `values`, `times`.
+
+    Every local maximum within `margin` of its channel's best sample may hold the peak: the
+    `INTEGRATE_CANDIDATES` highest are refined by ``refine(channel, lo, hi) -> (value, time)``
+    on their neighbours' bracket (None: the samples stand). A channel whose best sample cannot
+    reach its peak so far even by the margin is skipped.
+    """
     padded = np.pad(x, ((0, 0), (1, 1)), constant_values=-1.0)
     local = (padded[:, 1:-1] >= padded[:, :-2]) & (padded[:, 1:-1] >= padded[:, 2:])
     for c in range(x.shape[0]):
         top = x[c].max()
+        if top == 0.0 or top < values[c] * margin:
+            continue
         idx = np.flatnonzero(local[c] & (x[c] >= margin * top))
         for i in idx[np.argsort(x[c, idx])[::-1][:INTEGRATE_CANDIDATES]]:
             v, tv = x[c, i], t[i]
             lo, hi = t[max(i - 1, 0)], t[min(i + 1, t.size - 1)]
-            if refine and v > 0 and hi > lo:
-                r = minimize_scalar(
-                    lambda s, c=c: -abs(out(np.array([s]))[c, 0]),
-                    bounds=(lo, hi),
-                    method="bounded",
-                    options={"xatol": 1e-13 * max(1.0, hi)},
-                )
-                if -r.fun > v:
-                    v, tv = -r.fun, float(r.x)
+            if refine is not None and v > 0 and hi > lo:
+                rv, rt = refine(c, float(lo), float(hi))
+                if rv > v:
+                    v, tv = rv, rt
             if v > values[c]:
                 values[c], times[c] = v, tv
