@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -39,23 +41,36 @@ def test_values_match_numpy(setup: tuple[object, Twin, ca.Function, np.ndarray])
         np.testing.assert_allclose(g, r, rtol=0, atol=1e-9 * np.abs(r).max(), err_msg=name)
 
 
+def _assert_jacobian(
+    fun: ca.Function, values: Callable[[np.ndarray], list[np.ndarray]], h: float, rtol: float
+) -> None:
+    """The twin's AD Jacobian at log(DESIGN) against central differences of `values`
+    (per channel, in `CHANNELS` order) with step h, to `rtol` of each column's largest."""
+    z = ca.MX.sym("z", 3)
+    jac = ca.Function("J", [z], [ca.jacobian(o, z) for o in fun(z)])
+    z0 = np.log(DESIGN)
+    J = [np.array(j) for j in jac(z0)]
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = h
+        up, down = values(z0 + e), values(z0 - e)
+        for name, jk, u, d in zip(CHANNELS, J, up, down, strict=True):
+            fd = (u - d) / (2 * h)
+            np.testing.assert_allclose(
+                jk[:, k], fd, rtol=0, atol=rtol * np.abs(fd).max(), err_msg=name
+            )
+
+
 def test_gradients_match_finite_differences(
     setup: tuple[object, Twin, ca.Function, np.ndarray],
 ) -> None:
     p, _, fun, times = setup
-    z = ca.MX.sym("z", 3)
-    jac = ca.Function("J", [z], [ca.jacobian(o, z) for o in fun(z)])
-    J = [np.array(j) for j in jac(np.log(DESIGN))]
-    h = 1e-5
-    for k in range(3):
-        e = np.zeros(3)
-        e[k] = h
-        up = _numpy(p, DESIGN * np.exp(e), times)
-        down = _numpy(p, DESIGN * np.exp(-e), times)
-        for name, jk in zip(CHANNELS, J, strict=True):
-            fd = (up[INDEX[name]] - down[INDEX[name]]) / (2 * h)
-            scale = np.abs(fd).max()
-            np.testing.assert_allclose(jk[:, k], fd, rtol=0, atol=1e-6 * scale, err_msg=name)
+
+    def numpy_values(z: np.ndarray) -> list[np.ndarray]:
+        ref = _numpy(p, np.exp(z), times)
+        return [ref[INDEX[name]] for name in CHANNELS]
+
+    _assert_jacobian(fun, numpy_values, 1e-5, 1e-6)
 
 
 def test_twin_rejects_two_way() -> None:
@@ -157,18 +172,4 @@ def test_moving_mass_twin_gradients_match_finite_differences(
     moving_mass: tuple[object, Twin, ca.Function, np.ndarray],
 ) -> None:
     _, _, fun, _ = moving_mass
-    z = ca.MX.sym("z", 3)
-    jac = ca.Function("J", [z], [ca.jacobian(o, z) for o in fun(z)])
-    z0 = np.log(DESIGN)
-    J = [np.array(j) for j in jac(z0)]
-    h = 1e-6
-    for k in range(3):
-        e = np.zeros(3)
-        e[k] = h
-        up = [np.array(v).ravel() for v in fun(z0 + e)]
-        down = [np.array(v).ravel() for v in fun(z0 - e)]
-        for name, jk, u, d in zip(CHANNELS, J, up, down, strict=True):
-            fd = (u - d) / (2 * h)
-            np.testing.assert_allclose(
-                jk[:, k], fd, rtol=0, atol=1e-5 * np.abs(fd).max(), err_msg=name
-            )
+    _assert_jacobian(fun, lambda z: [np.array(v).ravel() for v in fun(z)], 1e-6, 1e-5)
