@@ -255,12 +255,12 @@ def test_pareto_under_a_budget_reaches_every_mass() -> None:
     assert res.evaluations <= 120 + IPOPT_SLACK
 
 
-def test_moving_mass_search_keeps_its_time_bound() -> None:
-    """Under moving_mass a search runs on the collocation: a 1 s optuna search ends on its
-    budget with a design whose reported objective is its full-model value."""
+def test_moving_mass_search_keeps_its_budget() -> None:
+    """Under moving_mass a search runs on the collocation: an optuna search of 40 evaluations
+    ends on its budget with a design whose reported objective is its full-model value."""
     body = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
     body["scenarios"][0]["load_model"] = "moving_mass"
-    body.update(method="optuna", time_limit=1.0)
+    body.update(method="optuna", max_evaluations=40)
     p = DesignProblem.model_validate(body)
     res = optimize(p)
     assert res.status is Status.budget_exhausted and res.method == "optuna"
