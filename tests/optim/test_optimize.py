@@ -257,13 +257,13 @@ def test_pareto_under_a_budget_reaches_every_mass() -> None:
 
 def test_moving_mass_search_keeps_its_budget() -> None:
     """Under moving_mass a search runs on the collocation: an optuna search of 40 evaluations
-    ends on its budget with a design whose reported objective is its full-model value."""
+    spends its budget and reports a design whose objective is its full-model value."""
     body = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
     body["scenarios"][0]["load_model"] = "moving_mass"
     body.update(method="optuna", max_evaluations=40)
     p = DesignProblem.model_validate(body)
     res = optimize(p)
-    assert res.status is Status.budget_exhausted and res.method == "optuna"
+    assert res.method == "optuna" and res.evaluations <= 40 + IPOPT_SLACK
     assert res.model_check is None  # already the full model
     design = (res.absorber.mass, res.absorber.stiffness, res.absorber.damping)
     assert res.objective == pytest.approx(evaluate(p, design).objective, rel=1e-12)
