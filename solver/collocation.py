@@ -83,9 +83,39 @@ SUB = 4
 UNRESOLVED_RTOL = 1e-6
 #: A collocated peak below this fraction of its channel's largest value is not the peak.
 CONTENDER = 0.99
-#: Phase error of a mode a Gauss step, over ``(h omega)^7``: the 3-stage stability function
-#: (Pade 3/3) errs from ``exp(z)`` by ``(3!)^2 / (6! 7!) z^7``.
-PHASE = 36.0 / (720.0 * 5040.0)
+#: Numerator of the collocation's stability function ``R(z) = P(z) / P(-z)`` (the diagonal
+#: Pade approximant of ``exp(z)``), by power: ``s! (2s - j)! / ((2s)! j! (s - j)!)``.
+PADE = np.array(
+    [
+        math.factorial(STAGES)
+        * math.factorial(2 * STAGES - j)
+        / (math.factorial(2 * STAGES) * math.factorial(j) * math.factorial(STAGES - j))
+        for j in range(STAGES + 1)
+    ]
+)
+
+
+def _phase_range() -> float:
+    """The first positive root of ``Im P(i theta)``: below it the phase of ``P(i theta)`` is
+    continuous under ``arctan2`` (``P(i theta)`` has not yet crossed the negative real axis)."""
+    odd = np.zeros(STAGES + 1)
+    odd[1::2] = PADE[1::2] * (-1.0) ** np.arange(odd[1::2].size)  # Im P(i theta), by power
+    roots = np.roots(odd[::-1])
+    positive = [r.real for r in roots if abs(r.imag) < 1e-9 and r.real > 1e-9]
+    return min(positive, default=math.inf)
+
+
+#: Below this ``h omega`` `phase_error` is exact; above it a step's phase is taken as lost.
+PHASE_RANGE = _phase_range()
+
+
+def phase_error(theta: Real) -> Real:
+    """Phase error (rad) of one collocation step on an undamped oscillation, ``theta = h
+    omega``: ``|arg R(i theta) - theta|``, with ``arg R(i theta) = 2 arg P(i theta)``; pi
+    beyond `PHASE_RANGE`."""
+    z = 1j * theta
+    p = np.polynomial.polynomial.polyval(z, PADE)
+    return np.where(theta < PHASE_RANGE, np.abs(2.0 * np.angle(p) - theta), np.pi)
 
 
 def _butcher(s: int) -> tuple[Real, Real, Real]:
@@ -147,9 +177,12 @@ def layout(scn: Scenario, mats: list[SubsystemMatrices]) -> Layout:
         else:
             assert sub.on_load is not None
             ride[j] = sub.on_load
+    kappa = wavenumbers(scn)
+    # the kernels' mode shapes take harmonic wavenumbers (`_harmonics`)
+    assert np.allclose(kappa, kappa[0] * np.arange(1.0, kappa.size + 1.0), rtol=1e-13, atol=0.0)
     return Layout(
         omega=beam_omegas(scn),
-        kappa=wavenumbers(scn),
+        kappa=kappa,
         zeta=scn.beam.damping_ratio,
         gain=2.0 / scn.beam.total_mass,
         gravity=scn.gravity,
@@ -546,12 +579,13 @@ def _fold(
 def _unresolved(run: _Run) -> float:
     """Largest relative error that the beam modes' phase errors may leave in a peak.
 
-    Gauss collocation keeps every mode's amplitude and errs in its phase by about
-    ``PHASE (h omega)^7`` a step (at most a half turn). Near each collocated peak (one period
-    of the first mode either side) a mode's free oscillation is bounded by
-    ``max |q_m''| / omega_m^2`` (its slow, forced part hardly accelerates); it reaches the
-    channel through `_weights`. The sum over the modes of oscillation times accumulated phase
-    error (since the segment began), over the channel's largest value anywhere, is the bound.
+    Gauss collocation keeps every mode's amplitude and errs in its phase by `phase_error` a
+    step. Near each collocated peak (one period of the first mode either side) a mode's free
+    oscillation is bounded by ``max |q_m''| / omega_m^2`` (its slow, forced part hardly
+    accelerates); it reaches the
+    channel through `_weights`. The sum over the modes of oscillation times what the
+    accumulated phase error d (since the segment began) can move it, ``min(d, 2)``, over the
+    channel's largest value anywhere, is the bound.
     """
     worst = 0.0
     scale = _scale(run, np.full(run.values.size, np.inf))
@@ -559,8 +593,6 @@ def _unresolved(run: _Run) -> float:
         if isinstance(piece, ExpSum):
             continue
         states, sy = piece
-        t = t0 + h * np.arange(states.shape[0], dtype=float)
-        osc = np.abs(_modal_accelerations(states, t, sy)) / sy.omega**2  # (steps + 1, n)
         weights = _weights(sy)
         reach = max(1, math.ceil(2.0 * np.pi / (sy.omega[0] * h)))
         # a collocated peak far below the channel's largest value cannot become the peak
@@ -568,8 +600,11 @@ def _unresolved(run: _Run) -> float:
             k = round((run.times[c] - t0) / h)
             if not 0 <= k < states.shape[0]:
                 continue
-            near = osc[max(0, k - reach) : k + reach + 1].max(axis=0)
-            phase = np.minimum(np.pi, max(k, 1) * PHASE * (h * sy.omega) ** 7)
+            lo, hi = max(0, k - reach), min(states.shape[0], k + reach + 1)
+            t = t0 + h * np.arange(lo, hi, dtype=float)
+            near = np.abs(_modal_accelerations(states[lo:hi], t, sy)).max(axis=0) / sy.omega**2
+            # a phase error d moves an oscillation of amplitude a by 2 a |sin(d / 2)| at most
+            phase = np.minimum(2.0, max(k, 1) * phase_error(h * sy.omega))
             worst = max(worst, float(weights[c] @ (near * phase)) / scale[c])
     return worst
 
@@ -618,6 +653,7 @@ class System(NamedTuple):
     sub_in: Real  # (J, 2) weights of Y and Y' in the velocity row
     sub_force: Real  # (J, 2) K1, C1
     sub_pos: Real  # (J,) fixed positions, m (riding: unused)
+    sub_phi: Real  # (J, n) the mode shapes at the fixed positions (riding: unused)
     ride_v: Real  # (J,) speed of the load ridden, m/s
     ride_t: Real  # (J,) its entry time, s
     riding: NDArray[np.bool_]  # (J,)
@@ -657,6 +693,7 @@ def system(lay: Layout, active: Int, ratio: float) -> System:
         sub_in=lay.sub_in,
         sub_force=lay.sub_force,
         sub_pos=np.nan_to_num(lay.sub_pos),
+        sub_phi=np.sin(np.outer(np.nan_to_num(lay.sub_pos), lay.kappa)),
         ride_v=np.where(riding, lay.load_speed[ridden] if ridden.size else 0.0, 0.0),
         ride_t=np.where(riding, lay.load_entry[ridden] if ridden.size else 0.0, 0.0),
         riding=riding,
@@ -674,17 +711,38 @@ def _mounts(t: float, sy: System) -> tuple[Real, Real]:  # pragma: no cover - co
     for j in range(J):
         if not sy.mounted[j]:
             continue
-        x = sy.ride_v[j] * (t - sy.ride_t[j]) if sy.riding[j] else sy.sub_pos[j]
-        v = sy.ride_v[j] if sy.riding[j] else 0.0
+        if not sy.riding[j]:
+            phi[j] = sy.sub_phi[j]
+            continue
+        v = sy.ride_v[j]
+        _harmonics(sy.kappa[0] * v * (t - sy.ride_t[j]), phi[j], vdphi[j])
         for m in range(n):
-            phi[j, m] = math.sin(sy.kappa[m] * x)
-            vdphi[j, m] = v * sy.kappa[m] * math.cos(sy.kappa[m] * x)
+            vdphi[j, m] *= v * sy.kappa[m]
     return phi, vdphi
 
 
 @numba.njit(cache=True)
-def _low_rank(t: float, sy: System) -> tuple[Real, Real, Real]:  # pragma: no cover - compiled
-    """``F(t) - F0 = U W`` and ``b(t) = U beta`` at time t: U (N, r), W (r, N), beta (r,).
+def _harmonics(theta: float, sines: Real, cosines: Real) -> None:  # pragma: no cover
+    """``sin((m + 1) theta)`` and ``cos((m + 1) theta)`` for m < len(sines), by the angle-sum
+    recurrence (two trigonometric calls, rounding growing as m eps): the mode shapes
+    ``sin(kappa_m x)`` and slopes, the wavenumbers being ``(m + 1) kappa_0`` (`system`)."""
+    s1, c1 = math.sin(theta), math.cos(theta)
+    s, c = s1, c1
+    for m in range(sines.size):
+        sines[m], cosines[m] = s, c
+        s, c = s * c1 + c * s1, c * c1 - s * s1
+
+
+@numba.njit(cache=True)
+def _rank(sy: System) -> int:  # pragma: no cover - compiled
+    """Rank of ``F(t) - F0``: a column per load, per subsystem, and per mount force two-way."""
+    return sy.load_mass.size + sy.sub_pos.size * (2 if sy.two_way else 1)
+
+
+@numba.njit(cache=True)
+def _low_rank(t: float, sy: System, U: Real, W: Real, beta: Real) -> None:  # pragma: no cover
+    """``F(t) - F0 = U W`` and ``b(t) = U beta`` at time t into zeroed U (N, r), W (r, N) and
+    beta (r,), r = `_rank`.
 
     Columns: each load (its contact force on the modal accelerations), each subsystem's base
     input (on its velocity row), and under two-way coupling each mount force on the beam.
@@ -693,10 +751,6 @@ def _low_rank(t: float, sy: System) -> tuple[Real, Real, Real]:  # pragma: no co
     """
     n, k, J = sy.omega.size, sy.load_mass.size, sy.sub_pos.size
     N = 2 * n + SUB * J
-    r = k + J + (J if sy.two_way else 0)
-    U = np.zeros((N, r))
-    W = np.zeros((r, N))
-    beta = np.zeros(r)
     g = sy.gain / sy.inertia
     phi_s, vdphi_s = _mounts(t, sy)
     for j in range(J):  # base input wy Y + wv Y' on the subsystem's velocity row
@@ -705,7 +759,8 @@ def _low_rank(t: float, sy: System) -> tuple[Real, Real, Real]:  # pragma: no co
         for m in range(n):
             W[col, 2 * m] = sy.sub_in[j, 0] * phi_s[j, m] + sy.sub_in[j, 1] * vdphi_s[j, m]
             W[col, 2 * m + 1] = sy.sub_in[j, 1] * phi_s[j, m]
-    WF = np.zeros((J, N))  # two-way: mount force K1 X + C1 X' - K1 Y - C1 Y' on the beam
+    # two-way: mount force K1 X + C1 X' - K1 Y - C1 Y' on the beam
+    WF = np.zeros((J if sy.two_way else 0, N))
     if sy.two_way:
         for j in range(J):
             if not sy.mounted[j]:
@@ -719,14 +774,13 @@ def _low_rank(t: float, sy: System) -> tuple[Real, Real, Real]:  # pragma: no co
                 U[2 * m + 1, k + J + j] = g * phi_s[j, m]
             W[k + J + j] = WF[j]
     if k == 0:
-        return U, W, beta
+        return
     phi = np.zeros((k, n))
     dphi = np.zeros((k, n))
     for i in range(k):
-        x = sy.load_v[i] * (t - sy.load_t[i])
+        _harmonics(sy.kappa[0] * sy.load_v[i] * (t - sy.load_t[i]), phi[i], dphi[i])
         for m in range(n):
-            phi[i, m] = math.sin(sy.kappa[m] * x)
-            dphi[i, m] = sy.kappa[m] * math.cos(sy.kappa[m] * x)
+            dphi[i, m] *= sy.kappa[m]
     S = np.eye(k)
     rows = np.zeros((k, N))  # M (phi^T D + 2 v phi'^T q' + v^2 phi''^T q) as rows on the state
     for i in range(k):
@@ -753,7 +807,7 @@ def _low_rank(t: float, sy: System) -> tuple[Real, Real, Real]:  # pragma: no co
                     rows[i, c] += share * WF[j, c]
         for c in range(N):
             rows[i, c] *= sy.inert_mass[i]
-    Sinv = np.linalg.inv(S)
+    Sinv = _solve(S, np.eye(k))
     for i in range(k):
         for m in range(n):
             U[2 * m + 1, i] = g * phi[i, m]
@@ -761,13 +815,47 @@ def _low_rank(t: float, sy: System) -> tuple[Real, Real, Real]:  # pragma: no co
             beta[i] += Sinv[i, i2] * sy.load_mass[i2] * sy.grav
             for c in range(N):
                 W[i, c] -= Sinv[i, i2] * rows[i2, c]
-    return U, W, beta
 
 
 @numba.njit(cache=True)
-def _block_inverses(h: float, sy: System, A: Real) -> tuple[Real, Real]:  # pragma: no cover
-    """Inverses of ``I - h A (x) F0_b`` per block of F0, stage-major: modes (n, 2s, 2s) and
-    subsystems (J, SUB s, SUB s)."""
+def _solve(A: Real, B: Real) -> Real:  # pragma: no cover - compiled
+    """``A^-1 B`` for a small dense A (a few rows): Gaussian elimination with partial
+    pivoting, in place of a LAPACK call whose set-up costs more than the arithmetic."""
+    n = A.shape[0]
+    M, X = A.copy(), B.copy()
+    for c in range(n):
+        p = c
+        for i in range(c + 1, n):
+            if abs(M[i, c]) > abs(M[p, c]):
+                p = i
+        if p != c:
+            for j in range(n):
+                M[c, j], M[p, j] = M[p, j], M[c, j]
+            for j in range(X.shape[1]):
+                X[c, j], X[p, j] = X[p, j], X[c, j]
+        for i in range(c + 1, n):
+            f = M[i, c] / M[c, c]
+            if f != 0.0:
+                for j in range(c, n):
+                    M[i, j] -= f * M[c, j]
+                for j in range(X.shape[1]):
+                    X[i, j] -= f * X[c, j]
+    for c in range(n - 1, -1, -1):
+        for j in range(X.shape[1]):
+            acc = X[c, j]
+            for i in range(c + 1, n):
+                acc -= M[c, i] * X[i, j]
+            X[c, j] = acc / M[c, c]
+    return X
+
+
+@numba.njit(cache=True)
+def _block_inverses(
+    h: float, sy: System, A: Real
+) -> tuple[Real, Real, Real, Real]:  # pragma: no cover - compiled
+    """Inverses of ``K = I - h A (x) F0_b`` per block of F0, stage-major: modes (n, 2s, 2s) and
+    subsystems (J, SUB s, SUB s); and ``K^-1 (h A e_q (x) I)`` per block and stage q, modes
+    (n, s, 2s, 2) and subsystems (J, s, SUB s, SUB)."""
     s, n, J = A.shape[0], sy.omega.size, sy.sub_matrix.shape[0]
     modes = np.empty((n, 2 * s, 2 * s))
     F = np.zeros((2, 2))
@@ -781,7 +869,7 @@ def _block_inverses(h: float, sy: System, A: Real) -> tuple[Real, Real]:  # prag
                 for a in range(2):
                     for b in range(2):
                         M[2 * st + a, 2 * q + b] -= h * A[st, q] * F[a, b]
-        modes[m] = np.linalg.inv(M)
+        modes[m] = _solve(M, np.eye(2 * s))
     subs = np.empty((J, SUB * s, SUB * s))
     for j in range(J):
         M = np.eye(SUB * s)
@@ -790,8 +878,22 @@ def _block_inverses(h: float, sy: System, A: Real) -> tuple[Real, Real]:  # prag
                 for a in range(SUB):
                     for b in range(SUB):
                         M[SUB * st + a, SUB * q + b] -= h * A[st, q] * sy.sub_matrix[j, a, b]
-        subs[j] = np.linalg.inv(M)
-    return modes, subs
+        subs[j] = _solve(M, np.eye(SUB * s))
+    # K^-1 (h A e_q (x) I) per block and stage q: K^-1 of a column that enters at stage q only
+    cmodes = np.zeros((n, s, 2 * s, 2))
+    csubs = np.zeros((J, s, SUB * s, SUB))
+    for q in range(s):
+        for p in range(s):
+            w = h * A[p, q]
+            for m in range(n):
+                for row in range(2 * s):
+                    for b in range(2):
+                        cmodes[m, q, row, b] += modes[m, row, 2 * p + b] * w
+            for j in range(J):
+                for row in range(SUB * s):
+                    for b in range(SUB):
+                        csubs[j, q, row, b] += subs[j, row, SUB * p + b] * w
+    return modes, subs, cmodes, csubs
 
 
 @numba.njit(cache=True)
@@ -825,25 +927,32 @@ def _apply(modes: Real, subs: Real, Z: Real, out: Real) -> None:  # pragma: no c
 
 @numba.njit(cache=True)
 def _step(
-    y0: Real, t0: float, h: float, modes: Real, subs: Real, sy: System, gs: Gauss
+    y0: Real,
+    t0: float,
+    h: float,
+    blocks: tuple[Real, Real, Real, Real],
+    sy: System,
+    gs: Gauss,
 ) -> Real:  # pragma: no cover - compiled
     """One collocation step of length h (s) from state y0 at t0 (s): the state at t0 + h.
 
     The stage equations ``(K - U W) Z = rhs`` are solved by the Woodbury identity, with ``K``
-    block-diagonal (its inverses `modes`, `subs` for this h) and ``U W`` of rank s r.
+    block-diagonal (`blocks`: `_block_inverses` for this h) and ``U W`` of rank s r.
     """
+    modes, subs, cmodes, csubs = blocks
     A, d = gs.A, gs.d
+    n, J = modes.shape[0], subs.shape[0]
     s, N = gs.c.size, y0.size
-    r = sy.load_mass.size + sy.sub_pos.size * (2 if sy.two_way else 1)
-    Us = np.empty((s, N, r))
-    Ws = np.empty((s, r, N))
+    r = _rank(sy)
+    Us = np.zeros((s, N, r))
+    Ws = np.zeros((s, r, N))
+    betas = np.zeros((s, r))
     rhs = np.empty((s, N))
     for st in range(s):
         rhs[st] = y0
     for q in range(s):
-        U, W, beta = _low_rank(t0 + gs.c[q] * h, sy)
-        Us[q] = U
-        Ws[q] = W
+        U, beta = Us[q], betas[q]
+        _low_rank(t0 + gs.c[q] * h, sy, U, Ws[q], beta)
         for i in range(N):
             b = 0.0
             for j in range(r):
@@ -853,17 +962,40 @@ def _step(
                     rhs[st, i] += h * A[st, q] * b
     X0 = np.empty((s, N))
     _apply(modes, subs, rhs, X0)
-    Z = X0
+    y1 = y0.copy()  # y0 + sum_st d_st (Z_st - y0)
+    for st in range(s):
+        for i in range(N):
+            y1[i] += d[st] * (X0[st, i] - y0[i])
     if r > 0:
         R = s * r
-        KU = np.empty((R, s, N))  # K^-1 of each column of h (A (x) I) blockdiag(U_q)
-        col = np.zeros((s, N))
+        KU = np.zeros((R, s, N))  # K^-1 of each column of h (A (x) I) blockdiag(U_q)
+        lo = np.full(R, N)  # each column's nonzero rows: [lo, hi) (a column touches few
+        hi = np.zeros(R, np.int64)  # blocks: the modes, or one subsystem)
         for q in range(s):
             for j in range(r):
-                for st in range(s):
-                    for i in range(N):
-                        col[st, i] = h * A[st, q] * Us[q, i, j]
-                _apply(modes, subs, col, KU[q * r + j])
+                p = q * r + j
+                out = KU[p]
+                for m in range(n):
+                    u0, u1 = Us[q, 2 * m, j], Us[q, 2 * m + 1, j]
+                    if u0 == 0.0 and u1 == 0.0:
+                        continue
+                    lo[p], hi[p] = min(lo[p], 2 * m), max(hi[p], 2 * m + 2)
+                    G = cmodes[m, q]
+                    for st in range(s):
+                        for a in range(2):
+                            out[st, 2 * m + a] = G[2 * st + a, 0] * u0 + G[2 * st + a, 1] * u1
+                for jj in range(J):
+                    o = 2 * n + SUB * jj
+                    if not Us[q, o : o + SUB, j].any():
+                        continue
+                    lo[p], hi[p] = min(lo[p], o), max(hi[p], o + SUB)
+                    G = csubs[jj, q]
+                    for st in range(s):
+                        for a in range(SUB):
+                            acc = 0.0
+                            for b in range(SUB):
+                                acc += G[SUB * st + a, b] * Us[q, o + b, j]
+                            out[st, o + a] = acc
         C = np.eye(R)
         wx = np.empty(R)
         for q in range(s):
@@ -875,19 +1007,15 @@ def _step(
                 wx[row] = acc
                 for p in range(R):
                     acc = 0.0
-                    for i in range(N):
+                    for i in range(lo[p], hi[p]):
                         acc += Ws[q, j, i] * KU[p, q, i]
                     C[row, p] -= acc
-        alpha = np.linalg.solve(C, wx)
-        Z = X0.copy()
-        for p in range(R):
+        alpha = _solve(C, wx.reshape(R, 1))[:, 0]
+        for p in range(R):  # Z = X0 + KU alpha, folded into the end's weights
             for st in range(s):
-                for i in range(N):
-                    Z[st, i] += alpha[p] * KU[p, st, i]
-    y1 = y0.copy()
-    for st in range(s):
-        for i in range(N):
-            y1[i] += d[st] * (Z[st, i] - y0[i])
+                w = alpha[p] * d[st]
+                for i in range(lo[p], hi[p]):
+                    y1[i] += w * KU[p, st, i]
     return y1
 
 
@@ -896,11 +1024,11 @@ def _integrate(
     y0: Real, t0: float, h: float, n_steps: int, sy: System, gs: Gauss
 ) -> Real:  # pragma: no cover - compiled
     """States at the n_steps + 1 step ends of ``[t0, t0 + n_steps h]`` (s) from y0."""
-    modes, subs = _block_inverses(h, sy, gs.A)
+    blocks = _block_inverses(h, sy, gs.A)
     out = np.empty((n_steps + 1, y0.size))
     out[0] = y0
     for i in range(n_steps):
-        out[i + 1] = _step(out[i], t0 + i * h, h, modes, subs, sy, gs)
+        out[i + 1] = _step(out[i], t0 + i * h, h, blocks, sy, gs)
     return out
 
 
@@ -909,10 +1037,9 @@ def _output(y: Real, t: float, sy: System) -> Real:  # pragma: no cover - compil
     """The output channels (`solver.channels`) of state y at time t (s)."""
     n, J = sy.omega.size, sy.sub_pos.size
     out = np.empty(1 + PER_SUBSYSTEM * J)
-    half = 0.5 * np.pi / sy.kappa[0]  # midspan
     mid = 0.0
-    for m in range(n):
-        mid += math.sin(sy.kappa[m] * half) * y[2 * m]
+    for m in range(0, n, 2):  # the mode shapes at midspan: sin((m + 1) pi / 2) = +-1, 0
+        mid += (1.0 - (m % 4)) * y[2 * m]
     out[0] = mid
     phi, vdphi = _mounts(t, sy)
     for j in range(J):
@@ -953,8 +1080,7 @@ def _value(
     tau = t - (t0 + i * h)
     y = states[i]
     if tau > 1e-14 * max(1.0, abs(t)):
-        modes, subs = _block_inverses(tau, sy, gs.A)
-        y = _step(states[i], t0 + i * h, tau, modes, subs, sy, gs)
+        y = _step(states[i], t0 + i * h, tau, _block_inverses(tau, sy, gs.A), sy, gs)
     return _output(y, t, sy)
 
 
@@ -1149,14 +1275,16 @@ def _modal_accelerations(states: Real, t: Real, sy: System) -> Real:  # pragma: 
     """``q_m''`` at each step end from the equations of motion, shape (T, n)."""
     n = sy.omega.size
     out = np.empty((t.size, n))
+    r, N = _rank(sy), states.shape[1]
     for i in range(t.size):
         y = states[i]
-        U, W, beta = _low_rank(t[i], sy)
+        U, W, beta = np.zeros((N, r)), np.zeros((r, N)), np.zeros(r)
+        _low_rank(t[i], sy, U, W, beta)
         wy = W @ y + beta
         for m in range(n):
             acc = -(sy.omega[m] ** 2) * y[2 * m] - 2.0 * sy.zeta * sy.omega[m] * y[2 * m + 1]
             acc /= sy.inertia
-            for r in range(wy.size):
-                acc += U[2 * m + 1, r] * wy[r]
+            for c in range(wy.size):
+                acc += U[2 * m + 1, c] * wy[c]
             out[i, m] = acc
     return out
