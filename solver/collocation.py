@@ -20,6 +20,7 @@ by step (`base_trace`, for `solver.batch`) or fitted as exponential sums (`base_
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import itertools
 import math
@@ -29,6 +30,7 @@ from typing import NamedTuple
 
 import numba
 import numpy as np
+import scipy.ndimage
 from numpy.typing import NDArray
 
 from solver import channels, closed_form
@@ -83,6 +85,8 @@ SUB = 4
 UNRESOLVED_RTOL = 1e-6
 #: A collocated peak below this fraction of its channel's largest value is not the peak.
 CONTENDER = 0.99
+#: Step ends either side of a channel's contenders compared between passes (`_change`).
+NEAR = 2
 #: Numerator of the collocation's stability function ``R(z) = P(z) / P(-z)`` (the diagonal
 #: Pade approximant of ``exp(z)``), by power: ``s! (2s - j)! / ((2s)! j! (s - j)!)``.
 PADE = np.array(
@@ -231,10 +235,11 @@ class Collocated:
 class _Run:
     """One pass over the window at one step: what the next pass is compared with."""
 
-    values: Real  # peaks over the collocated segments
+    values: Real  # peaks over the collocated segments (at the step ends until `_refined`)
     times: Real
     pieces: list[tuple[float, float, ExpSum | tuple[Real, System]]]  # (t0, h or length, ...)
     probes: list[Real]  # outputs of each closed-form segment at a few times
+    grids: list[Real]  # outputs of each collocated segment at its step ends
     steps: int
 
 
@@ -280,12 +285,15 @@ def _accepted(
     spans = [(float(a), float(b)) for a, b in itertools.pairwise(t_ev) if b > a]
     plans = [(a, b, np.array(on_beam(scn, 0.5 * (a + b)), np.int64)) for a, b in spans]
     h = step_length(scn, mats)
+    # steps per segment, doubled each pass: every pass's step ends are the next one's
+    first = [math.ceil((b - a) / h) for a, b, _ in plans]
     skip = _unused(scn)
     prev: _Run | None = None
     error = math.inf
     last: float | None = None
-    for _ in range(MAX_HALVINGS + 1):
-        total = sum(math.ceil((b - a) / h) for a, b, act in plans if _stepped(scn, act))
+    for level in range(MAX_HALVINGS + 1):
+        counts = [n << level for n in first]
+        total = sum(n for n, (_, _, act) in zip(counts, plans, strict=True) if _stepped(scn, act))
         if total * lay.size > MAX_WORK:
             if prev is not None:
                 break  # the finest pass the bound allows, its error estimate reported
@@ -294,7 +302,7 @@ def _accepted(
                 f"system, more than {MAX_WORK:.0e} state-steps; use fewer modes or a shorter "
                 "duration"
             )
-        run = _pass(scn, mats, lay, plans, h, skip, deadline)
+        run = _pass(scn, mats, lay, plans, counts, skip, deadline)
         if prev is not None:
             change = _change(prev, run, scn)
             richardson = change / (2.0 ** (2 * STAGES) - 1.0)
@@ -312,9 +320,8 @@ def _accepted(
                 break
             last = change
         prev = run
-        h /= 2.0
     assert prev is not None
-    return prev, error
+    return _refined(prev), error
 
 
 def base_trace(scn: Scenario, j: int) -> tuple[Trace, float]:
@@ -394,18 +401,19 @@ def _pass(
     mats: list[SubsystemMatrices],
     lay: Layout,
     plans: list[tuple[float, float, Int]],
-    h_max: float,
+    counts: list[int],
     skip: NDArray[np.bool_],
     deadline: _Clock,
 ) -> _Run:
-    """Collocate every segment that needs it at steps of at most `h_max` (s)."""
+    """Collocate every segment that needs it, `counts` steps each; its peaks at the step ends."""
     ch = channels.count(len(mats))
     values, times = np.zeros(ch), np.zeros(ch)
     pieces: list[tuple[float, float, ExpSum | tuple[Real, System]]] = []
     probes: list[Real] = []
+    grids: list[Real] = []
     y = np.zeros(lay.size)
     steps = 0
-    for t0, t1, active in plans:
+    for (t0, t1, active), n in zip(plans, counts, strict=True):
         seg = None
         if not _stepped(scn, active):
             try:
@@ -413,7 +421,6 @@ def _pass(
             except DefectiveError:  # a (nearly) defective subsystem: no eigenbasis to use
                 seg = None
         if seg is None:
-            n = math.ceil((t1 - t0) / h_max)
             h = (t1 - t0) / n
             sy = system(lay, active, inertia_ratio(scn, list(active)))
             states = _chunks(y, t0, h, n, sy, deadline, scn)
@@ -422,10 +429,13 @@ def _pass(
                     "`loads`: the response is not finite (the loads' masses, speeds or the "
                     "beam's properties overflow floating point); check their magnitudes"
                 )
-            t: Real = t0 + h * np.arange(n + 1.0)
-            x = np.abs(_outputs(states, t, sy))
+            x = _outputs(states, t0 + h * np.arange(n + 1.0), sy)
             x[skip] = 0.0
-            _fold(values, times, x, t, states, t0, h, sy)
+            best = np.abs(x).argmax(axis=1)
+            top = np.abs(x[np.arange(ch), best])
+            better = top > values
+            values[better], times[better] = top[better], t0 + h * best[better]
+            grids.append(x)
             pieces.append((t0, h, (states, sy)))
             y = states[-1]
             steps += n
@@ -433,18 +443,42 @@ def _pass(
             pieces.append((t0, t1 - t0, seg))
             probes.append(seg(np.linspace(0.0, t1 - t0, PROBES)))
             y = y_free
-    return _Run(values, times, pieces, probes, steps)
+    return _Run(values, times, pieces, probes, grids, steps)
+
+
+def _refined(run: _Run) -> _Run:
+    """The pass with its peaks refined between the step ends (`_fold`)."""
+    values, times = np.zeros_like(run.values), np.zeros_like(run.times)
+    grids = iter(run.grids)
+    for t0, h, piece in run.pieces:
+        if isinstance(piece, ExpSum):
+            continue
+        states, sy = piece
+        t: Real = t0 + h * np.arange(states.shape[0], dtype=float)
+        _fold(values, times, np.abs(next(grids)), t, states, t0, h, sy)
+    return dataclasses.replace(run, values=values, times=times)
 
 
 def _change(a: _Run, b: _Run, scn: Scenario) -> float:
-    """Largest relative change of a peak, or of a closed-form segment's probes, between passes.
+    """Largest relative change of a peak between passes, and of a closed-form segment's probes.
 
-    Each channel's change is relative to its peak, with a floor of 1e-9 of the largest peak
-    among the channels of the same unit (a channel that is zero up to rounding has no digits
-    to converge).
+    A peak's change is that of its channel at the coarser pass's step ends (every other step
+    end of the finer) where the channel is within `CONTENDER` of its largest value, and
+    `NEAR` step ends either side: the refined peak lies there, and its error is theirs. (Away
+    from the peaks the modes the step cannot resolve leave larger changes that do not reach
+    a peak: `_unresolved` bounds what they can do to one.) Each channel's change is relative
+    to its peak, with a floor of 1e-9 of the largest peak among the channels of the same unit
+    (a channel that is zero up to rounding has no digits to converge).
     """
     scale = _scale(b, _units(len(scn.subsystems)))
-    worst = float((np.abs(a.values - b.values) / scale).max())
+    worst = 0.0
+    for ga, gb in zip(a.grids, b.grids, strict=True):
+        fine = gb[:, ::2]
+        near = scipy.ndimage.binary_dilation(
+            np.abs(fine) >= CONTENDER * scale[:, None], np.ones((1, 2 * NEAR + 1), bool)
+        )
+        if near.any():
+            worst = max(worst, float((np.abs(ga - fine) / scale[:, None])[near].max()))
     for pa, pb in zip(a.probes, b.probes, strict=True):
         worst = max(worst, float((np.abs(pa - pb).max(axis=1) / scale).max()))
     return worst
