@@ -85,6 +85,9 @@ SUB = 4
 UNRESOLVED_RTOL = 1e-6
 #: A collocated peak below this fraction of its channel's largest value is not the peak.
 CONTENDER = 0.99
+#: A halving is skipped when the trends of the estimates say it would miss the tolerance by
+#: this factor at least.
+SKIP = 4.0
 #: Step ends either side of a channel's contenders compared between passes (`_change`).
 NEAR = 2
 #: Numerator of the collocation's stability function ``R(z) = P(z) / P(-z)`` (the diagonal
@@ -288,40 +291,54 @@ def _accepted(
     # steps per segment, doubled each pass: every pass's step ends are the next one's
     first = [math.ceil((b - a) / h) for a, b, _ in plans]
     skip = _unused(scn)
+
+    def work(level: int) -> int:
+        return sum(
+            n << level for n, (_, _, act) in zip(first, plans, strict=True) if _stepped(scn, act)
+        )
+
+    if work(0) * lay.size > MAX_WORK:
+        raise SolverError(
+            f"`duration`: the collocation would take {work(0)} steps of a {lay.size}-state "
+            f"system, more than {MAX_WORK:.0e} state-steps; use fewer modes or a shorter "
+            "duration"
+        )
     prev: _Run | None = None
     error = math.inf
-    last: float | None = None
-    for level in range(MAX_HALVINGS + 1):
-        counts = [n << level for n in first]
-        total = sum(n for n, (_, _, act) in zip(counts, plans, strict=True) if _stepped(scn, act))
-        if total * lay.size > MAX_WORK:
-            if prev is not None:
-                break  # the finest pass the bound allows, its error estimate reported
-            raise SolverError(
-                f"`duration`: the collocation would take {total} steps of a {lay.size}-state "
-                f"system, more than {MAX_WORK:.0e} state-steps; use fewer modes or a shorter "
-                "duration"
-            )
-        run = _pass(scn, mats, lay, plans, counts, skip, deadline)
+    last: float | None = None  # the change at the comparison before
+    bound: float | None = None  # `_unresolved` of the pass before
+    level, level_prev = 0, 0
+    while True:
+        run = _pass(scn, mats, lay, plans, [n << level for n in first], skip, deadline)
+        unresolved = _unresolved(run)
+        richardson = math.inf
         if prev is not None:
-            change = _change(prev, run, scn)
-            richardson = change / (2.0 ** (2 * STAGES) - 1.0)
+            factor = 2 ** (level - level_prev)
+            change = _change(prev, run, scn, factor)
+            richardson = change / (factor ** (2.0 * STAGES) - 1.0)
             # the estimate holds in the asymptotic range only: the change must also have
-            # fallen by `CONVERGING` since the last halving (or be at rounding level)
+            # fallen by `CONVERGING` since the comparison before (or be at rounding level)
             settled = last is not None and change <= last / CONVERGING
-            unresolved = _unresolved(run)
             error = max(richardson, unresolved)
             if (
                 richardson <= COLLOCATION_RTOL
                 and unresolved <= UNRESOLVED_RTOL
                 and (settled or change <= ROUNDING)
             ):
-                prev = run
-                break
+                return _refined(run), error
             last = change
-        prev = run
-    assert prev is not None
-    return _refined(prev), error
+        # skip a halving that an estimate's trend (two passes at least) says cannot be enough
+        hopeless = bound is not None and (
+            unresolved * min(1.0, unresolved / bound) > SKIP * UNRESOLVED_RTOL
+            or richardson / 2.0 ** (2 * STAGES) > SKIP * COLLOCATION_RTOL
+        )
+        bound, prev, level_prev = unresolved, run, level
+        for step in (2, 1) if hopeless else (1,):
+            if level + step <= MAX_HALVINGS and work(level + step) * lay.size <= MAX_WORK:
+                level += step
+                break
+        else:
+            return _refined(prev), error  # the finest pass the bounds allow, its error reported
 
 
 def base_trace(scn: Scenario, j: int) -> tuple[Trace, float]:
@@ -459,11 +476,11 @@ def _refined(run: _Run) -> _Run:
     return dataclasses.replace(run, values=values, times=times)
 
 
-def _change(a: _Run, b: _Run, scn: Scenario) -> float:
+def _change(a: _Run, b: _Run, scn: Scenario, factor: int) -> float:
     """Largest relative change of a peak between passes, and of a closed-form segment's probes.
 
-    A peak's change is that of its channel at the coarser pass's step ends (every other step
-    end of the finer) where the channel is within `CONTENDER` of its largest value, and
+    A peak's change is that of its channel at the coarser pass's step ends (every `factor`-th
+    step end of the finer) where the channel is within `CONTENDER` of its largest value, and
     `NEAR` step ends either side: the refined peak lies there, and its error is theirs. (Away
     from the peaks the modes the step cannot resolve leave larger changes that do not reach
     a peak: `_unresolved` bounds what they can do to one.) Each channel's change is relative
@@ -473,7 +490,7 @@ def _change(a: _Run, b: _Run, scn: Scenario) -> float:
     scale = _scale(b, _units(len(scn.subsystems)))
     worst = 0.0
     for ga, gb in zip(a.grids, b.grids, strict=True):
-        fine = gb[:, ::2]
+        fine = gb[:, ::factor]
         near = scipy.ndimage.binary_dilation(
             np.abs(fine) >= CONTENDER * scale[:, None], np.ones((1, 2 * NEAR + 1), bool)
         )
@@ -610,8 +627,10 @@ def _fold(
     fold_samples(values, times, x, t, margin, brent)
 
 
-def _unresolved(run: _Run) -> float:
-    """Largest relative error that the beam modes' phase errors may leave in a peak.
+def _unresolved(run: _Run, finer: int = 1) -> float:
+    """Largest relative error that the beam modes' phase errors may leave in a peak (with
+    `finer` > 1: predicted for a pass at 1 / `finer` of this one's step, from this one's
+    oscillations).
 
     Gauss collocation keeps every mode's amplitude and errs in its phase by `phase_error` a
     step. Near each collocated peak (one period of the first mode either side) a mode's free
@@ -638,7 +657,7 @@ def _unresolved(run: _Run) -> float:
             t = t0 + h * np.arange(lo, hi, dtype=float)
             near = np.abs(_modal_accelerations(states[lo:hi], t, sy)).max(axis=0) / sy.omega**2
             # a phase error d moves an oscillation of amplitude a by 2 a |sin(d / 2)| at most
-            phase = np.minimum(2.0, max(k, 1) * phase_error(h * sy.omega))
+            phase = np.minimum(2.0, max(k, 1) * finer * phase_error(h / finer * sy.omega))
             worst = max(worst, float(weights[c] @ (near * phase)) / scale[c])
     return worst
 
