@@ -341,6 +341,7 @@ class Twin:
         x0 = ca.SX.zeros(4)
         coefs: list[list[ca.SX]] = [[] for _ in channels]
         states = []
+        tops: dict[float, ca.SX] = {}  # expm(A length) - I per length (fitted windows share)
         for _, length, y in self.bases[i]:
             both = concat(y, y.derivative())
             s = both.s
@@ -353,7 +354,10 @@ class Twin:
             state_p0 = ca.vertcat(ca.sum1(px[0]), ca.sum1(pv[0]), ca.sum1(pxa[0]), ca.sum1(pva[0]))
             r = x0 - state_p0
             states.append(r)
-            top = _levels(A, length / 2**LEVELS, norm)[-1]  # expm(A length) - I
+            key = float(f"{length:.12g}")  # equal up to rounding: 1e-12 of a window's time
+            if key not in tops:
+                tops[key] = _levels(A, length / 2**LEVELS, norm)[-1]
+            top = tops[key]
             for k, name in enumerate(channels):
                 c = {
                     "displacement": px,
