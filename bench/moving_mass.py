@@ -23,6 +23,7 @@ from optim import DesignProblem, optimize
 from optim.reference import grid_optimum
 from solver import QUANTITIES, Absorber, Scenario, simulate
 from solver.batch import batch_peaks
+from solver.collocation import forget_beams
 from solver.integrate import integrate
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -70,19 +71,31 @@ def simulate_targets(quick: bool) -> None:
             li = s.model_copy(update={"load_model": "linear_inertia"})
             mm = s.model_copy(update={"load_model": "moving_mass"})
             simulate(li), simulate(mm)
-            t_li, t_mm = median(lambda: simulate(li), 15), median(lambda: simulate(mm), 7)  # noqa: B023
+
+            def first(s: Scenario = mm) -> None:  # a beam no simulation has collocated yet
+                forget_beams()
+                simulate(s)
+
+            t_li, t_mm = median(lambda: simulate(li), 15), median(first, 7)  # noqa: B023
             target = 20 if coupling == "one_way" else 50
             print(f"  {label}, {coupling}:")
             print(
                 f"    linear_inertia {t_li * 1e3:8.2f} ms, moving_mass {t_mm * 1e3:8.2f} ms, "
                 f"ratio {t_mm / t_li:6.1f} x (target <= {target} x)"
             )
+            if coupling == "one_way":  # another absorber on the beam just collocated
+                other = mm.with_absorber(0, Absorber(mass=25.0, stiffness=3900.0, damping=20.0))
+                t_kept = median(lambda: simulate(other), 15)  # noqa: B023
+                print(
+                    f"    another design on the kept beam {t_kept * 1e3:8.2f} ms, "
+                    f"ratio {t_kept / t_li:6.1f} x"
+                )
             if quick:
                 continue
             t = time.perf_counter()
             ref = integrate(mm, method="DOP853", rtol=1e-10)
             t_ref = time.perf_counter() - t
-            got = _peaks(simulate(mm))
+            got = _peaks(simulate(mm, method="collocation"))
             worst = max(abs(a / b - 1) for a, b in zip(got, ref.values, strict=False) if b > 1e-15)
             print(
                 f"    solve_ivp DOP853 rtol 1e-10: {t_ref:6.1f} s ({t_ref / t_mm:5.0f} x the "
@@ -109,8 +122,9 @@ def batch_targets(quick: bool) -> None:
     mm = scn.model_copy(update={"load_model": "moving_mass"})
     out = batch_peaks(mm, designs[:checked])
     worst = 0.0
-    for i, (m, k, c) in enumerate(designs[:checked]):
-        res = simulate(mm.with_absorber(0, Absorber(mass=m, stiffness=k, damping=c)))
+    for i, (m, k, c) in enumerate(designs[:checked]):  # each collocated whole
+        design = mm.with_absorber(0, Absorber(mass=m, stiffness=k, damping=c))
+        res = simulate(design, method="collocation")
         for q in QUANTITIES:
             want = getattr(res.subsystems[0].peaks, q).value
             worst = max(worst, abs(out[q][i] / want - 1))

@@ -72,16 +72,18 @@ def hermite(h: Real, left: Real, right: Real) -> Real:
 def stepped_peaks(
     A: Real, lam: NDArray[np.complex128], V: NDArray[np.complex128], Vinv: NDArray[np.complex128],
     trace: Trace,
-) -> Real:  # fmt: skip
+) -> tuple[Real, Real]:  # fmt: skip
     """Peaks (n, len(CHANNELS)) of every design with state matrix `A` (n, 4, 4), its poles
-    `lam` (n, 4), eigenvectors `V` and their inverses (n, 4, 4), over `trace`."""
+    `lam` (n, 4), eigenvectors `V` and their inverses (n, 4, 4), over `trace`; and their
+    times (s)."""
     out = np.zeros((A.shape[0], len(CHANNELS)))
+    when = np.zeros_like(out)
     _designs(
         np.ascontiguousarray(A), np.ascontiguousarray(lam), np.ascontiguousarray(V),
-        np.ascontiguousarray(Vinv), trace.h, np.ascontiguousarray(trace.y),
-        np.ascontiguousarray(trace.u), out,
+        np.ascontiguousarray(Vinv), np.ascontiguousarray(trace.t0), trace.h,
+        np.ascontiguousarray(trace.y), np.ascontiguousarray(trace.u), out, when,
     )  # fmt: skip
-    return out
+    return out, when
 
 
 @numba.njit(cache=True)
@@ -209,10 +211,10 @@ def _jets(
 
 
 @numba.njit(cache=True)
-def _interval_peak(left: Real, right: Real, dt: float) -> float:  # pragma: no cover
+def _interval_peak(left: Real, right: Real, dt: float) -> tuple[float, float]:  # pragma: no cover
     """Largest |p| on an interval of length dt (s) of the quintic p matching value, first and
-    second derivative `left` and `right` (3,) at its ends: sampled, then a parabola through
-    the best sample and its neighbours."""
+    second derivative `left` and `right` (3,) at its ends, and where (a fraction of dt):
+    sampled, then a parabola through the best sample and its neighbours."""
     a0, a1, a2 = left[0], dt * left[1], 0.5 * dt * dt * left[2]
     b0, b1, b2 = right[0], dt * right[1], dt * dt * right[2]
     # p(s) = a0 + a1 s + a2 s^2 + c3 s^3 + c4 s^4 + c5 s^5 on s in [0, 1]
@@ -231,14 +233,17 @@ def _interval_peak(left: Real, right: Real, dt: float) -> float:  # pragma: no c
         vals[i] = v
         if v > best:
             best, at = v, i
+    where = at / n
     if 0 < at < n:
         y0, y1, y2 = vals[at - 1], vals[at], vals[at + 1]
         den = y0 - 2.0 * y1 + y2
         if den < 0.0:
             off = 0.5 * (y0 - y2) / den
             x = (at + off) / n
-            best = max(best, abs(a0 + x * (a1 + x * (a2 + x * (c3 + x * (c4 + x * c5))))))
-    return best
+            v = abs(a0 + x * (a1 + x * (a2 + x * (c3 + x * (c4 + x * c5)))))
+            if v > best:
+                best, where = v, x
+    return best, where
 
 
 @numba.njit(cache=True)
@@ -247,12 +252,14 @@ def _designs(
     lam: NDArray[np.complex128],
     V: NDArray[np.complex128],
     Vinv: NDArray[np.complex128],
+    t0: Real,
     h: Real,
     ycoef: Real,
     ucoef: Real,
     out: Real,
+    when: Real,
 ) -> None:  # pragma: no cover - compiled
-    """Peaks of every design into `out` (n, len(CHANNELS))."""
+    """Peaks of every design into `out` (n, len(CHANNELS)), their times (s) into `when`."""
     n, K, C = A.shape[0], h.size, len(CHANNELS)
     starts = np.empty((K + 1, 4))
     lo, mid, hi = np.empty((C, 3)), np.empty((C, 3)), np.empty((C, 3))
@@ -310,10 +317,14 @@ def _designs(
             x[:] = y
             starts[k + 1] = x
         for c in range(C):
-            best = 0.0
+            best, at = 0.0, -1
             for q in range(total):
-                best = max(best, vals[c, q])
-            top = best
+                if vals[c, q] > best:
+                    best, at = vals[c, q], q
+            top, t_top = best, 0.0
+            if at >= 0:
+                k, i = _locate(counts, at)
+                t_top = t0[k] + h[k] * (i + 1) / counts[k]
             # local maxima within the margin, CANDIDATES largest, refined on both sides
             cand_v = np.full(CANDIDATES, -1.0)
             cand_q = np.full(CANDIDATES, -1)
@@ -340,18 +351,25 @@ def _designs(
                 tau = dt * (i + 1)
                 _jets(A[d], lam[d], V[d], Vinv[d], starts[k], ycoef[k], ucoef[k], tau, mid)
                 _jets(A[d], lam[d], V[d], Vinv[d], starts[k], ycoef[k], ucoef[k], tau - dt, lo)
-                top = max(top, _interval_peak(lo[c], mid[c], dt))
+                v, frac = _interval_peak(lo[c], mid[c], dt)
+                if v > top:
+                    top, t_top = v, t0[k] + tau - dt + frac * dt
                 if i + 1 < counts[k]:
                     _jets(A[d], lam[d], V[d], Vinv[d], starts[k], ycoef[k], ucoef[k], tau + dt, hi)
-                    top = max(top, _interval_peak(mid[c], hi[c], dt))
+                    v, frac = _interval_peak(mid[c], hi[c], dt)
+                    if v > top:
+                        top, t_top = v, t0[k] + tau + frac * dt
                 elif k + 1 < K:
                     dt1 = h[k + 1] / counts[k + 1]
                     _jets(
                         A[d], lam[d], V[d], Vinv[d], starts[k + 1], ycoef[k + 1], ucoef[k + 1],
                         dt1, hi,
                     )  # fmt: skip
-                    top = max(top, _interval_peak(mid[c], hi[c], dt1))
+                    v, frac = _interval_peak(mid[c], hi[c], dt1)
+                    if v > top:
+                        top, t_top = v, t0[k + 1] + frac * dt1
             out[d, c] = top
+            when[d, c] = t_top
 
 
 @numba.njit(cache=True)

@@ -171,7 +171,7 @@ def _stepped(scn: Scenario, d: Real, j: int, names: list[str]) -> dict[str, Real
     sub = scn.subsystems[j]
     good = ~bad
     A = matrices(sub.mass, sub.stiffness, sub.damping, d[good])
-    res = stepped_peaks(A, lam[good], V[good], Vinv[good], trace)
+    res, _ = stepped_peaks(A, lam[good], V[good], Vinv[good], trace)
     for k in dynamic:
         out[k][good] = res[:, CHANNELS.index(k)]
     return out

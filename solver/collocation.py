@@ -20,10 +20,12 @@ by step (`base_trace`, for `solver.batch`) or fitted as exponential sums (`base_
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import functools
 import itertools
 import math
+import threading
 import time
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -34,10 +36,12 @@ import scipy.ndimage
 from numpy.typing import NDArray
 
 from solver import channels, closed_form
-from solver._batch_stepped import DEGREE, Trace, hermite
+from solver._batch_poles import matrices, modes
+from solver._batch_stepped import CHANNELS as STEPPED
+from solver._batch_stepped import DEGREE, Trace, hermite, stepped_peaks
 from solver.channels import PER_SUBSYSTEM
 from solver.errors import SolverError
-from solver.expsum import DefectiveError, ExpSum
+from solver.expsum import MAX_CONDITION, DefectiveError, ExpSum
 from solver.integrate import TimeLimitError, end_time, fold_samples
 from solver.models import QUANTITIES, Coupling, LoadModel, Scenario
 from solver.peaks import segment_peaks
@@ -244,6 +248,42 @@ class _Run:
     probes: list[Real]  # outputs of each closed-form segment at a few times
     grids: list[Real]  # outputs of each collocated segment at its step ends
     steps: int
+    coarser: _Run | None = None  # accepted: the pass it was compared with, `factor` x the step
+    factor: int = 1
+    level: int = 0  # halvings of `step_length`
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """What every pass of a scenario shares: the kernels' layout, the segments between events
+    with the loads on the beam, and each segment's steps at `step_length` (doubled per level:
+    every pass's step ends are the next one's)."""
+
+    scn: Scenario
+    lay: Layout
+    spans: list[tuple[float, float, Int]]
+    first: list[int]
+
+    @classmethod
+    def of(cls, scn: Scenario, mats: list[SubsystemMatrices]) -> _Plan:
+        t_ev = events(scn)
+        spans = [(float(a), float(b)) for a, b in itertools.pairwise(t_ev) if b > a]
+        plans = [(a, b, np.array(on_beam(scn, 0.5 * (a + b)), np.int64)) for a, b in spans]
+        h = step_length(scn, mats)
+        first = [math.ceil((b - a) / h) for a, b, _ in plans]
+        return cls(scn, layout(scn, mats), plans, first)
+
+    def work(self, level: int) -> int:
+        """Collocation steps of a pass at `level`."""
+        return sum(
+            n << level
+            for n, (_, _, act) in zip(self.first, self.spans, strict=True)
+            if _stepped(self.scn, act)
+        )
+
+    def allows(self, level: int) -> bool:
+        """Whether a pass at `level` is within `MAX_HALVINGS` and `MAX_WORK`."""
+        return level <= MAX_HALVINGS and self.work(level) * self.lay.size <= MAX_WORK
 
 
 def collocate(
@@ -252,6 +292,7 @@ def collocate(
     samples: int = 0,
     *,
     time_limit: float | None = None,
+    traces: bool = True,
 ) -> Collocated:
     """Simulate `scn`: peaks per channel (`solver.channels`) and optional series.
 
@@ -272,9 +313,193 @@ def collocate(
     time_limit : float or None
         Wall-time bound, s; beyond it, or beyond the enclosing `solver.integrate.deadline`,
         `TimeLimitError` is raised.
+    traces : bool
+        Peaks of one-way subsystems with an absorber from `_on_traces` (the beam collocated
+        once without absorbers, each absorber's subsystem exact on its base motion) where it
+        meets the same tolerances; False: every subsystem collocated with the beam.
     """
+    if traces and not samples:
+        out = _on_traces(scn, mats)
+        if out is not None:
+            return out
     run, error = _accepted(scn, mats, time_limit)
-    return _assemble(run, scn, samples, _unused(scn), error)
+    col = _assemble(run, scn, samples, _unused(scn), error)
+    if scn.coupling == Coupling.one_way:
+        _keep(_Beam(scn, mats, run, error, {}, None if samples else col))
+    return col
+
+
+def _on_traces(scn: Scenario, mats: list[SubsystemMatrices]) -> Collocated | None:
+    """Peaks of a one-way scenario with absorbers from its beam's kept pass (`_Beam`): each
+    absorber's subsystem exact on its base motion (`solver._batch_stepped`), on the accepted
+    pass's trace and on the coarser one's. None (collocate it whole) when no pass of its beam
+    is kept, or it holds no subsystem without absorber that the query has, when the scenario
+    is coupled both ways or has no absorber, a subsystem is (nearly) defective, or the two
+    traces' peaks miss `COLLOCATION_RTOL` (Richardson) or the unresolved modes' bound
+    `UNRESOLVED_RTOL`."""
+    fitted = [j for j, sub in enumerate(scn.subsystems) if sub.absorber is not None]
+    if scn.coupling == Coupling.two_way or not fitted:
+        return None
+    beam = _kept(scn)
+    if beam is None or any(
+        sub.absorber is None and kept.absorber is not None
+        for sub, kept in zip(scn.subsystems, beam.scn.subsystems, strict=True)
+    ):
+        return None  # its channels are the kept pass's own: without absorber there too
+    for _ in range(REFINE_BEAM + 1):
+        if beam.run.coarser is None:
+            return None
+        out = _designed(scn, fitted, beam)
+        if out is not None or not beam.plan.allows(beam.run.level + 1):
+            return out
+        beam = beam.finer()
+    return None
+
+
+def _designed(scn: Scenario, fitted: list[int], beam: _Beam) -> Collocated | None:
+    """`_on_traces` on one kept pass: None when the design's peaks miss a tolerance there."""
+    run = beam.run
+    values, times = beam.assembled().values.copy(), beam.assembled().times.copy()
+    rows, coarse = [], []
+    for j in fitted:
+        sub, absorber = scn.subsystems[j], scn.subsystems[j].absorber
+        assert absorber is not None
+        d = np.array([[absorber.mass, absorber.stiffness, absorber.damping]])
+        lam, V, Vinv, cond = modes(sub.mass, sub.stiffness, sub.damping, d)
+        if not cond[0] <= MAX_CONDITION:
+            return None
+        A = matrices(sub.mass, sub.stiffness, sub.damping, d)
+        fine, when = stepped_peaks(A, lam, V, Vinv, beam.trace(j)[0])
+        rough, _ = stepped_peaks(A, lam, V, Vinv, beam.trace(j, coarser=True)[0])
+        at = [channels.channel(j, q) for q in STEPPED]
+        values[at], times[at] = fine[0], when[0]
+        rows += at
+        coarse.append(rough[0])
+    scale = _floored(values, _units(len(scn.subsystems)))
+    change = float((np.abs(values[rows] - np.concatenate(coarse)) / scale[rows]).max())
+    richardson = change / (run.factor ** (2.0 * STAGES) - 1.0)
+    unresolved = _bound(run, values, times, scale, np.array(rows), 1)
+    if richardson > COLLOCATION_RTOL or unresolved > UNRESOLVED_RTOL:
+        return None
+    return Collocated(values, times, None, run.steps, max(beam.error, richardson, unresolved))
+
+
+#: Halvings of a kept beam's step at most that a design may ask for (each kept for the next).
+REFINE_BEAM = 2
+
+
+@dataclass
+class _Beam:
+    """An accepted pass of a one-way scenario `scn` (its matrices `mats`, its error), kept
+    for the base motions it holds: under one-way coupling no subsystem moves the beam, so
+    every absorber design on the same beam shares them."""
+
+    scn: Scenario
+    mats: list[SubsystemMatrices]
+    run: _Run
+    error: float
+    traces: dict[tuple[int, bool], tuple[Trace, float]]
+    peaks: Collocated | None
+
+    def trace(self, j: int, coarser: bool = False) -> tuple[Trace, float]:
+        """Subsystem j's base-motion trace and peak of |Y| (m) on the accepted pass (or on
+        the coarser one it was compared with)."""
+        key = (j, coarser)
+        if key not in self.traces:
+            run = self.run.coarser if coarser else self.run
+            assert run is not None
+            self.traces[key] = _trace(self.scn, j, self.mats, run)
+        return self.traces[key]
+
+    @functools.cached_property
+    def plan(self) -> _Plan:
+        """The passes' shared plan."""
+        return _Plan.of(self.scn, self.mats)
+
+    def finer(self) -> _Beam:
+        """This beam at half its step (compared with this pass), kept in its place."""
+        level = self.run.level + 1
+        plan = self.plan
+        run = _pass(
+            self.scn,
+            self.mats,
+            plan.lay,
+            plan.spans,
+            [n << level for n in plan.first],
+            _unused(self.scn),
+            _Clock(end_time(None), time.perf_counter()),
+        )
+        change = _change(self.run, run, self.scn, 2)
+        error = max(change / (2.0 ** (2 * STAGES) - 1.0), _unresolved(run))
+        beam = _Beam(self.scn, self.mats, _refined(run, self.run, 2, level), error, {}, None)
+        _keep(beam, replace=True)
+        return beam
+
+    def assembled(self) -> Collocated:
+        """The pass's peaks, its closed-form segments' included."""
+        if self.peaks is None:
+            self.peaks = _assemble(self.run, self.scn, 0, _unused(self.scn), self.error)
+        return self.peaks
+
+    @property
+    def bytes(self) -> int:
+        """Memory its passes' states take."""
+        runs = [self.run] + ([self.run.coarser] if self.run.coarser is not None else [])
+        return sum(
+            piece[0].nbytes for r in runs for _, _, piece in r.pieces if isinstance(piece, tuple)
+        )
+
+
+#: Memory (bytes) the kept beams' passes may take; the least recently used go first.
+KEPT_BYTES = 256 * 2**20
+_BEAMS: collections.OrderedDict[str, _Beam] = collections.OrderedDict()
+_BEAMS_LOCK = threading.Lock()
+
+
+def _key(scn: Scenario) -> str:
+    """What a one-way scenario's base motions depend on: all of it but the absorbers."""
+    bare = scn.model_copy(
+        update={"subsystems": [s.model_copy(update={"absorber": None}) for s in scn.subsystems]}
+    )
+    return bare.model_dump_json(warnings=False)
+
+
+def _kept(scn: Scenario) -> _Beam | None:
+    with _BEAMS_LOCK:
+        hit = _BEAMS.get(_key(scn))
+        if hit is not None:
+            _BEAMS.move_to_end(_key(scn))
+        return hit
+
+
+def _keep(beam: _Beam, replace: bool = False) -> None:
+    with _BEAMS_LOCK:
+        if replace:
+            _BEAMS[_key(beam.scn)] = beam
+        _BEAMS.setdefault(_key(beam.scn), beam)
+        while len(_BEAMS) > TRACES or (
+            len(_BEAMS) > 1 and sum(b.bytes for b in _BEAMS.values()) > KEPT_BYTES
+        ):
+            _BEAMS.popitem(last=False)
+
+
+def forget_beams() -> None:
+    """Drop the kept passes (for benchmarks that time a first simulation)."""
+    with _BEAMS_LOCK:
+        _BEAMS.clear()
+
+
+def _beam(scn: Scenario) -> _Beam:
+    """The kept `_Beam` of a one-way scenario, collocated (and kept) if none is."""
+    if scn.coupling == Coupling.two_way:
+        raise SolverError("`scn`: a base motion apart from the absorber exists only one-way")
+    beam = _kept(scn)
+    if beam is None:
+        mats = [subsystem_matrices(s) for s in scn.subsystems]
+        run, error = _accepted(scn, mats, None)
+        beam = _Beam(scn, mats, run, error, {}, None)
+        _keep(beam)
+    return beam
 
 
 def _accepted(
@@ -283,20 +508,9 @@ def _accepted(
     """The pass whose step meets `COLLOCATION_RTOL` and `UNRESOLVED_RTOL` (or the finest that
     `MAX_HALVINGS` and `MAX_WORK` allow), and its estimated error."""
     deadline = _Clock(end_time(time_limit), time.perf_counter())
-    lay = layout(scn, mats)
-    t_ev = events(scn)
-    spans = [(float(a), float(b)) for a, b in itertools.pairwise(t_ev) if b > a]
-    plans = [(a, b, np.array(on_beam(scn, 0.5 * (a + b)), np.int64)) for a, b in spans]
-    h = step_length(scn, mats)
-    # steps per segment, doubled each pass: every pass's step ends are the next one's
-    first = [math.ceil((b - a) / h) for a, b, _ in plans]
+    plan = _Plan.of(scn, mats)
+    lay, plans, first, work = plan.lay, plan.spans, plan.first, plan.work
     skip = _unused(scn)
-
-    def work(level: int) -> int:
-        return sum(
-            n << level for n, (_, _, act) in zip(first, plans, strict=True) if _stepped(scn, act)
-        )
-
     if work(0) * lay.size > MAX_WORK:
         raise SolverError(
             f"`duration`: the collocation would take {work(0)} steps of a {lay.size}-state "
@@ -325,51 +539,28 @@ def _accepted(
                 and unresolved <= UNRESOLVED_RTOL
                 and (settled or change <= ROUNDING)
             ):
-                return _refined(run), error
+                return _refined(run, prev, factor, level), error
             last = change
         # skip a halving that an estimate's trend (two passes at least) says cannot be enough
         hopeless = bound is not None and (
             unresolved * min(1.0, unresolved / bound) > SKIP * UNRESOLVED_RTOL
             or richardson / 2.0 ** (2 * STAGES) > SKIP * COLLOCATION_RTOL
         )
+        older, factor = prev, 2 ** (level - level_prev)
         bound, prev, level_prev = unresolved, run, level
         for step in (2, 1) if hopeless else (1,):
-            if level + step <= MAX_HALVINGS and work(level + step) * lay.size <= MAX_WORK:
+            if plan.allows(level + step):
                 level += step
                 break
-        else:
-            return _refined(prev), error  # the finest pass the bounds allow, its error reported
+        else:  # the finest pass the bounds allow, its error reported
+            return _refined(prev, older, factor, level_prev), error
 
 
 def base_trace(scn: Scenario, j: int) -> tuple[Trace, float]:
     """Subsystem j's base motion under one-way coupling, step by step (for `solver.batch`):
-    a quintic per step of the accepted collocation (closed-form segments cut to the same
-    step), and the peak of |Y| (m)."""
-    if scn.coupling == Coupling.two_way:
-        raise SolverError("`scn`: a base motion apart from the absorber exists only one-way")
-    return _trace_of(scn.model_dump_json(warnings=False), j)
-
-
-@functools.lru_cache(maxsize=TRACES)
-def _trace_of(body: str, j: int) -> tuple[Trace, float]:
-    scn = Scenario.model_validate_json(body)
-    mats, run = _one_way_of(body)
-    return _trace(scn, j, mats, run)
-
-
-def _one_way(scn: Scenario) -> tuple[list[SubsystemMatrices], _Run]:
-    """The subsystems' matrices and the accepted pass of a one-way scenario (the last
-    `TRACES` scenarios' are kept: a search asks for the same beam again and again)."""
-    if scn.coupling == Coupling.two_way:
-        raise SolverError("`scn`: a base motion apart from the absorber exists only one-way")
-    return _one_way_of(scn.model_dump_json(warnings=False))
-
-
-@functools.lru_cache(maxsize=TRACES)
-def _one_way_of(body: str) -> tuple[list[SubsystemMatrices], _Run]:
-    scn = Scenario.model_validate_json(body)
-    mats = [subsystem_matrices(s) for s in scn.subsystems]
-    return mats, _accepted(scn, mats, None)[0]
+    a quintic per step of the accepted collocation of the beam (closed-form segments cut to
+    the same step), and the peak of |Y| (m)."""
+    return _beam(scn).trace(j)
 
 
 def _trace(scn: Scenario, j: int, mats: list[SubsystemMatrices], run: _Run) -> tuple[Trace, float]:
@@ -463,8 +654,9 @@ def _pass(
     return _Run(values, times, pieces, probes, grids, steps)
 
 
-def _refined(run: _Run) -> _Run:
-    """The pass with its peaks refined between the step ends (`_fold`)."""
+def _refined(run: _Run, coarser: _Run | None, factor: int, level: int) -> _Run:
+    """The accepted pass (at `level`, compared with `coarser` at `factor` times its step)
+    with its peaks refined between the step ends (`_fold`)."""
     values, times = np.zeros_like(run.values), np.zeros_like(run.times)
     grids = iter(run.grids)
     for t0, h, piece in run.pieces:
@@ -473,7 +665,9 @@ def _refined(run: _Run) -> _Run:
         states, sy = piece
         t: Real = t0 + h * np.arange(states.shape[0], dtype=float)
         _fold(values, times, np.abs(next(grids)), t, states, t0, h, sy)
-    return dataclasses.replace(run, values=values, times=times)
+    return dataclasses.replace(
+        run, values=values, times=times, coarser=coarser, factor=factor, level=level
+    )
 
 
 def _change(a: _Run, b: _Run, scn: Scenario, factor: int) -> float:
@@ -507,6 +701,11 @@ def _scale(run: _Run, unit: Real | Int) -> Real:
     scale = run.values.copy()
     for p in run.probes:
         scale = np.maximum(scale, np.abs(p).max(axis=1))
+    return _floored(scale, unit)
+
+
+def _floored(scale: Real, unit: Real | Int) -> Real:
+    """`scale` with a floor of 1e-9 of its largest of the same `unit` (inf: none)."""
     floor = np.array([1e-9 * scale[unit == u].max() if np.isfinite(u) else 0.0 for u in unit])
     return np.maximum(np.maximum(scale, floor), 1e-300)
 
@@ -640,25 +839,35 @@ def _unresolved(run: _Run, finer: int = 1) -> float:
     accumulated phase error d (since the segment began) can move it, ``min(d, 2)``, over the
     channel's largest value anywhere, is the bound.
     """
-    worst = 0.0
     scale = _scale(run, np.full(run.values.size, np.inf))
+    # a collocated peak far below the channel's largest value cannot become the peak
+    contenders = np.flatnonzero(run.values >= CONTENDER * scale)
+    return _bound(run, run.values, run.times, scale, contenders, finer)
+
+
+def _bound(run: _Run, values: Real, times: Real, scale: Real, rows: Int, finer: int) -> float:
+    """`_unresolved` of the peaks (`values`, `times`) of channels `rows`, relative to
+    `scale`, on the beam modes of `run`."""
+    worst = 0.0
     for t0, h, piece in run.pieces:
         if isinstance(piece, ExpSum):
             continue
         states, sy = piece
         weights = _weights(sy)
         reach = max(1, math.ceil(2.0 * np.pi / (sy.omega[0] * h)))
-        # a collocated peak far below the channel's largest value cannot become the peak
-        for c in np.flatnonzero(run.values >= CONTENDER * scale):
-            k = round((run.times[c] - t0) / h)
+        nears: dict[int, Real] = {}  # per step end k, the oscillations about it
+        for c in rows:
+            k = round((times[c] - t0) / h)
             if not 0 <= k < states.shape[0]:
                 continue
-            lo, hi = max(0, k - reach), min(states.shape[0], k + reach + 1)
-            t = t0 + h * np.arange(lo, hi, dtype=float)
-            near = np.abs(_modal_accelerations(states[lo:hi], t, sy)).max(axis=0) / sy.omega**2
+            if k not in nears:
+                lo, hi = max(0, k - reach), min(states.shape[0], k + reach + 1)
+                t = t0 + h * np.arange(lo, hi, dtype=float)
+                acc = _modal_accelerations(states[lo:hi], t, sy)
+                nears[k] = np.abs(acc).max(axis=0) / sy.omega**2
             # a phase error d moves an oscillation of amplitude a by 2 a |sin(d / 2)| at most
             phase = np.minimum(2.0, max(k, 1) * finer * phase_error(h / finer * sy.omega))
-            worst = max(worst, float(weights[c] @ (near * phase)) / scale[c])
+            worst = max(worst, float(weights[c] @ (nears[k] * phase)) / scale[c])
     return worst
 
 
@@ -1237,8 +1446,9 @@ def base_motions(scn: Scenario, j: int) -> list[tuple[float, float, ExpSum]]:
 
     For `optim.twin`, which needs plain exponentials; `solver.batch` uses the trace itself.
     """
-    mats, run = _one_way(scn)
-    trace, y_peak = base_trace(scn, j)
+    beam = _beam(scn)
+    mats, run = beam.mats, beam.run
+    trace, y_peak = beam.trace(j)
     row = channels.channel(j, "beam_deflection")
     ends = np.concatenate([trace.t0, [trace.t0[-1] + trace.h[-1]]])
     scale = max(y_peak, 1e-300)
@@ -1248,7 +1458,7 @@ def base_motions(scn: Scenario, j: int) -> list[tuple[float, float, ExpSum]]:
         if isinstance(piece, ExpSum):
             out.append((t0, t1 - t0, piece.project(np.eye(piece.channels)[row : row + 1])))
             continue
-        width = FIT_WINDOW * 2.0 * np.pi / (COLLOCATION_STEP / step_length(scn, mats))
+        width = FIT_WINDOW * 2.0 * np.pi / (COLLOCATION_STEP / step_length(beam.scn, mats))
         todo = list(_windows(t0, t1, width))
         while todo:
             a, b = todo.pop(0)

@@ -49,7 +49,9 @@ def simulate(
     method : {'auto', 'closed_form', 'collocation', 'time_integration'}
         "auto" takes the closed form whenever it applies (``moving_force`` and
         ``linear_inertia`` loads, unless a riding subsystem is coupled both ways), else the
-        collocation (`solver.collocation`: every model, moving mass included).
+        collocation (`solver.collocation`: every model, moving mass included), which for
+        one-way absorbers on a beam already collocated solves only the absorber's subsystem,
+        exactly, on the kept base motion. "collocation" collocates the whole scenario.
         "time_integration" is scipy's explicit integrator, the independent check.
     time_limit : float or None
         Wall-time bound of a collocation or time integration, s (None: only their step
@@ -77,7 +79,7 @@ def simulate(
         values, times = peaks(segs)
         series = sample(segs, t_series) if samples else None
     elif method == "collocation":
-        col = collocate(scenario, mats, samples, time_limit=time_limit)
+        col = collocate(scenario, mats, samples, time_limit=time_limit, traces=auto)
         values, times, series = col.values, col.times, col.series
     elif method == "time_integration":
         res = integrate(scenario, samples, time_limit=time_limit)

@@ -61,6 +61,72 @@ def test_random_moving_mass_scenarios_against_time_integration(seed: int) -> Non
         assert got[unit] == pytest.approx(want[unit], rel=RTOL, abs=floor), unit
 
 
+def _retuned(scn: Scenario) -> Scenario:
+    """`scn` with every absorber detuned: another design on the same beam."""
+    subs = [
+        s.model_copy(
+            update={
+                "absorber": s.absorber.model_copy(
+                    update={
+                        "mass": 1.3 * s.absorber.mass,
+                        "stiffness": 1.7 * s.absorber.stiffness,
+                        "damping": 0.5 * s.absorber.damping + 1.0,
+                    }
+                )
+            }
+        )
+        if s.absorber is not None
+        else s
+        for s in scn.subsystems
+    ]
+    return scn.model_copy(update={"subsystems": subs})
+
+
+def _on_traces(scn: Scenario) -> bool:
+    """Whether `simulate` takes the kept beam's traces for `scn`."""
+    from solver import collocation
+    from solver.system import subsystem_matrices
+
+    return collocation._on_traces(scn, [subsystem_matrices(s) for s in scn.subsystems]) is not None
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 3, 10, 14, 19, 21, 25, 26])
+def test_designs_on_a_kept_beam_against_time_integration(seed: int) -> None:
+    """One-way, fixed and riding subsystems: once a beam is collocated, another absorber on
+    it is solved on the kept base motion only, and every peak still agrees with the time
+    integration to 1e-6."""
+    scn = moving_mass_scenario(seed)
+    simulate(scn)  # collocates the beam, and keeps it
+    other = _retuned(scn)
+    assert _on_traces(other)
+    got, want = _by_unit(simulate(other)), _by_unit(simulate(other, method="time_integration"))
+    for unit in want:
+        floor = max(ATOL, FLOOR * max(want[unit]))
+        assert got[unit] == pytest.approx(want[unit], rel=RTOL, abs=floor), unit
+
+
+def test_designs_on_a_kept_beam_match_the_whole_collocation() -> None:
+    """The crane cab: a second design on the kept beam agrees with collocating the whole
+    scenario (`method="collocation"`) to 1e-6, peak times included to a step."""
+    from solver import Absorber
+
+    body = _crane()
+    body.update(load_model="moving_mass", modes=8)
+    scn = Scenario.model_validate(body).with_absorber(
+        0, Absorber(mass=30.0, stiffness=4270.86, damping=8.4575)
+    )
+    simulate(scn)
+    other = _retuned(scn)
+    assert _on_traces(other)
+    fast, whole = simulate(other), simulate(other, method="collocation")
+    assert _by_unit(fast)["m"] == pytest.approx(_by_unit(whole)["m"], rel=RTOL)
+    for q in QUANTITIES:
+        a, b = getattr(fast.subsystems[0].peaks, q), getattr(whole.subsystems[0].peaks, q)
+        assert a.value == pytest.approx(b.value, rel=RTOL), q
+        assert a.time == pytest.approx(b.time, abs=2e-3), q
+
+
 @pytest.mark.parametrize("model", ["moving_force", "linear_inertia"])
 @pytest.mark.parametrize("coupling", ["one_way", "two_way"])
 def test_collocation_reproduces_the_closed_form(model: str, coupling: str) -> None:
@@ -154,7 +220,8 @@ def test_batch_peaks_under_moving_mass_match_simulate(riding: bool) -> None:
     )
     got = batch_peaks(scn, designs)
     for i, (m, k, c) in enumerate(designs):
-        res = simulate(scn.with_absorber(0, Absorber(mass=m, stiffness=k, damping=c)))
+        design = scn.with_absorber(0, Absorber(mass=m, stiffness=k, damping=c))
+        res = simulate(design, method="collocation")  # the whole scenario, not the kept beam
         for q in QUANTITIES:
             want = getattr(res.subsystems[0].peaks, q).value
             assert got[q][i] == pytest.approx(want, rel=RTOL), (q, m, k, c)
