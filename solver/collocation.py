@@ -58,6 +58,7 @@ from solver.tolerances import COLLOCATION_RTOL, COLLOCATION_STEP
 
 Real = NDArray[np.float64]
 Int = NDArray[np.int64]
+Cplx = NDArray[np.complex128]
 
 #: Stages of the Gauss-Legendre collocation (order ``2 * STAGES``).
 STAGES = 3
@@ -319,7 +320,7 @@ def collocate(
         meets the same tolerances; False: every subsystem collocated with the beam.
     """
     if traces and not samples:
-        out = _on_traces(scn, mats)
+        out = _on_traces(scn)
         if out is not None:
             return out
     run, error = _accepted(scn, mats, time_limit)
@@ -329,14 +330,17 @@ def collocate(
     return col
 
 
-def _on_traces(scn: Scenario, mats: list[SubsystemMatrices]) -> Collocated | None:
+def _on_traces(scn: Scenario) -> Collocated | None:
     """Peaks of a one-way scenario with absorbers from its beam's kept pass (`_Beam`): each
     absorber's subsystem exact on its base motion (`solver._batch_stepped`), on the accepted
-    pass's trace and on the coarser one's. None (collocate it whole) when no pass of its beam
-    is kept, or it holds no subsystem without absorber that the query has, when the scenario
-    is coupled both ways or has no absorber, a subsystem is (nearly) defective, or the two
-    traces' peaks miss `COLLOCATION_RTOL` (Richardson) or the unresolved modes' bound
-    `UNRESOLVED_RTOL`."""
+    pass's trace and, for the Richardson estimate, on the coarser one's.
+
+    None (the caller collocates the whole scenario) when it is coupled both ways or has no
+    absorber; when no pass of its beam is kept, or the kept one has an absorber on a subsystem
+    this one has without; when a subsystem is (nearly) defective; or when the design misses
+    `COLLOCATION_RTOL` or `UNRESOLVED_RTOL` even after `REFINE_BEAM` halvings of the kept
+    beam's step.
+    """
     fitted = [j for j, sub in enumerate(scn.subsystems) if sub.absorber is not None]
     if scn.coupling == Coupling.two_way or not fitted:
         return None
@@ -346,21 +350,7 @@ def _on_traces(scn: Scenario, mats: list[SubsystemMatrices]) -> Collocated | Non
         for sub, kept in zip(scn.subsystems, beam.scn.subsystems, strict=True)
     ):
         return None  # its channels are the kept pass's own: without absorber there too
-    for _ in range(REFINE_BEAM + 1):
-        if beam.run.coarser is None:
-            return None
-        out = _designed(scn, fitted, beam)
-        if out is not None or not beam.plan.allows(beam.run.level + 1):
-            return out
-        beam = beam.finer()
-    return None
-
-
-def _designed(scn: Scenario, fitted: list[int], beam: _Beam) -> Collocated | None:
-    """`_on_traces` on one kept pass: None when the design's peaks miss a tolerance there."""
-    run = beam.run
-    values, times = beam.assembled().values.copy(), beam.assembled().times.copy()
-    rows, coarse = [], []
+    designs = []
     for j in fitted:
         sub, absorber = scn.subsystems[j], scn.subsystems[j].absorber
         assert absorber is not None
@@ -368,9 +358,28 @@ def _designed(scn: Scenario, fitted: list[int], beam: _Beam) -> Collocated | Non
         lam, V, Vinv, cond = modes(sub.mass, sub.stiffness, sub.damping, d)
         if not cond[0] <= MAX_CONDITION:
             return None
-        A = matrices(sub.mass, sub.stiffness, sub.damping, d)
-        fine, when = stepped_peaks(A, lam, V, Vinv, beam.trace(j)[0])
-        rough, _ = stepped_peaks(A, lam, V, Vinv, beam.trace(j, coarser=True)[0])
+        designs.append((j, (matrices(sub.mass, sub.stiffness, sub.damping, d), lam, V, Vinv)))
+    for _ in range(REFINE_BEAM + 1):
+        if beam.run.coarser is None:
+            return None
+        out = _designed(scn, designs, beam)
+        if out is not None or not beam.plan.allows(beam.run.level + 1):
+            return out
+        beam = beam.finer()
+    return None
+
+
+def _designed(
+    scn: Scenario, designs: list[tuple[int, tuple[Real, Cplx, Cplx, Cplx]]], beam: _Beam
+) -> Collocated | None:
+    """`_on_traces` on one kept pass, `designs` the absorbers' subsystems (index, and state
+    matrix, poles, eigenvectors and their inverses): None when a peak misses a tolerance."""
+    run = beam.run
+    values, times = beam.assembled().values.copy(), beam.assembled().times.copy()
+    rows, coarse = [], []
+    for j, eig in designs:
+        fine, when = stepped_peaks(*eig, beam.trace(j)[0])
+        rough, _ = stepped_peaks(*eig, beam.trace(j, coarser=True)[0])
         at = [channels.channel(j, q) for q in STEPPED]
         values[at], times[at] = fine[0], when[0]
         rows += at

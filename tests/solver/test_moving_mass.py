@@ -85,9 +85,8 @@ def _retuned(scn: Scenario) -> Scenario:
 def _on_traces(scn: Scenario) -> bool:
     """Whether `simulate` takes the kept beam's traces for `scn`."""
     from solver import collocation
-    from solver.system import subsystem_matrices
 
-    return collocation._on_traces(scn, [subsystem_matrices(s) for s in scn.subsystems]) is not None
+    return collocation._on_traces(scn) is not None
 
 
 @pytest.mark.slow
