@@ -8,7 +8,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
-from solver.models import TINY, Absorber, Integer, LoadModel, NonNegative, Scenario
+from solver.models import TINY, Absorber, Integer, LoadModel, NonNegative, Real, Scenario
 
 #: Largest number of scenarios in one problem.
 MAX_SCENARIOS = 64
@@ -67,17 +67,15 @@ class DesignProblem(_Model):
         "max", description="Over scenarios: worst case (max) or mean of the peaks."
     )
     bounds: Bounds
-    max_absorber_stroke: float | None = Field(
-        None, gt=0.0, allow_inf_nan=False, description="Upper limit of the peak stroke, m."
+    max_absorber_stroke: Real | None = Field(
+        None, gt=0.0, description="Upper limit of the peak stroke, m."
     )
     method: Method = "auto"
     seed: Integer = Field(0, ge=0, le=2**32 - 1, description="Seed of every random choice.")
     max_evaluations: Integer | None = Field(
         None, ge=1, le=MAX_EVALUATIONS, description="Budget of design evaluations."
     )
-    time_limit: float = Field(
-        60.0, gt=0.0, le=MAX_TIME_LIMIT, allow_inf_nan=False, description="Wall-time budget, s."
-    )
+    time_limit: Real = Field(60.0, gt=0.0, le=MAX_TIME_LIMIT, description="Wall-time budget, s.")
 
     @field_validator("subsystem")
     @classmethod

@@ -46,12 +46,10 @@ def _magnitude(x: float) -> float:
 
 
 _SCALE = {"maximum": HUGE}
-Positive = Annotated[
-    float, Field(gt=0.0, allow_inf_nan=False, json_schema_extra=_SCALE), AfterValidator(_magnitude)
-]
-NonNegative = Annotated[
-    float, Field(ge=0.0, allow_inf_nan=False, json_schema_extra=_SCALE), AfterValidator(_magnitude)
-]
+#: A real number given as a number (strict: not a boolean, not a string), finite.
+Real = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+Positive = Annotated[Real, Field(gt=0.0, json_schema_extra=_SCALE), AfterValidator(_magnitude)]
+NonNegative = Annotated[Real, Field(ge=0.0, json_schema_extra=_SCALE), AfterValidator(_magnitude)]
 #: An integer given as a JSON integer (not a boolean, not a float).
 Integer = Annotated[int, Field(strict=True)]
 
@@ -86,9 +84,7 @@ class Beam(_Model):
     second_moment_of_area: Positive = Field(description="Second moment of area I, m^4.")
     cross_section_area: Positive = Field(description="Cross-section area A, m^2.")
     density: Positive = Field(description="Density rho, kg/m^3.")
-    damping_ratio: float = Field(
-        0.0, ge=0.0, lt=1.0, allow_inf_nan=False, description="Modal damping ratio zeta, -."
-    )
+    damping_ratio: Real = Field(0.0, ge=0.0, lt=1.0, description="Modal damping ratio zeta, -.")
 
     @property
     def mass_per_length(self) -> float:
@@ -123,9 +119,7 @@ class Subsystem(_Model):
     mass: Positive = Field(description="Subsystem mass M1, kg.")
     stiffness: Positive = Field(description="Mount stiffness K1, N/m.")
     damping: NonNegative = Field(description="Mount damping C1, N s/m.")
-    position: float | None = Field(
-        None, allow_inf_nan=False, description="Mount position along the span, m."
-    )
+    position: Real | None = Field(None, description="Mount position along the span, m.")
     on_load: Integer | None = Field(None, description="Index of the load the subsystem rides on.")
     absorber: Absorber | None = None
 
@@ -148,11 +142,10 @@ class Scenario(_Model):
     )
     coupling: Coupling = Coupling.one_way
     subsystems: list[Subsystem] = Field(min_length=1, max_length=MAX_SUBSYSTEMS)
-    duration: float | None = Field(
+    duration: Real | None = Field(
         None,
         gt=0.0,
         le=MAX_DURATION,
-        allow_inf_nan=False,
         description="Simulated window from t = 0, s; default: until the last load has left.",
     )
     modes: Integer = Field(20, ge=1, le=MAX_MODES, description="Number of beam modes.")

@@ -128,6 +128,10 @@ INVALID = [
     (("gravity",), 0.0, ("gravity",), "greater than 0"),
     (("subsystems", 0, "on_load"), False, ("subsystems", 0, "on_load"), "valid integer"),
     (("modes",), True, ("modes",), "valid integer"),
+    (("beam", "length"), True, ("beam", "length"), "valid number"),  # numbers are numbers
+    (("loads", 0, "mass"), "10000", ("loads", 0, "mass"), "valid number"),
+    (("beam", "damping_ratio"), False, ("beam", "damping_ratio"), "valid number"),
+    (("duration",), "5", ("duration",), "valid number"),
     (("loads", 0, "speed"), 1e-4, ("duration",), "last load leaves"),
     (("modes",), 500, ("modes",), "mode-seconds"),
 ]
