@@ -4,16 +4,39 @@ info:
   summary: Tune vibration absorbers on beams crossed by moving loads.
   version: '1'
 paths:
+  /livez:
+    get:
+      tags:
+      - service
+      summary: Livez
+      description: 'Liveness: answers at once, whatever the workers and the store
+        are doing.'
+      operationId: livez
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Health'
   /health:
     get:
       tags:
       - service
       summary: Health
-      description: 'Liveness: answers at once, whatever the workers are doing.'
+      description: 'Readiness: the store answers within a timeout, the solver pool
+        can take work, and every
+
+        job worker is alive (a dead one is restarted at once). 503 with `checks` otherwise.'
       operationId: health
       responses:
         '200':
           description: Successful Response
+          content:
+            application/json:
+              schema: {}
+        '503':
+          description: 'Not ready: `checks` says which part.'
           content:
             application/json:
               schema:
@@ -77,6 +100,13 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '503':
+          description: 'Busy or briefly unable (a full or restarting solver pool):
+            retry after `Retry-After` s.'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
   /v1/optimize:
     post:
       tags:
@@ -118,6 +148,13 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '422':
           description: 'Invalid request: `errors` names every bad field as {loc, msg}.'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '503':
+          description: 'Busy or briefly unable (a full or restarting solver pool):
+            retry after `Retry-After` s.'
           content:
             application/problem+json:
               schema:
@@ -193,6 +230,13 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '503':
+          description: 'Busy or briefly unable (a full or restarting solver pool):
+            retry after `Retry-After` s.'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
     get:
       tags:
       - jobs
@@ -253,6 +297,13 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '503':
+          description: 'Busy or briefly unable (a full or restarting solver pool):
+            retry after `Retry-After` s.'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
   /v1/jobs/{job_id}:
     get:
       tags:
@@ -295,6 +346,13 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '503':
+          description: 'Busy or briefly unable (a full or restarting solver pool):
+            retry after `Retry-After` s.'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
     delete:
       tags:
       - jobs
@@ -331,6 +389,13 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '404':
           description: No job with this id.
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '503':
+          description: 'Busy or briefly unable (a full or restarting solver pool):
+            retry after `Retry-After` s.'
           content:
             application/problem+json:
               schema:
@@ -693,9 +758,19 @@ components:
           type: string
           title: Status
           default: ok
+        checks:
+          anyOf:
+          - additionalProperties:
+              type: string
+            type: object
+          - type: 'null'
+          title: Checks
+          description: 'Readiness: per part (store, solver_pool, job_workers) ok or
+            why not.'
       type: object
       title: Health
-      description: Liveness.
+      description: 'Liveness (`/livez`), or readiness (`/health`): ``ok``, or ``unavailable``
+        and why.'
     HistoryPoint:
       properties:
         evaluations:

@@ -36,6 +36,18 @@ from solver import Scenario, SimulationResult
 M = TypeVar("M", bound=BaseModel)
 
 
+#: Longest wait (s) a ``Retry-After`` may ask of the client between two tries.
+MAX_RETRY_AFTER = 30.0
+
+
+def _retry_after(r: httpx.Response) -> float:
+    """The seconds ``Retry-After`` asks for (0 when absent or a date)."""
+    try:
+        return min(MAX_RETRY_AFTER, max(0.0, float(r.headers.get("Retry-After", 0))))
+    except ValueError:
+        return 0.0
+
+
 class DvatuneError(Exception):
     """Base class of the client's errors."""
 
@@ -148,8 +160,15 @@ class Client:
             self._http.close()
 
     def health(self) -> bool:
-        """Whether the service answers ``/health``."""
-        return self._call("GET", "/health", None, {}).json().get("status") == "ok"
+        """Whether the service is ready (``/health``: its store, solver pool and job workers
+        answer); False when it says it is not (503)."""
+        try:
+            r = self._call("GET", "/health", None, {}, retry=False)
+        except APIError as exc:
+            if exc.status == 503:
+                return False
+            raise
+        return bool(r.json().get("status") == "ok")
 
     def simulate(self, scenario: Scenario, *, samples: int = 0) -> SimulationResult:
         """`solver.simulate` on the service."""
@@ -242,8 +261,8 @@ class Client:
                 if last:
                     raise TransportError(f"{method} {path}: {exc}") from exc
             else:
-                if r.status_code == 503 and not last:
-                    pass
+                if r.status_code == 503 and not last:  # busy: wait as long as it asks
+                    delay = max(delay, _retry_after(r))
                 elif r.is_error:
                     raise _error(r.request, r)
                 else:

@@ -23,10 +23,22 @@ class Settings(BaseSettings):
     max_simulate_time: float = Field(
         20.0, gt=0.0, description="Longest time integration of POST /v1/simulate, s."
     )
+    max_pending: int = Field(
+        8,
+        ge=0,
+        le=10_000,
+        description="Synchronous calls that may wait for a solver process; past them a 503.",
+    )
+    max_series_values: int = Field(
+        1_000_000,
+        ge=1_000,
+        description="Largest series of POST /v1/simulate: samples x (time, midspan and six "
+        "quantities per subsystem); about 20 bytes each in the response.",
+    )
     max_body_bytes: int = Field(1_000_000, ge=1_000, description="Largest request body, bytes.")
     max_sync_time_limit: float = Field(
         10.0, gt=0.0, description="Largest `time_limit` of POST /v1/optimize, s."
     )
     api_token: str | None = Field(
-        None, description="Bearer token every endpoint but /health needs."
+        None, description="Bearer token every endpoint but /livez and /health needs."
     )

@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import asyncio
-import secrets
 from collections.abc import Callable
 from typing import Annotated, Any, TypeVar
 
 from fastapi import Depends, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
-from starlette.exceptions import HTTPException
 
+from service.api.pool import SolverPool
 from service.jobs.store import JobStore
 from service.settings import Settings
 
@@ -41,17 +39,14 @@ Store = Annotated[JobStore, Depends(store_of)]
 
 
 async def authorised(
-    cfg: Config, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(BEARER)]
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(BEARER)],
 ) -> None:
-    """Refuse (401) a request without the service's bearer token, when it has one."""
-    if cfg.api_token is None:
-        return
-    given = "" if credentials is None else credentials.credentials
-    if not secrets.compare_digest(given.encode(), cfg.api_token.encode()):
-        raise HTTPException(401, "a valid `Authorization: Bearer` token is needed")
+    """Declare the bearer scheme of every /v1 route in the OpenAPI document. The check itself
+    is `service.api.limits.BearerGate`'s, made before anything reads the body."""
 
 
 async def in_pool(request: Request, fn: Callable[..., T], *args: Any) -> T:
-    """`fn(*args)` in the app's solver process pool: CPU-bound work never runs on the loop."""
-    loop = asyncio.get_running_loop()
-    return await loop.run_in_executor(request.app.state.pool, fn, *args)
+    """`fn(*args)` in the app's solver process pool (`service.api.pool.SolverPool`): CPU-bound
+    work never runs on the loop; a full or broken pool answers 503 with ``Retry-After``."""
+    pool: SolverPool = request.app.state.pool
+    return await pool.run(fn, *args)

@@ -3,15 +3,19 @@
 `install` sets the app's handlers: a request that fails validation is a 422 listing every
 bad field; the solver's, the optimisers' and the store's own refusals are 422s naming the
 field their message starts with; HTTP errors keep their status (405 with `Allow`, 401 with
-`WWW-Authenticate`); anything else is a 500 whose trace goes to the log, not to the client.
+`WWW-Authenticate`, 503 with `Retry-After`); a job store that does not answer is a 503 with
+`Retry-After`; anything else is a 500 (with ``Connection: close``) whose trace goes to the
+log, not to the client.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import re
 from typing import Any
 
+import sqlalchemy as sa
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
@@ -35,6 +39,7 @@ ERROR_TEXT = {
     413: "Request body too large.",
     422: "Invalid request: `errors` names every bad field as {loc, msg}.",
     500: "Unexpected server error (no internals disclosed).",
+    503: "Busy or briefly unable (a full or restarting solver pool): retry after `Retry-After` s.",
 }
 TITLES = {
     401: "Unauthorized",
@@ -44,9 +49,14 @@ TITLES = {
     413: "Payload Too Large",
     422: "Unprocessable Content",
     500: "Internal Server Error",
+    503: "Service Unavailable",
 }
 #: The errors a client's input causes, their message starting with the field, in backticks.
 REFUSALS = (SolverError, OptimError, InvalidQueryError)
+#: The store's errors that mean it is away (unreachable, timed out, no free connection): 503.
+STORE_DOWN = (sa.exc.OperationalError, sa.exc.InterfaceError, sa.exc.TimeoutError)
+#: Seconds a client is told to wait when the store is away (``Retry-After``).
+STORE_RETRY_AFTER = 5
 
 
 def errors(*codes: int) -> dict[int | str, dict[str, Any]]:
@@ -95,14 +105,31 @@ async def _invalid(request: Request, exc: Exception) -> JSONResponse:
 
 async def _http(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, HTTPException)
-    if exc.status_code == 400:  # FastAPI: a body it cannot even decode (not UTF-8)
-        msg = "the request body is not JSON text in UTF-8"
+    if exc.status_code == 400:  # FastAPI: a body it cannot even parse
+        msg = _unparsable(await request.body())
         return unprocessable(request, [{"loc": ["body"], "msg": msg}])
     response = problem(request, exc.status_code, str(exc.detail))
     response.headers.update(exc.headers or {})  # 405: Allow
     if exc.status_code == 401:
         response.headers["WWW-Authenticate"] = "Bearer"
     return response
+
+
+def _unparsable(body: bytes) -> str:
+    """Why a body FastAPI could not parse is not JSON it can take."""
+    try:
+        text = body.decode("utf-8")
+    except UnicodeDecodeError:
+        return "the request body is not JSON text in UTF-8"
+    try:
+        json.loads(text)
+    except RecursionError:
+        return "the request body nests arrays or objects too deeply"
+    except ValueError as exc:
+        if "digits" in str(exc):
+            return f"the request body holds an integer with too many digits ({exc})"
+        return f"invalid JSON: {exc}"
+    return "the request body could not be read as JSON"
 
 
 async def _refused(request: Request, exc: Exception) -> JSONResponse:
@@ -116,10 +143,19 @@ async def _refused(request: Request, exc: Exception) -> JSONResponse:
     return unprocessable(request, [{"loc": loc, "msg": msg}])
 
 
+async def _store_down(request: Request, exc: Exception) -> JSONResponse:
+    log.warning("%s %s: the job store did not answer: %s", request.method, request.url.path, exc)
+    response = problem(request, 503, "the job store is not answering; try again shortly")
+    response.headers["Retry-After"] = str(STORE_RETRY_AFTER)
+    return response
+
+
 async def _unexpected(request: Request, exc: Exception) -> JSONResponse:
     # the server's log has the trace; the client, no internals
     log.error("%s %s failed", request.method, request.url.path, exc_info=exc)
-    return problem(request, 500, "an unexpected error occurred")
+    response = problem(request, 500, "an unexpected error occurred")
+    response.headers["Connection"] = "close"  # whatever broke, the next request starts afresh
+    return response
 
 
 def install(app: FastAPI) -> None:
@@ -128,4 +164,6 @@ def install(app: FastAPI) -> None:
     app.add_exception_handler(HTTPException, _http)
     for refusal in REFUSALS:
         app.add_exception_handler(refusal, _refused)
+    for down in STORE_DOWN:
+        app.add_exception_handler(down, _store_down)
     app.add_exception_handler(Exception, _unexpected)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import asyncio
 import gc
 from collections.abc import AsyncIterator
-from concurrent.futures import ProcessPoolExecutor
 from contextlib import asynccontextmanager
 
 from fastapi import APIRouter, Depends, FastAPI
@@ -14,11 +13,15 @@ from fastapi_offline import FastAPIOffline
 from service.api import errors
 from service.api.deps import authorised
 from service.api.docs import document
-from service.api.limits import BodyLimit
+from service.api.limits import BearerGate, BodyLimit
+from service.api.pool import SolverPool
 from service.api.routes import health, jobs, optimiser, solver
 from service.jobs.store import JobStore
-from service.jobs.workers import Workers, settle
+from service.jobs.workers import Workers
 from service.settings import Settings
+
+#: Seconds between two looks at the job workers (a dead one is restarted).
+SUPERVISE = 2.0
 
 
 @asynccontextmanager
@@ -29,24 +32,26 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     store.recover(cfg.job_lease)
     gc.collect()
     gc.freeze()  # see `settle`: no full collection walks the start-up objects again
-    workers = Workers(cfg.database_url, cfg.job_workers, cfg.job_lease)
+    workers = app.state.workers = Workers(cfg.database_url, cfg.job_workers, cfg.job_lease)
     workers.start()
 
     async def sweep() -> None:
         while True:
-            await asyncio.sleep(cfg.job_lease / 2)
+            await asyncio.sleep(min(SUPERVISE, cfg.job_lease / 2))
+            if workers.revive():
+                errors.log.warning("restarted dead job workers")
             try:
                 await asyncio.to_thread(store.recover, cfg.job_lease)
             except Exception:  # the store may be briefly away: sweep again next time
                 errors.log.exception("recovering expired jobs failed")
 
     sweeper = asyncio.create_task(sweep())
+    pool = app.state.pool = SolverPool(cfg.workers, cfg.max_pending)
     try:
-        with ProcessPoolExecutor(max_workers=cfg.workers, initializer=settle) as pool:
-            app.state.pool = pool
-            yield
+        yield
     finally:
         sweeper.cancel()
+        pool.shutdown()
         workers.shutdown()
         store.close()
 
@@ -63,6 +68,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings or Settings()
     app.openapi = lambda: document(app)  # type: ignore[method-assign]
     app.add_middleware(BodyLimit, limit=app.state.settings.max_body_bytes)
+    app.add_middleware(BearerGate, token=app.state.settings.api_token)  # outermost: first
     errors.install(app)
     v1 = APIRouter(
         prefix="/v1", dependencies=[Depends(authorised)], responses=errors.errors(401, 500)

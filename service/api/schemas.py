@@ -29,9 +29,12 @@ class Problem(BaseModel):
 
 
 class Health(BaseModel):
-    """Liveness."""
+    """Liveness (`/livez`), or readiness (`/health`): ``ok``, or ``unavailable`` and why."""
 
     status: str = "ok"
+    checks: dict[str, str] | None = Field(
+        None, description="Readiness: per part (store, solver_pool, job_workers) ok or why not."
+    )
 
 
 class JobProgress(BaseModel):

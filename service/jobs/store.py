@@ -109,6 +109,26 @@ def _now() -> datetime:
     return datetime.now(UTC)
 
 
+#: Seconds to connect to the database, and the longest statement (PostgreSQL); SQLite waits
+#: this long for a lock.
+CONNECT_TIMEOUT = 5
+STATEMENT_TIMEOUT = 15
+#: Seconds to wait for a free connection of the engine's pool.
+POOL_TIMEOUT = 10
+
+
+def _timeouts(url: str) -> dict[str, Any]:
+    """Driver arguments that bound every wait on the database at `url`."""
+    if url.startswith("sqlite"):
+        return {"timeout": STATEMENT_TIMEOUT}
+    if url.startswith("postgresql"):
+        return {
+            "connect_timeout": CONNECT_TIMEOUT,
+            "options": f"-c statement_timeout={STATEMENT_TIMEOUT * 1000}",
+        }
+    return {}
+
+
 class JobStore:
     """Jobs in the database at `url` (any SQLAlchemy URL; tables made on first use).
 
@@ -117,14 +137,20 @@ class JobStore:
 
     def __init__(self, url: str) -> None:
         self.url = url
-        connect: dict[str, Any] = {"timeout": 30} if url.startswith("sqlite") else {}
-        self.engine = sa.create_engine(url, connect_args=connect)
+        self.engine = sa.create_engine(
+            url, connect_args=_timeouts(url), pool_timeout=POOL_TIMEOUT, pool_pre_ping=True
+        )
         _meta.create_all(self.engine)
         _migrate(self.engine)
 
     def close(self) -> None:
         """Release the connection pool."""
         self.engine.dispose()
+
+    def ping(self) -> None:
+        """Raise unless the database answers a trivial query (within its timeouts)."""
+        with self.engine.connect() as conn:
+            conn.execute(sa.text("SELECT 1"))
 
     # --- writes ------------------------------------------------------------------------
     def submit(self, request: dict[str, Any], idempotency_key: str | None = None) -> Job:

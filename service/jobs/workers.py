@@ -9,14 +9,20 @@ import time
 import traceback
 from multiprocessing.synchronize import Event
 
+import sqlalchemy as sa
+
 from optim import DesignProblem, DesignResult, Status, optimize
+from optim.errors import OptimError
 from service.jobs.leases import follow_parent, renewing
 from service.jobs.store import JobStore
+from solver.errors import SolverError
 
 #: Seconds between polls of an empty queue.
 POLL = 0.2
 #: Seconds between progress writes of a running job.
 REPORT = 0.5
+#: Longest wait (s) between two tries of a store that does not answer (doubling from `POLL`).
+MAX_BACKOFF = 5.0
 
 
 def settle() -> None:
@@ -67,9 +73,13 @@ def run_one(store: JobStore, lease: float = 30.0) -> bool:
             if stop.is_set():  # cancelled: the best design found so far is the job's result
                 result = cancelled(result)
             store.succeed(job.id, result.model_dump(mode="json"))
-        except Exception as exc:  # a job's failure must not take the worker down
-            store.fail(job.id, f"{type(exc).__name__}: {exc}")
+        except sa.exc.SQLAlchemyError:
+            raise  # the store, not the job: its lease expires and it runs again (`work`)
+        except (SolverError, OptimError) as exc:  # the problem's own refusal: the job's error
+            store.fail(job.id, str(exc))
+        except Exception:  # a job's failure must not take the worker down, nor show internals
             traceback.print_exc()
+            store.fail(job.id, "internal error while optimising; the server's log has the trace")
     return True
 
 
@@ -93,9 +103,18 @@ def work(url: str, stop: Event, parent: int, lease: float) -> None:
     settle()
     follow_parent(parent)
     store = JobStore(url)
+    pause = POLL
     try:
         while not stop.is_set():
-            if not run_one(store, lease):
+            try:
+                busy = run_one(store, lease)
+            except sa.exc.SQLAlchemyError:  # the store is away: wait longer each time
+                traceback.print_exc()
+                stop.wait(pause)
+                pause = min(2 * pause, MAX_BACKOFF)
+                continue
+            pause = POLL
+            if not busy:
                 stop.wait(POLL)
     finally:
         store.close()
@@ -105,22 +124,31 @@ class Workers:
     """`count` worker processes on the store at `url`, renewing job leases of `lease` s."""
 
     def __init__(self, url: str, count: int, lease: float = 30.0) -> None:
-        ctx = mp.get_context("spawn")
-        self.stop = ctx.Event()
-        self.procs = [
-            ctx.Process(
-                target=work,
-                args=(url, self.stop, os.getpid(), lease),
-                daemon=True,
-                name=f"dvatune-{i}",
-            )
-            for i in range(count)
-        ]
+        self._ctx = mp.get_context("spawn")
+        self._args = (url, self._ctx.Event(), os.getpid(), lease)
+        self.stop = self._args[1]
+        self.procs = [self._process(i) for i in range(count)]
+        self.restarted = 0  # workers replaced since start
+
+    def _process(self, i: int) -> mp.process.BaseProcess:
+        return self._ctx.Process(target=work, args=self._args, daemon=True, name=f"dvatune-{i}")
 
     def start(self) -> None:
         """Start every worker."""
         for p in self.procs:
             p.start()
+
+    def revive(self) -> int:
+        """Replace every worker that died (its job, if any, runs again once its lease
+        expires); the number replaced."""
+        if self.stop.is_set():
+            return 0
+        dead = [i for i, p in enumerate(self.procs) if p.exitcode is not None]
+        for i in dead:
+            self.procs[i] = self._process(i)
+            self.procs[i].start()
+        self.restarted += len(dead)
+        return len(dead)
 
     def shutdown(self, timeout: float = 10.0) -> None:
         """Ask the workers to stop after their job; terminate those that do not."""

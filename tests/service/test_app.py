@@ -36,7 +36,10 @@ def _problem(r: Any, status: int) -> dict[str, Any]:
 
 
 def test_health(client: TestClient) -> None:
-    assert client.get("/health").json() == {"status": "ok"}
+    assert client.get("/health").json() == {
+        "status": "ok",
+        "checks": {"store": "ok", "solver_pool": "ok", "job_workers": "ok"},
+    }
 
 
 def test_simulate_matches_the_library(client: TestClient) -> None:
@@ -141,6 +144,7 @@ def test_openapi_file_matches_the_app() -> None:
     spec = create_app(Settings()).openapi()
     ops = {op["operationId"] for path in spec["paths"].values() for op in path.values()}
     assert ops == {
+        "livez",
         "health",
         "simulate",
         "optimize",
@@ -155,15 +159,27 @@ def test_openapi_tells_the_truth() -> None:
     spec = create_app(Settings()).openapi()
     assert spec["components"]["securitySchemes"]["HTTPBearer"]["scheme"] == "bearer"
     ops = {(p, m): op for p, path in spec["paths"].items() for m, op in path.items()}
-    assert set(ops["/health", "get"]["responses"]) == {"200"}
-    assert "security" not in ops["/health", "get"]
-    assert set(ops["/v1/jobs/{job_id}", "get"]["responses"]) == {"200", "401", "404", "500"}
-    assert set(ops["/v1/jobs", "post"]["responses"]) == {"202", "401", "409", "413", "422", "500"}
+    assert set(ops["/health", "get"]["responses"]) == {"200", "503"}
+    assert set(ops["/livez", "get"]["responses"]) == {"200"}
+    assert "security" not in ops["/health", "get"] and "security" not in ops["/livez", "get"]
+    assert set(ops["/v1/jobs/{job_id}", "get"]["responses"]) == {"200", "401", "404", "500", "503"}
+    assert set(ops["/v1/jobs", "post"]["responses"]) == {
+        "202",
+        "401",
+        "409",
+        "413",
+        "422",
+        "500",
+        "503",
+    }
+    assert "503" in ops["/v1/simulate", "post"]["responses"]
     located = ops["/v1/jobs", "post"]["responses"]["202"]["headers"]
     assert located["Location"]["schema"] == {"type": "string"}
+    health = ops["/health", "get"]["responses"]["503"]["content"]  # readiness: which part
+    assert health == {"application/json": {"schema": {"$ref": "#/components/schemas/Health"}}}
     for (path, _), op in ops.items():
         for code, r in op["responses"].items():
-            if code[0] in "45":
+            if code[0] in "45" and path != "/health":
                 assert r["content"] == {
                     "application/problem+json": {"schema": {"$ref": "#/components/schemas/Problem"}}
                 }, (path, code)
@@ -199,7 +215,7 @@ def test_small_http_promises(client: TestClient) -> None:
 
 def test_a_time_integration_cut_names_its_field() -> None:
     body = json.loads(json.dumps(SCENARIO))
-    body.update(load_model="moving_mass", modes=20)
+    body.update(load_model="moving_mass", modes=120)  # about 1 s of collocation
     settings = Settings(workers=1, job_workers=0, max_simulate_time=0.2)
     with TestClient(create_app(settings)) as http:
         p = _problem(http.post("/v1/simulate", json=body), 422)
@@ -254,3 +270,48 @@ def test_bad_cursors_and_ids_are_client_errors(client: TestClient) -> None:
     assert ["query", "cursor"] in [e["loc"] for e in p["errors"]]
     _problem(client.get("/v1/jobs/a%00b"), 404)
     _problem(client.delete("/v1/jobs/a%00b"), 404)
+
+
+@pytest.mark.parametrize("value", [True, "10"])
+def test_numbers_must_be_json_numbers(client: TestClient, value: object) -> None:
+    """No boolean or string stands for a number: a 422 naming the field."""
+    p = _problem(client.post("/v1/optimize", json=dict(PROBLEM_BODY, time_limit=value)), 422)
+    assert [e["loc"] for e in p["errors"]] == [["body", "time_limit"]]
+
+
+def test_a_chunked_body_over_the_limit_is_a_413(client: TestClient) -> None:
+    def chunks() -> Iterator[bytes]:
+        yield b'{"pad": "'
+        for _ in range(10):
+            yield b"x" * 50_000  # 500 kB in all, no Content-Length: over the 200 kB limit
+        yield b'"}'
+
+    r = client.post("/v1/simulate", content=chunks(), headers={"content-type": "application/json"})
+    assert r.status_code == 413, r.text
+    assert r.headers["content-type"] == "application/problem+json"
+
+
+@pytest.mark.parametrize(
+    ("body", "says"),
+    [
+        (b"[" * 100_000 + b"]" * 100_000, "nests arrays or objects too deeply"),
+        (b'{"modes": ' + b"9" * 5000 + b"}", "an integer with too many digits"),
+        (b'{"modes": "\xff"}', "not JSON text in UTF-8"),
+    ],
+    ids=["deep", "digits", "latin-1"],
+)
+def test_unparsable_bodies_say_why(client: TestClient, body: bytes, says: str) -> None:
+    r = client.post("/v1/simulate", content=body, headers={"content-type": "application/json"})
+    p = _problem(r, 422)
+    assert says in p["errors"][0]["msg"], p
+
+
+def test_the_token_is_checked_before_the_body_is_read() -> None:
+    settings = Settings(workers=1, job_workers=0, api_token="s3cret", max_body_bytes=1_000)
+    with TestClient(create_app(settings)) as c:
+        big = b"x" * 5_000  # over the body limit: refused for the token first, not read
+        r = c.post("/v1/simulate", content=big, headers={"content-type": "application/json"})
+        assert r.status_code == 401 and r.headers["WWW-Authenticate"] == "Bearer"
+        auth = {"content-type": "application/json", "Authorization": "BEARER s3cret"}
+        assert c.post("/v1/simulate", content=big, headers=auth).status_code == 413  # then size
+        assert c.post("/v1/simulate", json=SCENARIO, headers=auth).status_code == 200

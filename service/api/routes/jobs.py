@@ -41,7 +41,7 @@ def _found(job: Job | None, job_id: str) -> JobView:
     "",
     operation_id="submit_job",
     status_code=202,
-    responses={**LOCATION, **errors(409, 413, 422)},
+    responses={**LOCATION, **errors(409, 413, 422, 503)},
 )
 def submit_job(
     body: DesignProblem,
@@ -61,19 +61,19 @@ def submit_job(
     return JobView.of(job)
 
 
-@router.get("/{job_id}", operation_id="get_job", responses=errors(404))
+@router.get("/{job_id}", operation_id="get_job", responses=errors(404, 503))
 def get_job(job_id: str, store: Store) -> JobView:
     """A job: state, progress (evaluations, best objective), result or error."""
     return _found(store.get(job_id), job_id)
 
 
-@router.delete("/{job_id}", operation_id="cancel_job", responses=errors(404))
+@router.delete("/{job_id}", operation_id="cancel_job", responses=errors(404, 503))
 def cancel_job(job_id: str, store: Store) -> JobView:
     """Cancel a queued or running job; a finished job is left as it is."""
     return _found(store.cancel(job_id), job_id)
 
 
-@router.get("", operation_id="list_jobs", responses=errors(422))
+@router.get("", operation_id="list_jobs", responses=errors(422, 503))
 def list_jobs(
     store: Store,
     state: JobState | None = None,

@@ -19,7 +19,7 @@ def optimize(problem: DesignProblem) -> DesignResult:
     return optimize(problem)
 
 
-@router.post("/optimize", operation_id="optimize", responses=errors(413, 422))
+@router.post("/optimize", operation_id="optimize", responses=errors(413, 422, 503))
 async def optimize_endpoint(request: Request, cfg: Config, body: DesignProblem) -> DesignResult:
     """Tune the absorber synchronously; `time_limit` (s) is capped, longer runs are jobs."""
     if body.time_limit > cfg.max_sync_time_limit:

@@ -5,10 +5,11 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request, Response
+from fastapi.exceptions import RequestValidationError
 
 from service.api.deps import Config, in_pool
 from service.api.errors import errors
-from solver.models import MAX_SAMPLES, Scenario, SimulationResult
+from solver.models import MAX_SAMPLES, QUANTITIES, Scenario, SimulationResult
 
 router = APIRouter(tags=["solver"])
 
@@ -28,7 +29,7 @@ def simulate_json(scenario: Scenario, samples: int, time_limit: float) -> bytes:
     "/simulate",
     operation_id="simulate",
     response_model=SimulationResult,
-    responses=errors(413, 422),
+    responses=errors(413, 422, 503),
 )
 async def simulate_endpoint(
     request: Request,
@@ -39,5 +40,18 @@ async def simulate_endpoint(
     ] = 0,
 ) -> Response:
     """Simulate a scenario: peaks (value, time) of every quantity, histories if asked."""
+    per_sample = 2 + len(QUANTITIES) * len(scenario.subsystems)
+    if samples * per_sample > cfg.max_series_values:
+        raise RequestValidationError(
+            [
+                {
+                    "loc": ("query", "samples"),
+                    "msg": f"at most {cfg.max_series_values // per_sample} samples for "
+                    f"{len(scenario.subsystems)} subsystem(s): the series are capped at "
+                    f"{cfg.max_series_values} values",
+                    "type": "value_error",
+                }
+            ]
+        )
     body = await in_pool(request, simulate_json, scenario, samples, cfg.max_simulate_time)
     return Response(body, media_type="application/json")

@@ -1,0 +1,179 @@
+"""Supervision against real uvicorn processes: a killed solver process or job worker is
+replaced, the pool's children die with their server, a full pool answers 503 at once."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import signal
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+from fastapi.testclient import TestClient
+
+from service.api.factory import create_app
+from service.api.pool import Busy, SolverPool
+from service.settings import Settings
+from tests.conftest import ROOT
+from tests.service.procs import alive, children
+from tests.service.servers import free_port, start_server
+
+SCENARIO = json.loads((ROOT / "examples" / "parametric_10m.json").read_text())
+PROBLEM = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+    except OSError:
+        return ""
+
+
+def _descendants(pid: int) -> list[int]:
+    out, todo = [], [pid]
+    while todo:
+        for child in children(todo.pop()):
+            out.append(child)
+            todo.append(child)
+    return out
+
+
+def _pool_children(server: int) -> list[int]:
+    """The solver processes: children of the server's fork server."""
+    forkservers = [p for p in children(server) if "forkserver" in _cmdline(p)]
+    return [c for f in forkservers for c in children(f)]
+
+
+def _job_workers(server: int) -> list[int]:
+    return [p for p in children(server) if "spawn_main" in _cmdline(p)]
+
+
+def _until(condition: object, what: str, timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():  # type: ignore[operator]
+        assert time.monotonic() < deadline, what
+        time.sleep(0.2)
+
+
+@pytest.fixture
+def server(tmp_path: Path) -> Iterator[tuple[str, int]]:
+    port = free_port()
+    proc = start_server(port, tmp_path / "jobs.db", env={"DVATUNE_JOB_LEASE": "2"})
+    try:
+        yield f"http://127.0.0.1:{port}", proc.pid
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=60)
+
+
+def test_a_killed_solver_process_is_replaced(server: tuple[str, int]) -> None:
+    url, pid = server
+    assert httpx.post(f"{url}/v1/simulate", json=SCENARIO, timeout=60).status_code == 200
+    (child,) = _pool_children(pid)
+    os.kill(child, signal.SIGKILL)
+    _until(lambda: not alive(child), "the solver process did not die")
+    r = httpx.post(f"{url}/v1/simulate", json=SCENARIO, timeout=60)
+    assert r.status_code == 200, r.text  # run again once on a fresh pool
+    (fresh,) = _pool_children(pid)
+    assert fresh != child
+    health = httpx.get(f"{url}/health", timeout=10)
+    assert health.status_code == 200, health.text
+    assert health.json()["checks"]["solver_pool"] == "ok"
+
+
+def test_a_killed_job_worker_is_restarted_and_its_job_runs(server: tuple[str, int]) -> None:
+    url, pid = server
+    _until(lambda: len(_job_workers(pid)) == 1, "no job worker started")
+    (worker,) = _job_workers(pid)
+    os.kill(worker, signal.SIGKILL)
+    _until(lambda: not alive(worker), "the job worker did not die")
+    body = dict(PROBLEM, method="optuna", max_evaluations=64)
+    job = httpx.post(f"{url}/v1/jobs", json=body, timeout=10).json()["id"]
+
+    def done() -> bool:
+        state = httpx.get(f"{url}/v1/jobs/{job}", timeout=10).json()["state"]
+        return state in ("succeeded", "failed", "cancelled")
+
+    _until(done, "the job never ended", timeout=180)
+    assert httpx.get(f"{url}/v1/jobs/{job}", timeout=10).json()["state"] == "succeeded"
+    (again,) = _job_workers(pid)
+    assert again != worker
+
+
+def test_solver_processes_die_with_their_server(tmp_path: Path) -> None:
+    port = free_port()
+    url = f"http://127.0.0.1:{port}"
+    proc = start_server(port, tmp_path / "jobs.db", workers=2)
+    for _ in range(2):
+        assert httpx.post(f"{url}/v1/simulate", json=SCENARIO, timeout=60).status_code == 200
+    family = _descendants(proc.pid)
+    assert _pool_children(proc.pid)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    _until(lambda: not any(alive(p) for p in family), "a child outlived its server", 30)
+    again = start_server(port, tmp_path / "jobs.db")  # nothing holds the port
+    again.send_signal(signal.SIGTERM)
+    again.wait(timeout=60)
+
+
+def test_a_full_pool_refuses_at_once_with_retry_after() -> None:
+    async def scenario() -> None:
+        pool = SolverPool(workers=1, queue=0)
+        try:
+            slow = asyncio.create_task(pool.run(time.sleep, 1.0))
+            await asyncio.sleep(0)  # the first call takes the only place
+            assert pool.pending == 1
+            with pytest.raises(Busy) as refused:
+                await pool.run(time.sleep, 0.0)
+            assert refused.value.status_code == 503
+            assert refused.value.headers == {"Retry-After": "1"}
+            await slow
+            assert await pool.run(abs, -2) == 2  # free again
+        finally:
+            pool.shutdown()
+
+    asyncio.run(scenario())
+
+
+def test_liveness_readiness_and_the_series_cap() -> None:
+    settings = Settings(workers=1, job_workers=0, max_series_values=10_000)
+    with TestClient(create_app(settings)) as http:
+        assert http.get("/livez").json() == {"status": "ok", "checks": None}
+        ready = http.get("/health")
+        assert ready.status_code == 200
+        assert ready.json()["checks"] == {"store": "ok", "solver_pool": "ok", "job_workers": "ok"}
+        r = http.post("/v1/simulate?samples=2000", json=SCENARIO)  # 2000 x (2 + 6) values
+        assert r.status_code == 422
+        assert [e["loc"] for e in r.json()["errors"]] == [["query", "samples"]]
+        assert "at most 1250 samples" in r.json()["errors"][0]["msg"]
+        assert http.post("/v1/simulate?samples=1250", json=SCENARIO).status_code == 200
+
+
+def test_a_store_that_goes_away_is_a_503_and_comes_back() -> None:
+    """PostgreSQL behind a proxy that drops every connection: the jobs routes answer 503 with
+    Retry-After, readiness says why, and both recover once it is back."""
+    from tests.service.proxy import Proxy
+
+    proxy = Proxy(("127.0.0.1", 5432))
+    url = f"postgresql+psycopg://postgres@127.0.0.1:{proxy.port}/test"
+    try:
+        with TestClient(create_app(Settings(database_url=url, workers=1, job_workers=0))) as http:
+            assert http.get("/v1/jobs").status_code == 200
+            proxy.drop()
+            r = http.get("/v1/jobs")
+            assert r.status_code == 503, r.text
+            assert r.headers["Retry-After"] == "5"
+            assert r.headers["content-type"] == "application/problem+json"
+            assert "SELECT" not in r.text and "psycopg" not in r.text
+            health = http.get("/health")
+            assert health.status_code == 503
+            assert health.json()["checks"]["store"].startswith("unreachable")
+            proxy.restore()
+            assert http.get("/v1/jobs").status_code == 200
+            assert http.get("/health").status_code == 200
+    finally:
+        proxy.close()
