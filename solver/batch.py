@@ -163,17 +163,22 @@ def _prepare(
 def _stepped(scn: Scenario, d: Real, j: int, names: list[str]) -> dict[str, Real]:
     """Moving mass: the beam once by collocation (its base motion step by step), then every
     design's subsystem exactly on it (`solver._batch_stepped`)."""
-    trace, y_peak = collocation.base_trace(scn, j)
+    _, y_peak = collocation.base_trace(scn, j)
     out, dynamic, eig, bad = _prepare(scn, d, j, names, y_peak)
     if not dynamic:
         return out
     lam, V, Vinv = eig
     sub = scn.subsystems[j]
-    good = ~bad
-    A = matrices(sub.mass, sub.stiffness, sub.damping, d[good])
-    res, _ = stepped_peaks(A, lam[good], V[good], Vinv[good], trace)
-    for k in dynamic:
-        out[k][good] = res[:, CHANNELS.index(k)]
+    # a design's base motion resolves its fastest oscillation: designs of one level share a trace
+    rates = np.abs(lam.imag).max(axis=1)
+    levels = collocation.trace_levels(scn, rates)
+    for level in np.unique(levels[~bad]):
+        rows = np.flatnonzero(~bad & (levels == level))
+        trace, _ = collocation.base_trace(scn, j, float(rates[rows].max()))
+        A = matrices(sub.mass, sub.stiffness, sub.damping, d[rows])
+        res, _ = stepped_peaks(A, lam[rows], V[rows], Vinv[rows], trace)
+        for k in dynamic:
+            out[k][rows] = res[:, CHANNELS.index(k)]
     return out
 
 

@@ -326,7 +326,9 @@ def collocate(
     run, error = _accepted(scn, mats, time_limit)
     col = _assemble(run, scn, samples, _unused(scn), error)
     if scn.coupling == Coupling.one_way:
-        _keep(_Beam(scn, mats, run, error, {}, None if samples else col))
+        beam = _Beam.of(scn, mats, run, error)
+        beam.peaks = None if samples else col
+        _keep(beam)
     return col
 
 
@@ -351,6 +353,7 @@ def _on_traces(scn: Scenario) -> Collocated | None:
     ):
         return None  # its channels are the kept pass's own: without absorber there too
     designs = []
+    rate = 0.0
     for j in fitted:
         sub, absorber = scn.subsystems[j], scn.subsystems[j].absorber
         assert absorber is not None
@@ -359,27 +362,34 @@ def _on_traces(scn: Scenario) -> Collocated | None:
         if not cond[0] <= MAX_CONDITION:
             return None
         designs.append((j, (matrices(sub.mass, sub.stiffness, sub.damping, d), lam, V, Vinv)))
-    for _ in range(REFINE_BEAM + 1):
-        if beam.run.coarser is None:
+        rate = max(rate, float(np.abs(lam.imag).max()))  # its fastest oscillation, rad/s
+    first = beam.level_for(rate)  # a fast absorber needs its base motion finer
+    for level in range(first, first + REFINE_BEAM + 1):
+        run = beam.at(level)
+        if run is None or run.coarser is None:
             return None
-        out = _designed(scn, designs, beam)
-        if out is not None or not beam.plan.allows(beam.run.level + 1):
+        out = _designed(scn, designs, beam, level)
+        if out is not None:
             return out
-        beam = beam.finer()
     return None
 
 
 def _designed(
-    scn: Scenario, designs: list[tuple[int, tuple[Real, Cplx, Cplx, Cplx]]], beam: _Beam
+    scn: Scenario,
+    designs: list[tuple[int, tuple[Real, Cplx, Cplx, Cplx]]],
+    beam: _Beam,
+    level: int,
 ) -> Collocated | None:
-    """`_on_traces` on one kept pass, `designs` the absorbers' subsystems (index, and state
-    matrix, poles, eigenvectors and their inverses): None when a peak misses a tolerance."""
-    run = beam.run
+    """`_on_traces` on the kept beam's pass at `level`, `designs` the absorbers' subsystems
+    (index, and state matrix, poles, eigenvectors and their inverses): None when a peak
+    misses a tolerance."""
+    run = beam.at(level)
+    assert run is not None and run.coarser is not None
     values, times = beam.assembled().values.copy(), beam.assembled().times.copy()
     rows, coarse = [], []
     for j, eig in designs:
-        fine, when = stepped_peaks(*eig, beam.trace(j)[0])
-        rough, _ = stepped_peaks(*eig, beam.trace(j, coarser=True)[0])
+        fine, when = stepped_peaks(*eig, beam.trace(j, level)[0])
+        rough, _ = stepped_peaks(*eig, beam.trace(j, level, coarser=True)[0])
         at = [channels.channel(j, q) for q in STEPPED]
         values[at], times[at] = fine[0], when[0]
         rows += at
@@ -390,32 +400,53 @@ def _designed(
     unresolved = _bound(run, values, times, scale, np.array(rows), 1)
     if richardson > COLLOCATION_RTOL or unresolved > UNRESOLVED_RTOL:
         return None
-    return Collocated(values, times, None, run.steps, max(beam.error, richardson, unresolved))
+    error = max(beam.errors[level], richardson, unresolved)
+    return Collocated(values, times, None, run.steps, error)
 
 
-#: Halvings of a kept beam's step at most that a design may ask for (each kept for the next).
+#: Halvings of a kept beam's step at most that a design may ask for beyond the level its
+#: fastest pole needs (each pass kept for the next design).
 REFINE_BEAM = 2
 
 
 @dataclass
 class _Beam:
-    """An accepted pass of a one-way scenario `scn` (its matrices `mats`, its error), kept
-    for the base motions it holds: under one-way coupling no subsystem moves the beam, so
-    every absorber design on the same beam shares them."""
+    """The accepted pass of a one-way scenario `scn` (its matrices `mats`) and the finer
+    passes designs asked for, kept for the base motions they hold: under one-way coupling no
+    subsystem moves the beam, so every absorber design on the same beam shares them.
+
+    `runs` and `errors` hold each pass and its estimated error by level (halvings of
+    `step_length`); the accepted pass is the coarsest.
+    """
 
     scn: Scenario
     mats: list[SubsystemMatrices]
-    run: _Run
-    error: float
-    traces: dict[tuple[int, bool], tuple[Trace, float]]
-    peaks: Collocated | None
+    runs: dict[int, _Run]
+    errors: dict[int, float]
+    traces: dict[tuple[int, int, bool], tuple[Trace, float]]
+    peaks: Collocated | None = None
 
-    def trace(self, j: int, coarser: bool = False) -> tuple[Trace, float]:
-        """Subsystem j's base-motion trace and peak of |Y| (m) on the accepted pass (or on
+    @classmethod
+    def of(cls, scn: Scenario, mats: list[SubsystemMatrices], run: _Run, error: float) -> _Beam:
+        return cls(scn, mats, {run.level: run}, {run.level: error}, {})
+
+    @property
+    def run(self) -> _Run:
+        """The accepted pass."""
+        return self.runs[min(self.runs)]
+
+    @property
+    def error(self) -> float:
+        """The accepted pass's estimated error."""
+        return self.errors[min(self.runs)]
+
+    def trace(self, j: int, level: int, coarser: bool = False) -> tuple[Trace, float]:
+        """Subsystem j's base-motion trace and peak of |Y| (m) on the pass at `level` (or on
         the coarser one it was compared with)."""
-        key = (j, coarser)
+        key = (j, level, coarser)
         if key not in self.traces:
-            run = self.run.coarser if coarser else self.run
+            run = self.at(level)
+            run = run.coarser if coarser and run is not None else run
             assert run is not None
             self.traces[key] = _trace(self.scn, j, self.mats, run)
         return self.traces[key]
@@ -425,27 +456,43 @@ class _Beam:
         """The passes' shared plan."""
         return _Plan.of(self.scn, self.mats)
 
-    def finer(self) -> _Beam:
-        """This beam at half its step (compared with this pass), kept in its place."""
-        level = self.run.level + 1
-        plan = self.plan
+    def level_for(self, rate: float) -> int:
+        """The coarsest level whose step resolves `rate` (rad/s, a design's fastest
+        oscillation) as the accepted pass's does the scenario's fastest significant frequency,
+        and no coarser than that pass: a fast absorber resonates with base motion the beam's
+        own step interpolates too coarsely."""
+        level = self.run.level
+        h = step_length(self.scn, self.mats) / 2**level
+        return level + max(0, math.ceil(math.log2(max(h * rate / COLLOCATION_STEP, 1.0))))
+
+    def at(self, level: int) -> _Run | None:
+        """The pass at `level`, collocated (and kept) if it is not yet, each compared with
+        the one before; None when `MAX_HALVINGS` or `MAX_WORK` forbid it."""
+        while max(self.runs) < level:
+            top = max(self.runs)
+            if not self.plan.allows(top + 1):
+                return None
+            self._halve(top)
+        return self.runs.get(level)
+
+    def _halve(self, top: int) -> None:
+        plan, prev = self.plan, self.runs[top]
         run = _pass(
             self.scn,
             self.mats,
             plan.lay,
             plan.spans,
-            [n << level for n in plan.first],
+            [n << (top + 1) for n in plan.first],
             _unused(self.scn),
             _Clock(end_time(None), time.perf_counter()),
         )
-        change = _change(self.run, run, self.scn, 2)
-        error = max(change / (2.0 ** (2 * STAGES) - 1.0), _unresolved(run))
-        beam = _Beam(self.scn, self.mats, _refined(run, self.run, 2, level), error, {}, None)
-        _keep(beam, replace=True)
-        return beam
+        change = _change(prev, run, self.scn, 2)
+        self.errors[top + 1] = max(change / (2.0 ** (2 * STAGES) - 1.0), _unresolved(run))
+        self.runs[top + 1] = _refined(run, prev, 2, top + 1)
+        _keep(self)  # its size grew: the others may have to make room
 
     def assembled(self) -> Collocated:
-        """The pass's peaks, its closed-form segments' included."""
+        """The accepted pass's peaks, its closed-form segments' included."""
         if self.peaks is None:
             self.peaks = _assemble(self.run, self.scn, 0, _unused(self.scn), self.error)
         return self.peaks
@@ -453,7 +500,9 @@ class _Beam:
     @property
     def bytes(self) -> int:
         """Memory its passes' states take."""
-        runs = [self.run] + ([self.run.coarser] if self.run.coarser is not None else [])
+        runs = [*self.runs.values()]
+        if self.run.coarser is not None:
+            runs.append(self.run.coarser)
         return sum(
             piece[0].nbytes for r in runs for _, _, piece in r.pieces if isinstance(piece, tuple)
         )
@@ -481,10 +530,8 @@ def _kept(scn: Scenario) -> _Beam | None:
         return hit
 
 
-def _keep(beam: _Beam, replace: bool = False) -> None:
+def _keep(beam: _Beam) -> None:
     with _BEAMS_LOCK:
-        if replace:
-            _BEAMS[_key(beam.scn)] = beam
         _BEAMS.setdefault(_key(beam.scn), beam)
         while len(_BEAMS) > TRACES or (
             len(_BEAMS) > 1 and sum(b.bytes for b in _BEAMS.values()) > KEPT_BYTES
@@ -506,7 +553,7 @@ def _beam(scn: Scenario) -> _Beam:
     if beam is None:
         mats = [subsystem_matrices(s) for s in scn.subsystems]
         run, error = _accepted(scn, mats, None)
-        beam = _Beam(scn, mats, run, error, {}, None)
+        beam = _Beam.of(scn, mats, run, error)
         _keep(beam)
     return beam
 
@@ -565,11 +612,23 @@ def _accepted(
             return _refined(prev, older, factor, level_prev), error
 
 
-def base_trace(scn: Scenario, j: int) -> tuple[Trace, float]:
+def base_trace(scn: Scenario, j: int, rate: float = 0.0) -> tuple[Trace, float]:
     """Subsystem j's base motion under one-way coupling, step by step (for `solver.batch`):
     a quintic per step of the accepted collocation of the beam (closed-form segments cut to
-    the same step), and the peak of |Y| (m)."""
-    return _beam(scn).trace(j)
+    the same step), finer where designs as fast as `rate` (rad/s) need it (`trace_levels`),
+    and the peak of |Y| (m)."""
+    beam = _beam(scn)
+    level = beam.level_for(rate)
+    if beam.at(level) is None:  # as fine as the bounds allow
+        level = max(beam.runs)
+    return beam.trace(j, level)
+
+
+def trace_levels(scn: Scenario, rates: Real) -> Int:
+    """Per design as fast as `rates` (rad/s), the level of its `base_trace` (designs of one
+    level share a trace)."""
+    beam = _beam(scn)
+    return np.array([beam.level_for(float(r)) for r in rates], np.int64)
 
 
 def _trace(scn: Scenario, j: int, mats: list[SubsystemMatrices], run: _Run) -> tuple[Trace, float]:
@@ -1457,7 +1516,7 @@ def base_motions(scn: Scenario, j: int) -> list[tuple[float, float, ExpSum]]:
     """
     beam = _beam(scn)
     mats, run = beam.mats, beam.run
-    trace, y_peak = beam.trace(j)
+    trace, y_peak = beam.trace(j, beam.run.level)
     row = channels.channel(j, "beam_deflection")
     ends = np.concatenate([trace.t0, [trace.t0[-1] + trace.h[-1]]])
     scale = max(y_peak, 1e-300)
