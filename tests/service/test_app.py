@@ -260,7 +260,9 @@ def test_an_unexpected_error_is_logged_and_discloses_nothing(
         TestClient(app, raise_server_exceptions=False) as http,
         caplog.at_level("ERROR", logger="dvatune.service"),
     ):
-        p = _problem(http.get("/v1/jobs/abc"), 500)
+        r = http.get("/v1/jobs/abc")
+        p = _problem(r, 500)
+        assert r.headers["connection"] == "close"  # the next request starts afresh
     assert "secret" not in json.dumps(p)
     assert any("SELECT secret" in (r.exc_text or "") for r in caplog.records), caplog.text
 

@@ -11,6 +11,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from optim import DesignResult
+from optim.errors import OptimError
 from service.api.factory import create_app
 from service.settings import Settings
 from tests.conftest import ROOT
@@ -107,3 +108,53 @@ def test_listing_is_paginated(client: TestClient) -> None:
     assert cancelled and all(j["state"] == "cancelled" for j in cancelled)
     assert client.get("/v1/jobs", params={"cursor": "zz"}).status_code == 422
     assert client.get("/v1/jobs", params={"state": "done"}).status_code == 422
+
+
+@pytest.mark.parametrize(
+    ("raised", "error"),
+    [
+        (RuntimeError("SELECT secret FROM internals"), "internal error while optimising"),
+        (OptimError("`bounds`: no design fits"), "`bounds`: no design fits"),
+    ],
+)
+def test_a_failed_job_shows_its_refusal_never_internals(
+    tmp_path: Any, monkeypatch: pytest.MonkeyPatch, raised: Exception, error: str
+) -> None:
+    from service.jobs import workers
+    from service.jobs.store import JobState, JobStore
+
+    def failing(problem: Any, progress: Any = None) -> Any:
+        raise raised
+
+    monkeypatch.setattr(workers, "optimize", failing)
+    store = JobStore(f"sqlite:///{tmp_path / 'jobs.db'}")
+    job = store.submit(dict(BODY, method="optuna"))
+    assert workers.run_one(store)
+    done = store.get(job.id)
+    assert done is not None and done.state is JobState.failed
+    assert done.error is not None and done.error.startswith(error) and "SELECT" not in done.error
+    store.close()
+
+
+def test_a_store_error_leaves_the_job_to_its_lease(
+    tmp_path: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The store, not the job, failed: the job stays running (its lease expires and it runs
+    again) and the worker's loop backs off instead of dying."""
+    import sqlalchemy as sa
+
+    from service.jobs import workers
+    from service.jobs.store import JobState, JobStore
+
+    def away(problem: Any, progress: Any = None) -> Any:
+        raise sa.exc.OperationalError("UPDATE jobs", {}, Exception("server closed"))
+
+    monkeypatch.setattr(workers, "optimize", away)
+    store = JobStore(f"sqlite:///{tmp_path / 'jobs.db'}")
+    job = store.submit(dict(BODY, method="optuna"))
+    with pytest.raises(sa.exc.OperationalError):
+        workers.run_one(store)
+    still = store.get(job.id)
+    assert still is not None and still.state is JobState.running and still.error is None
+    assert store.recover(0.0) == 1  # its lease taken as expired: queued again
+    store.close()
