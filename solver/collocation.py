@@ -1032,7 +1032,7 @@ def system(lay: Layout, active: Int, ratio: float) -> System:
     )
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _mounts(t: float, sy: System) -> tuple[Real, Real]:  # pragma: no cover - compiled
     """Per subsystem at time t: phi_m at its mount and ``v phi_m'`` (v its speed), (J, n)."""
     J, n = sy.sub_pos.size, sy.kappa.size
@@ -1051,7 +1051,7 @@ def _mounts(t: float, sy: System) -> tuple[Real, Real]:  # pragma: no cover - co
     return phi, vdphi
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _harmonics(theta: float, sines: Real, cosines: Real) -> None:  # pragma: no cover
     """``sin((m + 1) theta)`` and ``cos((m + 1) theta)`` for m < len(sines), by the angle-sum
     recurrence (two trigonometric calls, rounding growing as m eps): the mode shapes
@@ -1063,13 +1063,13 @@ def _harmonics(theta: float, sines: Real, cosines: Real) -> None:  # pragma: no 
         s, c = s * c1 + c * s1, c * c1 - s * s1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _rank(sy: System) -> int:  # pragma: no cover - compiled
     """Rank of ``F(t) - F0``: a column per load, per subsystem, and per mount force two-way."""
     return sy.load_mass.size + sy.sub_pos.size * (2 if sy.two_way else 1)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _low_rank(t: float, sy: System, U: Real, W: Real, beta: Real) -> None:  # pragma: no cover
     """``F(t) - F0 = U W`` and ``b(t) = U beta`` at time t into zeroed U (N, r), W (r, N) and
     beta (r,), r = `_rank`.
