@@ -9,13 +9,17 @@ mode): ``F(t) = F0 + U(t) W(t)`` with ``F0`` block-diagonal (one 2 x 2 block per
 block per subsystem) and ``U W`` of rank ``loads + subsystems`` (``+ subsystems`` again under
 two-way coupling), so each step solves its stage equations by the Woodbury identity: block
 inverses fixed per step length, and one small dense system. The step is halved until a
-Richardson estimate of the peaks' error meets `COLLOCATION_RTOL`; segments without a load on
-the beam take the closed form. Peaks come from the step ends, refined by Brent's search in
-which every value is one collocation step from the step end before it. Every load model,
-coupling and mount is covered; the time-integration path (`solver.integrate`) is its
-independent check. For one-way subsystems the accepted pass also gives the base motion, step
-by step (`base_trace`, for `solver.batch`) or fitted as exponential sums (`base_motions`, for
-`optim.twin`).
+Richardson estimate of the peaks' error meets `COLLOCATION_RTOL` and a bound on what the
+unresolved modes can do to a peak meets `UNRESOLVED_RTOL`; segments without a load on the
+beam take the closed form. Peaks come from the accepted pass's step ends, refined by Brent's
+search in which every value is one collocation step from the step end before it. Every load
+model, coupling and mount is covered; the time-integration path (`solver.integrate`) is its
+independent check.
+
+Under one-way coupling no subsystem moves the beam, so a beam's passes are kept (`_Beam`):
+another absorber on it solves only its subsystem, exactly, on the kept base motion
+(`_on_traces`), which also serves many designs at once (`base_trace`, for `solver.batch`) and,
+fitted as exponential sums, the casadi twin (`base_motions`, for `optim.twin`).
 """
 
 from __future__ import annotations
@@ -67,7 +71,7 @@ STAGES = 3
 MAX_WORK = 10_000_000
 #: Steps integrated between two looks at the clock.
 CHUNK = 512
-#: One-way scenarios whose accepted pass (and base-motion trace) is kept for their base motions.
+#: One-way beams whose passes (and base-motion traces) are kept at most (`KEPT_BYTES` too).
 TRACES = 8
 #: Halvings of the step at most (each doubles the work).
 MAX_HALVINGS = 8
