@@ -314,7 +314,7 @@ def run(
     futures: dict[Future[dict[str, Any]], str] = {}
     # the lease of every job under way is renewed, so that no server sharing the store takes
     # them over
-    with renewing(store, lease, lambda: [r.job.id for r in list(running.values())]):
+    with renewing(store, lease, lambda: [r.job for r in list(running.values())]):
         _run(entries, executor, store, shards, running, futures, finish, force)
     return [records[e.name] for e in entries]
 
@@ -357,7 +357,7 @@ def _run(
         if exc is not None:
             del running[r.entry.key]
             error = f"{type(exc).__name__}: {exc}"
-            store.fail(r.job.id, error)
+            store.fail(r.job.id, error, attempt=r.job.attempts)
             for e in [r.entry, *twins.get(r.entry.key, [])]:
                 finish(
                     Record(
@@ -375,7 +375,7 @@ def _run(
             continue
         del running[r.entry.key]
         result = r.results[0] if r.shards == 1 else merge(r.results)
-        store.succeed(r.job.id, result)
+        store.succeed(r.job.id, result, attempt=r.job.attempts)
         for e in [r.entry, *twins.get(r.entry.key, [])]:
             finish(_succeeded(e, r.job.id, result, False, time.perf_counter() - r.started))
 

@@ -2,8 +2,10 @@
 
 A job in the store is running while its process renews its lease (`JobStore.heartbeat`)
 well within the service's ``job_lease`` seconds; a job silent for longer lost its process
-and `JobStore.recover` queues it again. Two pieces, used by the service's workers and by a
-catalogue run alike:
+and `JobStore.recover` queues it again. The leases are fenced: each claim is numbered
+(`Job.attempts`), and a renewal, a progress report or an end by any other claim than the
+one holding the job changes nothing and tells its process to stop. Two pieces, used by the
+service's workers and by a catalogue run alike:
 
 - `renewing`: a thread that renews the leases of the jobs a process has under way, every
   third of the lease, and reports a cancel request;
@@ -18,7 +20,7 @@ import threading
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 
-from service.jobs.store import JobStore
+from service.jobs.store import Job, JobStore
 
 #: Seconds between two looks at the parent process.
 PARENT_POLL = 0.5
@@ -30,18 +32,19 @@ ORPHANED = 3
 def renewing(
     store: JobStore,
     lease: float,
-    jobs: Callable[[], Iterable[str]],
+    jobs: Callable[[], Iterable[Job]],
     cancelled: Callable[[str], None] = lambda job_id: None,
 ) -> Iterator[None]:
-    """Within the block, renew the lease of every job id `jobs()` gives, every third of
-    `lease` seconds; `cancelled(job_id)` is called for a job whose cancel was asked."""
+    """Within the block, renew the lease of every job `jobs()` gives (as the claim its
+    snapshot names: `Job.attempts`), every third of `lease` seconds; `cancelled(job_id)` is
+    called for a job whose cancel was asked or that another claim holds now."""
     done = threading.Event()
 
     def beat() -> None:
         while not done.wait(lease / 3):
-            for job_id in list(jobs()):
-                if not store.heartbeat(job_id):
-                    cancelled(job_id)
+            for job in list(jobs()):
+                if not store.heartbeat(job.id, attempt=job.attempts):
+                    cancelled(job.id)
 
     thread = threading.Thread(target=beat, daemon=True, name="dvatune-leases")
     thread.start()

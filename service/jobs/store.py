@@ -226,30 +226,36 @@ class JobStore:
             return None
         return self.get(job_id)
 
-    def progress(self, job_id: str, evaluations: int, best: float | None) -> bool:
-        """Record progress of a running job; False when it should stop (cancel asked)."""
+    def progress(
+        self, job_id: str, evaluations: int, best: float | None, *, attempt: int | None = None
+    ) -> bool:
+        """Record progress of a running job; False when it should stop: its cancel was asked,
+        or (with `attempt`, the `Job.attempts` of its claim) another claim holds it now."""
         best = best if best is not None and math.isfinite(best) else None
         with self.engine.begin() as c:
-            c.execute(
+            held = c.execute(
                 _jobs.update()
                 .where(_jobs.c.id == job_id, _jobs.c.state == JobState.running.value)
+                .where(*_fence(attempt))
                 .values(evaluations=evaluations, best=best, updated_at=_now())
-            )
+            ).rowcount
             asked = c.execute(
                 sa.select(_jobs.c.cancel_requested).where(_jobs.c.id == job_id)
             ).scalar()
-        return not asked
+        return not asked and (attempt is None or held == 1)
 
-    def succeed(self, job_id: str, result: dict[str, Any]) -> Job:
+    def succeed(self, job_id: str, result: dict[str, Any], *, attempt: int | None = None) -> Job:
         """End a running job with its result; a job whose cancel was asked ends cancelled,
-        with the result (the best design found before the cancel)."""
-        return self._end(job_id, JobState.succeeded, result=json.dumps(result, allow_nan=False))
+        with the result (the best design found before the cancel). With `attempt`, only the
+        claim that holds the job ends it: another's result is dropped."""
+        body = json.dumps(result, allow_nan=False)
+        return self._end(job_id, JobState.succeeded, attempt, result=body)
 
-    def fail(self, job_id: str, error: str) -> Job:
-        """End a running job as failed with an error message."""
-        return self._end(job_id, JobState.failed, error=error)
+    def fail(self, job_id: str, error: str, *, attempt: int | None = None) -> Job:
+        """End a running job as failed with an error message (`attempt`: as `succeed`)."""
+        return self._end(job_id, JobState.failed, attempt, error=error)
 
-    def _end(self, job_id: str, state: JobState, **values: Any) -> Job:
+    def _end(self, job_id: str, state: JobState, attempt: int | None, **values: Any) -> Job:
         with self.engine.begin() as c:
             c.execute(
                 _jobs.update()
@@ -257,12 +263,14 @@ class JobStore:
                     _jobs.c.id == job_id,
                     _jobs.c.state == JobState.running.value,
                     _jobs.c.cancel_requested.is_(True),
+                    *_fence(attempt),
                 )
                 .values(state=JobState.cancelled.value, updated_at=_now(), **values)
             )
             c.execute(
                 _jobs.update()
                 .where(_jobs.c.id == job_id, _jobs.c.state == JobState.running.value)
+                .where(*_fence(attempt))
                 .values(state=state.value, updated_at=_now(), **values)
             )
         job = self.get(job_id)
@@ -312,18 +320,19 @@ class JobStore:
             raise KeyError(job_id)
         return job
 
-    def heartbeat(self, job_id: str) -> bool:
-        """Renew the lease of a running job; False when it should stop (cancel asked)."""
+    def heartbeat(self, job_id: str, *, attempt: int | None = None) -> bool:
+        """Renew the lease of a running job; False when it should stop (`progress`)."""
         with self.engine.begin() as c:
-            c.execute(
+            held = c.execute(
                 _jobs.update()
                 .where(_jobs.c.id == job_id, _jobs.c.state == JobState.running.value)
+                .where(*_fence(attempt))
                 .values(updated_at=_now())
-            )
+            ).rowcount
             asked = c.execute(
                 sa.select(_jobs.c.cancel_requested).where(_jobs.c.id == job_id)
             ).scalar()
-        return not asked
+        return not asked and (attempt is None or held == 1)
 
     def recover(self, lease: float = 0.0) -> int:
         """Requeue running jobs whose lease has expired; how many.
@@ -392,6 +401,11 @@ class JobStore:
         page = rows[:limit]
         more = len(rows) > limit
         return [_snapshot(r) for r in page], (_encode(page[-1]["seq"]) if more else None)
+
+
+def _fence(attempt: int | None) -> list[Any]:
+    """The condition that the claim numbered `attempt` still holds a job (none: no fence)."""
+    return [] if attempt is None else [_jobs.c.attempts == attempt]
 
 
 def _migrate(engine: sa.Engine) -> None:

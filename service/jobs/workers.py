@@ -50,6 +50,8 @@ def run_one(store: JobStore, lease: float = 30.0) -> bool:
 
     While the job runs, its lease is renewed every third of `lease` seconds and a cancel
     request stops it at its next progress report, keeping its best design (`cancelled`).
+    Every update carries the claim's attempt number (a fenced lease): a worker paused past
+    its lease, whose job another claimed since, stops at its next update and writes nothing.
     """
     job = store.claim()
     if job is None:
@@ -62,24 +64,25 @@ def run_one(store: JobStore, lease: float = 30.0) -> bool:
         now = time.monotonic()
         if now - last >= REPORT:
             last = now
-            if not store.progress(job.id, evaluations, best):
+            if not store.progress(job.id, evaluations, best, attempt=job.attempts):
                 stop.set()
         return stop.is_set()
 
-    with renewing(store, lease, lambda: [job.id], lambda _: stop.set()):
+    with renewing(store, lease, lambda: [job], lambda _: stop.set()):
         try:
             problem = DesignProblem.model_validate(job.request)
             result = optimize(problem, progress=progress)
             if stop.is_set():  # cancelled: the best design found so far is the job's result
                 result = cancelled(result)
-            store.succeed(job.id, result.model_dump(mode="json"))
+            store.succeed(job.id, result.model_dump(mode="json"), attempt=job.attempts)
         except sa.exc.SQLAlchemyError:
             raise  # the store, not the job: its lease expires and it runs again (`work`)
         except (SolverError, OptimError) as exc:  # the problem's own refusal: the job's error
-            store.fail(job.id, str(exc))
+            store.fail(job.id, str(exc), attempt=job.attempts)
         except Exception:  # a job's failure must not take the worker down, nor show internals
             traceback.print_exc()
-            store.fail(job.id, "internal error while optimising; the server's log has the trace")
+            internal = "internal error while optimising; the server's log has the trace"
+            store.fail(job.id, internal, attempt=job.attempts)
     return True
 
 

@@ -117,6 +117,26 @@ def test_recover_requeues_running_jobs(store: JobStore) -> None:
     assert again is not None and again.id == a.id and again.attempts == 2
 
 
+def test_leases_are_fenced(store: JobStore) -> None:
+    """A worker paused past its lease, whose job another worker claimed since: its renewals,
+    progress and end change nothing and tell it to stop; the new claim's end counts."""
+    store.submit(BODY)
+    old = store.claim()
+    assert old is not None and old.attempts == 1
+    assert store.recover() == 1  # its lease taken as expired
+    new = store.claim()
+    assert new is not None and new.id == old.id and new.attempts == 2
+    assert store.heartbeat(old.id, attempt=old.attempts) is False
+    assert store.progress(old.id, 99, 0.5, attempt=old.attempts) is False
+    assert store.heartbeat(new.id, attempt=new.attempts) is True
+    assert store.progress(new.id, 10, 0.75, attempt=new.attempts) is True
+    late = store.succeed(old.id, {"objective": 0.5}, attempt=old.attempts)
+    assert late.state is JobState.running and late.result is None and late.evaluations == 10
+    store.fail(old.id, "late", attempt=old.attempts)
+    done = store.succeed(new.id, {"objective": 0.75}, attempt=new.attempts)
+    assert done.state is JobState.succeeded and done.result == {"objective": 0.75}
+
+
 def test_recover_leaves_jobs_with_live_leases(store: JobStore) -> None:
     live, dead = store.submit(BODY), store.submit({**BODY, "seed": 4})
     store.claim()

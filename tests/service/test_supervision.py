@@ -8,7 +8,7 @@ import json
 import os
 import signal
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import httpx
@@ -177,3 +177,47 @@ def test_a_store_that_goes_away_is_a_503_and_comes_back() -> None:
             assert http.get("/health").status_code == 200
     finally:
         proxy.close()
+
+
+@pytest.mark.slow
+def test_a_worker_paused_past_its_lease_is_fenced(tmp_path: Path) -> None:
+    """SIGSTOP of a job worker past its lease: a second server claims the job anew. Paused
+    in turn, it loses the job to the first worker, resumed: that one was fenced off its old
+    claim (it stopped computing at once, though its search had minutes left) and claims the
+    job a third time. Each claim ends only its own attempt."""
+    from service.jobs.store import JobState, JobStore
+
+    lease = {"DVATUNE_JOB_LEASE": "2"}
+    db = tmp_path / "jobs.db"
+    port = free_port()
+    a = start_server(port, db, env=lease)
+    store = JobStore(f"sqlite:///{db}")
+    b = None
+
+    def attempts(n: int) -> Callable[[], bool]:
+        return lambda: store.get(job).attempts >= n  # type: ignore[union-attr]
+
+    try:
+        url = f"http://127.0.0.1:{port}"
+        body = dict(PROBLEM, method="optuna", max_evaluations=100_000, time_limit=600.0)
+        job = httpx.post(f"{url}/v1/jobs", json=body, timeout=10).json()["id"]
+        _until(attempts(1), "the job never started")
+        (first,) = _job_workers(a.pid)
+        os.kill(first, signal.SIGSTOP)
+        b = start_server(free_port(), db, env=lease)  # requeues the silent job, claims it
+        _until(attempts(2), "no second claim", timeout=120)
+        (second,) = _job_workers(b.pid)
+        os.kill(second, signal.SIGSTOP)
+        os.kill(first, signal.SIGCONT)  # its renewal is refused: it stops, and is free again
+        _until(attempts(3), "the first worker kept computing its old claim", timeout=90)
+        os.kill(second, signal.SIGCONT)
+        assert httpx.delete(f"{url}/v1/jobs/{job}", timeout=10).status_code == 200
+        _until(lambda: store.get(job).state is not JobState.running, "no end", timeout=120)  # type: ignore[union-attr]
+        final = store.get(job)
+        assert final is not None and final.state is JobState.cancelled and final.attempts == 3
+    finally:
+        store.close()
+        for proc in (a, b):
+            if proc is not None:
+                proc.send_signal(signal.SIGTERM)
+                proc.wait(timeout=60)
