@@ -1042,6 +1042,16 @@ def _mounts(t: float, sy: System) -> tuple[Real, Real]:  # pragma: no cover - co
     J, n = sy.sub_pos.size, sy.kappa.size
     phi = np.zeros((J, n))
     vdphi = np.zeros((J, n))
+    _mounts_into(t, sy, phi, vdphi)
+    return phi, vdphi
+
+
+@numba.njit(cache=True, inline="always")
+def _mounts_into(t: float, sy: System, phi: Real, vdphi: Real) -> None:  # pragma: no cover
+    """`_mounts` into `phi` and `vdphi` (J, n)."""
+    J, n = sy.sub_pos.size, sy.kappa.size
+    phi[:] = 0.0
+    vdphi[:] = 0.0
     for j in range(J):
         if not sy.mounted[j]:
             continue
@@ -1052,7 +1062,6 @@ def _mounts(t: float, sy: System) -> tuple[Real, Real]:  # pragma: no cover - co
         _harmonics(sy.kappa[0] * v * (t - sy.ride_t[j]), phi[j], vdphi[j])
         for m in range(n):
             vdphi[j, m] *= v * sy.kappa[m]
-    return phi, vdphi
 
 
 @numba.njit(cache=True, inline="always")
@@ -1073,10 +1082,34 @@ def _rank(sy: System) -> int:  # pragma: no cover - compiled
     return sy.load_mass.size + sy.sub_pos.size * (2 if sy.two_way else 1)
 
 
+Scratch = tuple[Real, Real, Real, Real, Real, Real, Real, Real]
+
+
+@numba.njit(cache=True)
+def _scratch(sy: System) -> Scratch:  # pragma: no cover - compiled
+    """Work arrays of `_low_rank`: mount shapes and slopes (J, n), two-way mount forces
+    (J, N), load shapes and slopes (k, n), the loads' mass matrix, its rows on the state, and
+    the identity (k, k)."""
+    n, k, J = sy.omega.size, sy.load_mass.size, sy.sub_pos.size
+    N = 2 * n + SUB * J
+    return (
+        np.zeros((J, n)),
+        np.zeros((J, n)),
+        np.zeros((J if sy.two_way else 0, N)),
+        np.zeros((k, n)),
+        np.zeros((k, n)),
+        np.zeros((k, k)),
+        np.zeros((k, N)),
+        np.eye(k),
+    )
+
+
 @numba.njit(cache=True, inline="always")
-def _low_rank(t: float, sy: System, U: Real, W: Real, beta: Real) -> None:  # pragma: no cover
+def _low_rank(
+    t: float, sy: System, U: Real, W: Real, beta: Real, scratch: Scratch
+) -> None:  # pragma: no cover - compiled
     """``F(t) - F0 = U W`` and ``b(t) = U beta`` at time t into zeroed U (N, r), W (r, N) and
-    beta (r,), r = `_rank`.
+    beta (r,), r = `_rank`, with the work arrays of `scratch` (`_scratch`).
 
     Columns: each load (its contact force on the modal accelerations), each subsystem's base
     input (on its velocity row), and under two-way coupling each mount force on the beam.
@@ -1086,7 +1119,8 @@ def _low_rank(t: float, sy: System, U: Real, W: Real, beta: Real) -> None:  # pr
     n, k, J = sy.omega.size, sy.load_mass.size, sy.sub_pos.size
     N = 2 * n + SUB * J
     g = sy.gain / sy.inertia
-    phi_s, vdphi_s = _mounts(t, sy)
+    phi_s, vdphi_s, WF, phi, dphi, S, rows, eye = scratch
+    _mounts_into(t, sy, phi_s, vdphi_s)
     for j in range(J):  # base input wy Y + wv Y' on the subsystem's velocity row
         col = k + j
         U[2 * n + SUB * j + 1, col] = 1.0
@@ -1094,7 +1128,7 @@ def _low_rank(t: float, sy: System, U: Real, W: Real, beta: Real) -> None:  # pr
             W[col, 2 * m] = sy.sub_in[j, 0] * phi_s[j, m] + sy.sub_in[j, 1] * vdphi_s[j, m]
             W[col, 2 * m + 1] = sy.sub_in[j, 1] * phi_s[j, m]
     # two-way: mount force K1 X + C1 X' - K1 Y - C1 Y' on the beam
-    WF = np.zeros((J if sy.two_way else 0, N))
+    WF[:] = 0.0
     if sy.two_way:
         for j in range(J):
             if not sy.mounted[j]:
@@ -1109,14 +1143,12 @@ def _low_rank(t: float, sy: System, U: Real, W: Real, beta: Real) -> None:  # pr
             W[k + J + j] = WF[j]
     if k == 0:
         return
-    phi = np.zeros((k, n))
-    dphi = np.zeros((k, n))
     for i in range(k):
         _harmonics(sy.kappa[0] * sy.load_v[i] * (t - sy.load_t[i]), phi[i], dphi[i])
         for m in range(n):
             dphi[i, m] *= sy.kappa[m]
-    S = np.eye(k)
-    rows = np.zeros((k, N))  # M (phi^T D + 2 v phi'^T q' + v^2 phi''^T q) as rows on the state
+    S[:] = eye
+    rows[:] = 0.0  # M (phi^T D + 2 v phi'^T q' + v^2 phi''^T q) as rows on the state
     for i in range(k):
         v = sy.load_v[i]
         for i2 in range(k):
@@ -1141,7 +1173,7 @@ def _low_rank(t: float, sy: System, U: Real, W: Real, beta: Real) -> None:  # pr
                     rows[i, c] += share * WF[j, c]
         for c in range(N):
             rows[i, c] *= sy.inert_mass[i]
-    Sinv = _solve(S, np.eye(k))
+    Sinv = _solve(S, eye)
     for i in range(k):
         for m in range(n):
             U[2 * m + 1, i] = g * phi[i, m]
@@ -1259,6 +1291,25 @@ def _apply(modes: Real, subs: Real, Z: Real, out: Real) -> None:  # pragma: no c
                 out[st, o + a] = acc
 
 
+Work = tuple[Real, Real, Real, Real, Real, Real, Scratch]
+
+
+@numba.njit(cache=True)
+def _work(sy: System, N: int, s: int) -> Work:  # pragma: no cover - compiled
+    """The arrays `_step` reuses: stage U, W, beta; right-hand sides and their K^-1; the
+    K^-1 of every low-rank column; `_low_rank`'s scratch."""
+    r = _rank(sy)
+    return (
+        np.zeros((s, N, r)),
+        np.zeros((s, r, N)),
+        np.zeros((s, r)),
+        np.empty((s, N)),
+        np.empty((s, N)),
+        np.zeros((s * r, s, N)),
+        _scratch(sy),
+    )
+
+
 @numba.njit(cache=True)
 def _step(
     y0: Real,
@@ -1267,26 +1318,28 @@ def _step(
     blocks: tuple[Real, Real, Real, Real],
     sy: System,
     gs: Gauss,
+    work: Work,
 ) -> Real:  # pragma: no cover - compiled
     """One collocation step of length h (s) from state y0 at t0 (s): the state at t0 + h.
 
     The stage equations ``(K - U W) Z = rhs`` are solved by the Woodbury identity, with ``K``
-    block-diagonal (`blocks`: `_block_inverses` for this h) and ``U W`` of rank s r.
+    block-diagonal (`blocks`: `_block_inverses` for this h) and ``U W`` of rank s r; `work`
+    holds the arrays every step reuses (`_work`).
     """
     modes, subs, cmodes, csubs = blocks
+    Us, Ws, betas, rhs, X0, KU, scratch = work
     A, d = gs.A, gs.d
     n, J = modes.shape[0], subs.shape[0]
     s, N = gs.c.size, y0.size
     r = _rank(sy)
-    Us = np.zeros((s, N, r))
-    Ws = np.zeros((s, r, N))
-    betas = np.zeros((s, r))
-    rhs = np.empty((s, N))
+    Us[:] = 0.0
+    Ws[:] = 0.0
+    betas[:] = 0.0
     for st in range(s):
         rhs[st] = y0
     for q in range(s):
         U, beta = Us[q], betas[q]
-        _low_rank(t0 + gs.c[q] * h, sy, U, Ws[q], beta)
+        _low_rank(t0 + gs.c[q] * h, sy, U, Ws[q], beta, scratch)
         for i in range(N):
             b = 0.0
             for j in range(r):
@@ -1294,7 +1347,6 @@ def _step(
             if b != 0.0:
                 for st in range(s):
                     rhs[st, i] += h * A[st, q] * b
-    X0 = np.empty((s, N))
     _apply(modes, subs, rhs, X0)
     y1 = y0.copy()  # y0 + sum_st d_st (Z_st - y0)
     for st in range(s):
@@ -1302,7 +1354,7 @@ def _step(
             y1[i] += d[st] * (X0[st, i] - y0[i])
     if r > 0:
         R = s * r
-        KU = np.zeros((R, s, N))  # K^-1 of each column of h (A (x) I) blockdiag(U_q)
+        KU[:] = 0.0  # K^-1 of each column of h (A (x) I) blockdiag(U_q)
         lo = np.full(R, N)  # each column's nonzero rows: [lo, hi) (a column touches few
         hi = np.zeros(R, np.int64)  # blocks: the modes, or one subsystem)
         for q in range(s):
@@ -1359,10 +1411,11 @@ def _integrate(
 ) -> Real:  # pragma: no cover - compiled
     """States at the n_steps + 1 step ends of ``[t0, t0 + n_steps h]`` (s) from y0."""
     blocks = _block_inverses(h, sy, gs.A)
+    work = _work(sy, y0.size, gs.c.size)
     out = np.empty((n_steps + 1, y0.size))
     out[0] = y0
     for i in range(n_steps):
-        out[i + 1] = _step(out[i], t0 + i * h, h, blocks, sy, gs)
+        out[i + 1] = _step(out[i], t0 + i * h, h, blocks, sy, gs, work)
     return out
 
 
@@ -1414,7 +1467,8 @@ def _value(
     tau = t - (t0 + i * h)
     y = states[i]
     if tau > 1e-14 * max(1.0, abs(t)):
-        y = _step(states[i], t0 + i * h, tau, _block_inverses(tau, sy, gs.A), sy, gs)
+        blocks = _block_inverses(tau, sy, gs.A)
+        y = _step(states[i], t0 + i * h, tau, blocks, sy, gs, _work(sy, y.size, gs.c.size))
     return _output(y, t, sy)
 
 
@@ -1611,10 +1665,11 @@ def _modal_accelerations(states: Real, t: Real, sy: System) -> Real:  # pragma: 
     n = sy.omega.size
     out = np.empty((t.size, n))
     r, N = _rank(sy), states.shape[1]
+    scratch = _scratch(sy)
     for i in range(t.size):
         y = states[i]
         U, W, beta = np.zeros((N, r)), np.zeros((r, N)), np.zeros(r)
-        _low_rank(t[i], sy, U, W, beta)
+        _low_rank(t[i], sy, U, W, beta, scratch)
         wy = W @ y + beta
         for m in range(n):
             acc = -(sy.omega[m] ** 2) * y[2 * m] - 2.0 * sy.zeta * sy.omega[m] * y[2 * m + 1]
