@@ -51,9 +51,7 @@ def start_child(server: int) -> None:
             threading.Event().wait(PARENT_POLL)
             try:
                 os.kill(server, 0)
-            except ProcessLookupError:
-                os._exit(ORPHANED)
-            except PermissionError:
+            except (ProcessLookupError, PermissionError):
                 os._exit(ORPHANED)
 
     threading.Thread(target=watch, daemon=True, name="dvatune-server-watch").start()
