@@ -319,9 +319,9 @@ def collocate(
         Wall-time bound, s; beyond it, or beyond the enclosing `solver.integrate.deadline`,
         `TimeLimitError` is raised.
     traces : bool
-        Peaks of one-way subsystems with an absorber from `_on_traces` (the beam collocated
-        once without absorbers, each absorber's subsystem exact on its base motion) where it
-        meets the same tolerances; False: every subsystem collocated with the beam.
+        Peaks of one-way subsystems with an absorber from `_on_traces` (a kept pass of the same
+        beam, each absorber's subsystem exact on its base motion) where it meets the same
+        tolerances; False: every subsystem collocated with the beam.
     """
     if traces and not samples:
         out = _on_traces(scn)
@@ -400,8 +400,8 @@ def _designed(
         coarse.append(rough[0])
     scale = _floored(values, _units(len(scn.subsystems)))
     change = float((np.abs(values[rows] - np.concatenate(coarse)) / scale[rows]).max())
-    richardson = change / (run.factor ** (2.0 * STAGES) - 1.0)
-    unresolved = _bound(run, values, times, scale, np.array(rows), 1)
+    richardson = _richardson(change, run.factor)
+    unresolved = _bound(run, values, times, scale, np.array(rows))
     if richardson > COLLOCATION_RTOL or unresolved > UNRESOLVED_RTOL:
         return None
     error = max(beam.errors[level], richardson, unresolved)
@@ -447,11 +447,15 @@ class _Beam:
     def trace(self, j: int, level: int, coarser: bool = False) -> tuple[Trace, float]:
         """Subsystem j's base-motion trace and peak of |Y| (m) on the pass at `level` (or on
         the coarser one it was compared with)."""
+        run = self.at(level)
+        assert run is not None
+        if coarser:
+            assert run.coarser is not None
+            if self.runs.get(run.coarser.level) is run.coarser:
+                return self.trace(j, run.coarser.level)  # a kept level: its trace is there
+            run = run.coarser
         key = (j, level, coarser)
         if key not in self.traces:
-            run = self.at(level)
-            run = run.coarser if coarser and run is not None else run
-            assert run is not None
             self.traces[key] = _trace(self.scn, j, self.mats, run)
         return self.traces[key]
 
@@ -491,7 +495,7 @@ class _Beam:
             _Clock(end_time(None), time.perf_counter()),
         )
         change = _change(prev, run, self.scn, 2)
-        self.errors[top + 1] = max(change / (2.0 ** (2 * STAGES) - 1.0), _unresolved(run))
+        self.errors[top + 1] = max(_richardson(change, 2), _unresolved(run))
         self.runs[top + 1] = _refined(run, prev, 2, top + 1)
         _keep(self)  # its size grew: the others may have to make room
 
@@ -589,7 +593,7 @@ def _accepted(
         if prev is not None:
             factor = 2 ** (level - level_prev)
             change = _change(prev, run, scn, factor)
-            richardson = change / (factor ** (2.0 * STAGES) - 1.0)
+            richardson = _richardson(change, factor)
             # the estimate holds in the asymptotic range only: the change must also have
             # fallen by `CONVERGING` since the comparison before (or be at rounding level)
             settled = last is not None and change <= last / CONVERGING
@@ -740,6 +744,12 @@ def _refined(run: _Run, coarser: _Run | None, factor: int, level: int) -> _Run:
     return dataclasses.replace(
         run, values=values, times=times, coarser=coarser, factor=factor, level=level
     )
+
+
+def _richardson(change: float, factor: int) -> float:
+    """The finer pass's error estimated from its `change` from a pass `factor` times its step
+    (the collocation's order ``2 STAGES``)."""
+    return change / (factor ** (2.0 * STAGES) - 1.0)
 
 
 def _change(a: _Run, b: _Run, scn: Scenario, factor: int) -> float:
@@ -898,26 +908,23 @@ def _fold(
     fold_samples(values, times, x, t, margin, brent)
 
 
-def _unresolved(run: _Run, finer: int = 1) -> float:
-    """Largest relative error that the beam modes' phase errors may leave in a peak (with
-    `finer` > 1: predicted for a pass at 1 / `finer` of this one's step, from this one's
-    oscillations).
+def _unresolved(run: _Run) -> float:
+    """Largest relative error that the beam modes' phase errors may leave in a peak.
 
     Gauss collocation keeps every mode's amplitude and errs in its phase by `phase_error` a
     step. Near each collocated peak (one period of the first mode either side) a mode's free
     oscillation is bounded by ``max |q_m''| / omega_m^2`` (its slow, forced part hardly
-    accelerates); it reaches the
-    channel through `_weights`. The sum over the modes of oscillation times what the
-    accumulated phase error d (since the segment began) can move it, ``min(d, 2)``, over the
-    channel's largest value anywhere, is the bound.
+    accelerates); it reaches the channel through `_weights`. The sum over the modes of
+    oscillation times what the accumulated phase error d (since the segment began) can move
+    it, ``min(d, 2)``, over the channel's largest value anywhere, is the bound.
     """
     scale = _scale(run, np.full(run.values.size, np.inf))
     # a collocated peak far below the channel's largest value cannot become the peak
     contenders = np.flatnonzero(run.values >= CONTENDER * scale)
-    return _bound(run, run.values, run.times, scale, contenders, finer)
+    return _bound(run, run.values, run.times, scale, contenders)
 
 
-def _bound(run: _Run, values: Real, times: Real, scale: Real, rows: Int, finer: int) -> float:
+def _bound(run: _Run, values: Real, times: Real, scale: Real, rows: Int) -> float:
     """`_unresolved` of the peaks (`values`, `times`) of channels `rows`, relative to
     `scale`, on the beam modes of `run`."""
     worst = 0.0
@@ -938,7 +945,7 @@ def _bound(run: _Run, values: Real, times: Real, scale: Real, rows: Int, finer: 
                 acc = _modal_accelerations(states[lo:hi], t, sy)
                 nears[k] = np.abs(acc).max(axis=0) / sy.omega**2
             # a phase error d moves an oscillation of amplitude a by 2 a |sin(d / 2)| at most
-            phase = np.minimum(2.0, max(k, 1) * finer * phase_error(h / finer * sy.omega))
+            phase = np.minimum(2.0, max(k, 1) * phase_error(h * sy.omega))
             worst = max(worst, float(weights[c] @ (nears[k] * phase)) / scale[c])
     return worst
 
