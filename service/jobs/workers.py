@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
 import threading
 import time
 import traceback
-from multiprocessing.synchronize import Event
 
 import sqlalchemy as sa
 
@@ -97,12 +97,16 @@ def cancelled(result: DesignResult) -> DesignResult:
     )
 
 
-def work(url: str, stop: Event, parent: int, lease: float) -> None:
-    """Worker process body: run jobs from the store at `url` until `stop` is set.
+def work(url: str, parent: int, lease: float) -> None:
+    """Worker process body: run jobs from the store at `url` until SIGTERM, after its job.
 
+    The stop is a signal, not an event shared between processes: a worker killed while it
+    waits on a shared event leaves the event's lock counting it, and the next ``set`` hangs.
     A worker whose server died (even by SIGKILL) exits too (`follow_parent`): its job's
     lease then expires and the job runs again, once, on a live server.
     """
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
     settle()
     follow_parent(parent)
     store = JobStore(url)
@@ -128,8 +132,8 @@ class Workers:
 
     def __init__(self, url: str, count: int, lease: float = 30.0) -> None:
         self._ctx = mp.get_context("spawn")
-        self._args = (url, self._ctx.Event(), os.getpid(), lease)
-        self.stop = self._args[1]
+        self._args = (url, os.getpid(), lease)
+        self._stopping = False
         self.procs = [self._process(i) for i in range(count)]
         self.restarted = 0  # workers replaced since start
 
@@ -144,7 +148,7 @@ class Workers:
     def revive(self) -> int:
         """Replace every worker that died (its job, if any, runs again once its lease
         expires); the number replaced."""
-        if self.stop.is_set():
+        if self._stopping:
             return 0
         dead = [i for i, p in enumerate(self.procs) if p.exitcode is not None]
         for i in dead:
@@ -154,10 +158,14 @@ class Workers:
         return len(dead)
 
     def shutdown(self, timeout: float = 10.0) -> None:
-        """Ask the workers to stop after their job; terminate those that do not."""
-        self.stop.set()
+        """Ask the workers to stop after their job (SIGTERM); kill those that do not, within
+        `timeout` s each (their jobs run again once their leases expire)."""
+        self._stopping = True
+        for p in self.procs:
+            if p.is_alive():
+                p.terminate()
         for p in self.procs:
             p.join(timeout)
             if p.is_alive():
-                p.terminate()
+                p.kill()
                 p.join()
