@@ -325,28 +325,47 @@ def _key(design: NDArray[np.floating] | tuple[float, float, float]) -> tuple[flo
 
 def evaluate(problem: DesignProblem, design: tuple[float, float, float] | None) -> Verified:
     """Full-accuracy values of `design` (None: no absorber) over `problem`'s scenarios."""
-    values, times = [], []
+    return evaluate_all(problem, [design])[0]
+
+
+def evaluate_all(
+    problem: DesignProblem, designs: list[tuple[float, float, float] | None]
+) -> list[Verified]:
+    """`evaluate` of each design, scenario by scenario: the designs on one beam follow each
+    other, so that a moving-mass beam's kept motion (`solver.collocation`) serves them all
+    (put None first: the bare subsystem's pass is the one every design can use)."""
     j = problem.subsystem
     io, ist = channels.channel(j, problem.objective), channels.channel(j, "absorber_stroke")
+    values: list[list[ScenarioValue]] = [[] for _ in designs]
+    times: list[list[list[float]]] = [[] for _ in designs]
     for scn in problem.scenarios:
-        s = with_absorber(scn, j, design)
-        try:
-            # the closed form also gives the peaks' rivals, whose times refine the twin's samples
-            segs = closed_form.segments(s) if closed_form.applies(s) else None
-        except DefectiveError:
-            segs = None
-        if segs is not None:
-            v, t, rivals = peaks_and_contenders(segs)
-            obj, stroke = float(v[io]), float(v[ist]) if design is not None else 0.0
-            times.append([float(t[io]), *rivals[io].tolist(), float(t[ist]), *rivals[ist].tolist()])
-        else:
-            pk = simulate(s).subsystems[j].peaks
-            st = pk.absorber_stroke
-            obj, stroke = getattr(pk, problem.objective).value, 0.0 if st is None else st.value
-            times.append([getattr(pk, problem.objective).time, 0.0 if st is None else st.time])
-        values.append(ScenarioValue(objective=obj, absorber_stroke=stroke))
-    objs = [v.objective for v in values]
-    agg = max(objs) if problem.aggregate == "max" else float(np.mean(objs))
-    stroke = max(v.absorber_stroke for v in values)
-    d = (0.0, 0.0, 0.0) if design is None else design
-    return Verified(d, float(agg), float(stroke), values, times)
+        for i, design in enumerate(designs):
+            s = with_absorber(scn, j, design)
+            try:
+                # the closed form also gives the peaks' rivals, whose times refine the twin's
+                segs = closed_form.segments(s) if closed_form.applies(s) else None
+            except DefectiveError:
+                segs = None
+            if segs is not None:
+                v, t, rivals = peaks_and_contenders(segs)
+                obj, stroke = float(v[io]), float(v[ist]) if design is not None else 0.0
+                times[i].append(
+                    [float(t[io]), *rivals[io].tolist(), float(t[ist]), *rivals[ist].tolist()]
+                )
+            else:
+                pk = simulate(s).subsystems[j].peaks
+                st = pk.absorber_stroke
+                obj = getattr(pk, problem.objective).value
+                stroke = 0.0 if st is None else st.value
+                times[i].append(
+                    [getattr(pk, problem.objective).time, 0.0 if st is None else st.time]
+                )
+            values[i].append(ScenarioValue(objective=obj, absorber_stroke=stroke))
+    out = []
+    for design, vals, ts in zip(designs, values, times, strict=True):
+        objs = [v.objective for v in vals]
+        agg = max(objs) if problem.aggregate == "max" else float(np.mean(objs))
+        stroke = max(v.absorber_stroke for v in vals)
+        d = (0.0, 0.0, 0.0) if design is None else design
+        out.append(Verified(d, float(agg), float(stroke), vals, ts))
+    return out

@@ -6,12 +6,21 @@ import numpy as np
 
 from optim import verdict
 from optim.baselines import den_hartog
-from optim.evaluate import Evaluator, Progress, SharedStudy, Stop, Verified, absorber, evaluate
+from optim.evaluate import (
+    Evaluator,
+    Progress,
+    SharedStudy,
+    Stop,
+    Verified,
+    absorber,
+    evaluate,
+    evaluate_all,
+)
 from optim.methods import METHODS
 from optim.methods._base import Design, best_of, den_hartog_start, screened_starts
 from optim.problem import Baselines, DesignProblem, DesignResult, ModelCheck, Status
 from optim.twin import TwinUnavailableError, unsupported
-from solver.integrate import deadline
+from solver.integrate import TimeLimitError, deadline
 from solver.models import LoadModel
 
 #: Relative difference between the optimised and the full load model's objective beyond which
@@ -21,6 +30,9 @@ MODEL_GAP = 0.05
 #: The whole call (search, then baselines and final verification) ends its time integrations
 #: within ``GRACE * time_limit + GRACE_SECONDS``; the search itself keeps ``time_limit``.
 GRACE, GRACE_SECONDS = 2.0, 10.0
+#: Seconds the full model's check may run past the problem's `time_limit` (it takes what the
+#: search left, and this); past them the result says it was not made.
+CHECK_GRACE = 1.0
 #: How many of the best designs of the seeded screen join Den Hartog's tuning as starts.
 SCREENED_STARTS = 2
 
@@ -100,7 +112,8 @@ def _optimize(
             f"no design met max_absorber_stroke = {limit} m; least violating has a stroke of "
             f"{best.stroke:.6g} m. {message}"
         )
-    bare = evaluate(problem, None)
+    dh = den_hartog(problem.scenarios[0].subsystems[problem.subsystem], best.design[0])
+    bare, dh_val = evaluate_all(problem, [None, (dh.mass, dh.stiffness, dh.damping)])
     if (
         feasible
         and status is not Status.failed
@@ -111,10 +124,14 @@ def _optimize(
             message = f"{message}; so far {why}"
         else:
             status, message = Status.no_benefit, f"{why} {message}"
-    dh = den_hartog(problem.scenarios[0].subsystems[problem.subsystem], best.design[0])
-    dh_val = evaluate(problem, (dh.mass, dh.stiffness, dh.damping))
     try:
-        check = model_check(problem, best)
+        with deadline(max(problem.time_limit - ev.elapsed, 0.0) + CHECK_GRACE):
+            check = model_check(problem, best)
+    except TimeLimitError:
+        check = None
+        message = _joined(
+            message, "no moving-mass check: the time limit was spent before it could end"
+        )
     except ValueError as exc:  # the full model's simulation refused (its bounds): say so
         check = None
         message = _joined(message, f"no moving-mass check: {exc}")
@@ -150,9 +167,9 @@ def model_check(problem: DesignProblem, best: Verified) -> ModelCheck | None:
     None when they all use it already."""
     if all(s.load_model == LoadModel.moving_mass for s in problem.scenarios):
         return None
-    full = problem.under(LoadModel.moving_mass)
-    objective = evaluate(full, best.design).objective
-    bare = evaluate(full, None).objective
+    # the bare subsystem first: its beam's pass, kept, then serves the design
+    without, with_design = evaluate_all(problem.under(LoadModel.moving_mass), [None, best.design])
+    objective, bare = with_design.objective, without.objective
     difference = objective / best.objective - 1.0 if best.objective > 0 else 0.0
     return ModelCheck(objective=objective, no_absorber=bare, difference=difference)
 
