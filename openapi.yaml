@@ -107,13 +107,26 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '504':
+          description: The computation did not end within its time limit plus the
+            grace, and was stopped.
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
   /v1/optimize:
     post:
       tags:
       - optimiser
       summary: Optimize Endpoint
-      description: Tune the absorber synchronously; `time_limit` (s) is capped, longer
+      description: 'Tune the absorber synchronously; `time_limit` (s) is capped, longer
         runs are jobs.
+
+
+        The answer comes within `time_limit` plus the service''s `sync_grace` (its
+        wait for a
+
+        solver process included), or the call is stopped with a 504.'
       operationId: optimize
       requestBody:
         content:
@@ -155,6 +168,13 @@ paths:
         '503':
           description: 'Busy or briefly unable (a full or restarting solver pool):
             retry after `Retry-After` s.'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '504':
+          description: The computation did not end within its time limit plus the
+            grace, and was stopped.
           content:
             application/problem+json:
               schema:

@@ -23,6 +23,14 @@ class Settings(BaseSettings):
     max_simulate_time: float = Field(
         20.0, gt=0.0, description="Longest time integration of POST /v1/simulate, s."
     )
+    sync_grace: float = Field(
+        5.0,
+        gt=0.0,
+        le=600.0,
+        description="Seconds a synchronous call may run past its time limit (`time_limit` of "
+        "POST /v1/optimize, `max_simulate_time` of POST /v1/simulate), its wait for a solver "
+        "process included; then it is stopped and answered 504.",
+    )
     max_pending: int = Field(
         8,
         ge=0,

@@ -45,8 +45,16 @@ async def authorised(
     is `service.api.limits.BearerGate`'s, made before anything reads the body."""
 
 
-async def in_pool(request: Request, fn: Callable[..., T], *args: Any) -> T:
+async def in_pool(request: Request, within: float, fn: Callable[..., T], *args: Any) -> T:
     """`fn(*args)` in the app's solver process pool (`service.api.pool.SolverPool`): CPU-bound
-    work never runs on the loop; a full or broken pool answers 503 with ``Retry-After``."""
+    work never runs on the loop. A full pool, or a process that dies twice, answers 503 with
+    ``Retry-After``; a call not ended within `within` s (its wait included) is stopped and
+    answered 504; one whose client closes its connection is stopped."""
     pool: SolverPool = request.app.state.pool
-    return await pool.run(fn, *args)
+    return await pool.run(fn, *args, within=within, gone=lambda: _gone(request))
+
+
+async def _gone(request: Request) -> None:
+    """Return once the client of `request` (its body read) has closed its connection."""
+    while (await request.receive())["type"] != "http.disconnect":
+        pass

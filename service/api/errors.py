@@ -40,6 +40,7 @@ ERROR_TEXT = {
     422: "Invalid request: `errors` names every bad field as {loc, msg}.",
     500: "Unexpected server error (no internals disclosed).",
     503: "Busy or briefly unable (a full or restarting solver pool): retry after `Retry-After` s.",
+    504: "The computation did not end within its time limit plus the grace, and was stopped.",
 }
 TITLES = {
     401: "Unauthorized",
@@ -50,6 +51,7 @@ TITLES = {
     422: "Unprocessable Content",
     500: "Internal Server Error",
     503: "Service Unavailable",
+    504: "Gateway Timeout",
 }
 #: The errors a client's input causes, their message starting with the field, in backticks.
 REFUSALS = (SolverError, OptimError, InvalidQueryError)

@@ -1,11 +1,15 @@
-"""The solver process pool behind the synchronous routes, supervised.
+"""The solver process pool behind the synchronous routes, supervised (on `pebble`).
 
 - **Bounded**: at most `SolverPool.limit` calls under way or waiting; past it a call is
   refused at once with a 503 and ``Retry-After``, instead of queueing without end behind
   work its clients may long have given up.
-- **Replaced when broken**: a child that dies (killed, out of memory) breaks a
-  `ProcessPoolExecutor` for good; the pool is replaced by a fresh one, and the call that met
-  the broken pool runs again once on it (a 503 with ``Retry-After`` if that breaks too).
+- **Cancelled when abandoned**: a call whose client has gone, or that has not ended by its
+  deadline, is cancelled; if it is running, its process is killed and replaced, so no
+  abandoned work holds a process.
+- **Replaced when dead**: a child that dies (killed, out of memory) is replaced; only the
+  call it was running fails, and that call runs again once (a 503 with ``Retry-After`` if
+  it dies again). A pool that gives up (`pebble` does when a child dies idle) is replaced
+  whole, on the next call.
 - **Tied to its server**: children are forked from a fork server (they never hold the
   server's listening socket) and die with it: ``PR_SET_PDEATHSIG`` on Linux, and a thread
   that watches the server's process everywhere.
@@ -20,11 +24,11 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Awaitable, Callable
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
 
+from pebble import ProcessExpired, ProcessPool
 from starlette.exceptions import HTTPException
 
 from service.jobs.leases import ORPHANED, PARENT_POLL
@@ -32,12 +36,15 @@ from service.jobs.workers import settle
 
 T = TypeVar("T")
 
-#: Seconds a client refused for a full or broken pool is told to wait (``Retry-After``).
+#: Seconds a client refused for a full pool or a dead process is told to wait (``Retry-After``).
 RETRY_AFTER = 1
 #: ``prctl`` option: the signal a process receives when its parent dies (Linux).
 PR_SET_PDEATHSIG = 1
 #: Modules the fork server imports once, so that every child starts warm.
 PRELOAD = ["solver", "optim", "service.api.routes.solver", "service.api.routes.optimiser"]
+#: The status of a call whose client closed its connection (nginx's convention; never seen
+#: by that client, only in the access log).
+CLIENT_CLOSED = 499
 
 
 def start_child(server: int) -> None:
@@ -65,30 +72,61 @@ class Busy(HTTPException):
         super().__init__(503, detail, headers={"Retry-After": str(RETRY_AFTER)})
 
 
+class Overdue(HTTPException):
+    """The call did not end by its deadline and was stopped: 504."""
+
+    def __init__(self, seconds: float) -> None:
+        super().__init__(
+            504,
+            f"the computation did not end within {seconds:g} s and was stopped; "
+            "submit it to POST /v1/jobs",
+        )
+
+
 class SolverPool:
     """`workers` solver processes; at most `workers + queue` calls under way or waiting."""
 
     def __init__(self, workers: int, queue: int) -> None:
         self.workers = workers
         self.limit = workers + queue
-        self.replaced = 0  # pools replaced since start
+        self.stopped = 0  # calls stopped since start: their client gone or past their deadline
+        self.lost = 0  # calls whose process died under them
         self._pending = 0
         self._lock = threading.Lock()
+        self.replaced = 0  # pools replaced since start
         ctx = mp.get_context("forkserver")
         ctx.set_forkserver_preload(PRELOAD)
         self._ctx = ctx
         self._pool = self._fresh()
 
-    def _fresh(self) -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(
+    def _fresh(self) -> ProcessPool:
+        return ProcessPool(
             max_workers=self.workers,
-            mp_context=self._ctx,
             initializer=start_child,
             initargs=(os.getpid(),),
+            context=self._ctx,
         )
 
-    async def run(self, fn: Callable[..., T], *args: Any) -> T:
-        """`fn(*args)` in a child; `Busy` when the pool is full, or broken twice running."""
+    async def run(
+        self,
+        fn: Callable[..., T],
+        *args: Any,
+        within: float | None = None,
+        gone: Callable[[], Awaitable[object]] | None = None,
+    ) -> T:
+        """`fn(*args)` in a child.
+
+        Parameters
+        ----------
+        within
+            Seconds (from now) the call may take, waiting included; past them it is stopped
+            and `Overdue` raised. None: no deadline.
+        gone
+            Returns once the caller has gone (its client closed the connection); the call is
+            then stopped and an ``HTTPException`` 499 raised.
+
+        Raises `Busy` when the pool is full, or when the call's process dies twice.
+        """
         with self._lock:
             if self._pending >= self.limit:
                 raise Busy(
@@ -96,14 +134,16 @@ class SolverPool:
                     " calls wait; try again shortly"
                 )
             self._pending += 1
-        loop = asyncio.get_running_loop()
+        deadline = None if within is None else asyncio.get_running_loop().time() + within
         try:
             for attempt in range(2):
                 pool = self._pool
                 try:
-                    return await loop.run_in_executor(pool, fn, *args)
-                except BrokenProcessPool:
-                    self._replace(pool)
+                    return await self._once(pool, fn, args, deadline, within, gone)
+                except (ProcessExpired, BrokenProcessPool):
+                    self.lost += 1
+                    if not pool.active:
+                        self._replace(pool)
                     if attempt:
                         raise Busy("a solver process died; try again shortly") from None
             raise AssertionError("unreachable")
@@ -111,14 +151,48 @@ class SolverPool:
             with self._lock:
                 self._pending -= 1
 
-    def _replace(self, broken: ProcessPoolExecutor) -> None:
+    async def _once(
+        self,
+        pool: ProcessPool,
+        fn: Callable[..., T],
+        args: tuple[Any, ...],
+        deadline: float | None,
+        within: float | None,
+        gone: Callable[[], Awaitable[object]] | None,
+    ) -> T:
+        loop = asyncio.get_running_loop()
+        try:
+            future = pool.schedule(fn, args)
+        except RuntimeError as exc:  # the pool is no longer active
+            raise BrokenProcessPool(str(exc)) from exc
+        result = asyncio.wrap_future(future)
+        left = gone and asyncio.ensure_future(gone())
+        try:
+            timeout = None if deadline is None else max(deadline - loop.time(), 0.0)
+            done, _ = await asyncio.wait(
+                [result] + ([left] if left else []),
+                timeout=timeout,
+                return_when=asyncio.FIRST_COMPLETED,
+            )
+            if result in done:
+                return result.result()
+            self.stopped += 1
+            if left and left in done:
+                raise HTTPException(CLIENT_CLOSED, "the client closed the connection")
+            raise Overdue(within or 0.0)
+        finally:
+            future.cancel()  # a no-op once done; stops (kills) the call otherwise
+            if left:
+                left.cancel()
+
+    def _replace(self, broken: ProcessPool) -> None:
         """A fresh pool in place of `broken` (once, however many calls met it)."""
         with self._lock:
             if self._pool is not broken:
                 return
             self._pool = self._fresh()
             self.replaced += 1
-        broken.shutdown(wait=False, cancel_futures=True)
+        broken.stop()
 
     @property
     def pending(self) -> int:
@@ -126,13 +200,11 @@ class SolverPool:
         return self._pending
 
     def healthy(self) -> bool:
-        """Whether the current pool can take work (not broken; its children alive)."""
-        pool = self._pool
-        if getattr(pool, "_broken", False):
-            return False
-        procs = getattr(pool, "_processes", None) or {}
-        return all(p.is_alive() for p in procs.values())
+        """Whether the pool takes work: a child that dies under a call is replaced at once; a
+        pool that gave up is replaced on the next call."""
+        return bool(self._pool.active)
 
     def shutdown(self) -> None:
         """Stop the children (their calls are abandoned)."""
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._pool.stop()
+        self._pool.join()

@@ -14,9 +14,10 @@ from pathlib import Path
 import httpx
 import pytest
 from fastapi.testclient import TestClient
+from starlette.exceptions import HTTPException
 
 from service.api.factory import create_app
-from service.api.pool import Busy, SolverPool
+from service.api.pool import CLIENT_CLOSED, Busy, Overdue, SolverPool
 from service.settings import Settings
 from tests.conftest import ROOT
 from tests.service.procs import alive, children
@@ -137,6 +138,67 @@ def test_a_full_pool_refuses_at_once_with_retry_after() -> None:
             pool.shutdown()
 
     asyncio.run(scenario())
+
+
+def _mark_and_sleep(path: str, seconds: float) -> None:
+    """Write this process's pid to `path`, then sleep (a call that is surely running)."""
+    Path(path).write_text(str(os.getpid()))
+    time.sleep(seconds)
+
+
+def test_abandoned_and_overdue_calls_are_stopped_and_their_process_replaced(
+    tmp_path: Path,
+) -> None:
+    """A running call whose client has gone, or past its deadline, is stopped: its process is
+    killed (no abandoned work holds it) and replaced; the pool goes on serving."""
+
+    async def stopped(mark: Path, **how: object) -> int:
+        call = asyncio.create_task(pool.run(_mark_and_sleep, str(mark), 600.0, **how))  # type: ignore[arg-type]
+        while not mark.exists():  # running
+            await asyncio.sleep(0.05)
+        if "gone" not in how:
+            with pytest.raises(Overdue) as overdue:
+                await call
+            assert overdue.value.status_code == 504
+        else:
+            left.set()
+            with pytest.raises(HTTPException) as closed:
+                await call
+            assert closed.value.status_code == CLIENT_CLOSED
+        return int(mark.read_text())
+
+    async def scenario() -> None:
+        first = await pool.run(os.getpid)
+        killed = await stopped(tmp_path / "a", gone=left.wait)
+        assert killed == first
+        _until(lambda: not alive(killed), "the abandoned call's process lives on")
+        second = await pool.run(os.getpid)
+        assert second != first
+        killed = await stopped(tmp_path / "b", within=1.0)
+        assert killed == second
+        _until(lambda: not alive(killed), "the overdue call's process lives on")
+        assert await pool.run(abs, -2) == 2
+        assert pool.stopped == 2 and pool.pending == 0
+
+    pool = SolverPool(workers=1, queue=0)
+    left = asyncio.Event()
+    try:
+        asyncio.run(scenario())
+    finally:
+        pool.shutdown()
+
+
+def test_the_work_of_a_client_that_gives_up_is_stopped(server: tuple[str, int]) -> None:
+    """Over HTTP: a client that gives up on a slow optimisation frees its solver process."""
+    url, pid = server
+    assert httpx.post(f"{url}/v1/simulate", json=SCENARIO, timeout=60).status_code == 200
+    (child,) = _pool_children(pid)
+    body = dict(PROBLEM, method="optuna", max_evaluations=1_000_000, time_limit=10.0)
+    with pytest.raises(httpx.ReadTimeout):
+        httpx.post(f"{url}/v1/optimize", json=body, timeout=1.0)
+    _until(lambda: not alive(child), "the solver process kept computing for nobody")
+    r = httpx.post(f"{url}/v1/simulate", json=SCENARIO, timeout=60)
+    assert r.status_code == 200, r.text
 
 
 def test_liveness_readiness_and_the_series_cap() -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 from fastapi import APIRouter, Request
 from fastapi.exceptions import RequestValidationError
 
@@ -11,17 +13,27 @@ from service.api.errors import errors
 
 router = APIRouter(tags=["optimiser"])
 
+#: The least `time_limit` (s) a call that waited for a solver process keeps.
+MIN_TIME_LIMIT = 0.05
 
-def optimize(problem: DesignProblem) -> DesignResult:
-    """`optim.optimize`, in the pool's process."""
+
+def optimize(problem: DesignProblem, ends: float) -> DesignResult:
+    """`optim.optimize`, in the pool's process, its `time_limit` cut to end by `ends` (s of
+    ``time.time``: the request's arrival plus its own `time_limit`), whatever it waited."""
     from optim import optimize
 
+    left = max(ends - time.time(), MIN_TIME_LIMIT)
+    if left < problem.time_limit:
+        problem = problem.model_copy(update={"time_limit": left})
     return optimize(problem)
 
 
-@router.post("/optimize", operation_id="optimize", responses=errors(413, 422, 503))
+@router.post("/optimize", operation_id="optimize", responses=errors(413, 422, 503, 504))
 async def optimize_endpoint(request: Request, cfg: Config, body: DesignProblem) -> DesignResult:
-    """Tune the absorber synchronously; `time_limit` (s) is capped, longer runs are jobs."""
+    """Tune the absorber synchronously; `time_limit` (s) is capped, longer runs are jobs.
+
+    The answer comes within `time_limit` plus the service's `sync_grace` (its wait for a
+    solver process included), or the call is stopped with a 504."""
     if body.time_limit > cfg.max_sync_time_limit:
         raise RequestValidationError(
             [
@@ -33,4 +45,5 @@ async def optimize_endpoint(request: Request, cfg: Config, body: DesignProblem) 
                 }
             ]
         )
-    return await in_pool(request, optimize, body)
+    ends = time.time() + body.time_limit
+    return await in_pool(request, body.time_limit + cfg.sync_grace, optimize, body, ends)

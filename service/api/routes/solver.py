@@ -29,7 +29,7 @@ def simulate_json(scenario: Scenario, samples: int, time_limit: float) -> bytes:
     "/simulate",
     operation_id="simulate",
     response_model=SimulationResult,
-    responses=errors(413, 422, 503),
+    responses=errors(413, 422, 503, 504),
 )
 async def simulate_endpoint(
     request: Request,
@@ -53,5 +53,6 @@ async def simulate_endpoint(
                 }
             ]
         )
-    body = await in_pool(request, simulate_json, scenario, samples, cfg.max_simulate_time)
+    within = cfg.max_simulate_time + cfg.sync_grace
+    body = await in_pool(request, within, simulate_json, scenario, samples, cfg.max_simulate_time)
     return Response(body, media_type="application/json")
