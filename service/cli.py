@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import os
+import secrets
 import sys
 import textwrap
 import time
@@ -324,9 +325,27 @@ def _paper(args: argparse.Namespace) -> int:
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
+    from service.api.tenants import TokensFileError
+    from service.settings import Settings
+
     if args.workers is not None:
         os.environ["DVATUNE_WORKERS"] = str(args.workers)
+    try:
+        Settings().tokens()  # a tokens file it cannot use: say so before serving
+    except TokensFileError as exc:
+        raise UsageError(str(exc)) from exc
     uvicorn.run("service.api.factory:create_app", factory=True, host=args.host, port=args.port)
+    return 0
+
+
+def _token(args: argparse.Namespace) -> int:
+    from service.api.tenants import NAME, digest
+
+    if not NAME.fullmatch(args.tenant):
+        raise UsageError(f"tenant {args.tenant!r}: letters, digits and `_.-`, at most 64")
+    token = secrets.token_urlsafe(32)
+    print(f"token (give it to {args.tenant}; it is not stored): {token}")
+    print(f"line for the DVATUNE_API_TOKENS file:\n{args.tenant} {digest(token)}")
     return 0
 
 
@@ -356,6 +375,9 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--port", type=int, default=8000)
     v.add_argument("--workers", type=int, default=None, help="solver processes")
     v.set_defaults(func=_serve)
+    t = sub.add_parser("token", help="make a tenant's bearer token and its tokens-file line")
+    t.add_argument("tenant", help="the tenant's name")
+    t.set_defaults(func=_token)
     b = sub.add_parser(
         "batch",
         help="re-tune a catalogue of design problems (resumable; results in the job store)",

@@ -9,6 +9,7 @@ from fastapi import Depends, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from service.api.pool import SolverPool
+from service.api.tenants import Tenant
 from service.jobs.store import JobStore
 from service.settings import Settings
 
@@ -18,7 +19,8 @@ T = TypeVar("T")
 #: route when the service has a token.
 BEARER = HTTPBearer(
     auto_error=False,
-    description="`Authorization: Bearer <token>`, when the service sets DVATUNE_API_TOKEN.",
+    description="`Authorization: Bearer <token>`, when the service sets DVATUNE_API_TOKEN or "
+    "DVATUNE_API_TOKENS; the token names the tenant whose jobs the request sees.",
 )
 
 
@@ -34,8 +36,15 @@ def store_of(request: Request) -> JobStore:
     return store
 
 
+def tenant_of(request: Request) -> Tenant:
+    """The tenant of `request`'s bearer token (`service.api.limits.BearerGate`)."""
+    tenant: Tenant = request.state.tenant
+    return tenant
+
+
 Config = Annotated[Settings, Depends(settings_of)]
 Store = Annotated[JobStore, Depends(store_of)]
+Caller = Annotated[Tenant, Depends(tenant_of)]
 
 
 async def authorised(

@@ -6,36 +6,54 @@ and a body over the limit, declared or chunked, is a 413 however it is sent.
 
 from __future__ import annotations
 
-import secrets
-
 from starlette.requests import Request
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from service.api.errors import problem
+from service.api.tenants import Tenant, digest
 
 
 class BearerGate:
-    """ASGI middleware: refuse (401) a request to a protected path prefix without the
-    bearer token, before anything reads its body (`service.api.deps.authorised` documents
-    the same check in the OpenAPI document)."""
+    """ASGI middleware: refuse (401) a request to a protected path prefix without a known
+    bearer token, before anything reads its body; a request let through carries its tenant
+    (`service.api.tenants.Tenant`) as ``request.state.tenant``.
 
-    def __init__(self, app: ASGIApp, token: str | None, prefix: str = "/v1") -> None:
-        self.app, self.token, self.prefix = app, token, prefix
+    `tokens` maps each token's sha256 digest to its tenant; None: an open service, every
+    request the `open_tenant`'s. `service.api.deps.authorised` documents the same check in
+    the OpenAPI document.
+    """
+
+    def __init__(
+        self,
+        app: ASGIApp,
+        tokens: dict[str, Tenant] | None,
+        open_tenant: Tenant,
+        prefix: str = "/v1",
+    ) -> None:
+        self.app, self.tokens, self.open_tenant, self.prefix = app, tokens, open_tenant, prefix
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http" or self.token is None or not _under(scope, self.prefix):
+        if scope["type"] != "http" or not _under(scope, self.prefix):
             await self.app(scope, receive, send)
             return
-        header = dict(scope["headers"]).get(b"authorization", b"").decode("latin-1")
-        scheme, _, given = header.partition(" ")
-        if scheme.lower() == "bearer" and secrets.compare_digest(
-            given.strip().encode(), self.token.encode()
-        ):
+        tenant = self.open_tenant if self.tokens is None else self._tenant(scope)
+        if tenant is not None:
+            scope.setdefault("state", {})["tenant"] = tenant
             await self.app(scope, receive, send)
             return
         response = problem(Request(scope), 401, "a valid `Authorization: Bearer` token is needed")
         response.headers["WWW-Authenticate"] = "Bearer"
         await response(scope, receive, send)
+
+    def _tenant(self, scope: Scope) -> Tenant | None:
+        """The tenant of the request's bearer token (the scheme's name case-insensitive, RFC
+        7235), or None. Only digests are compared: no token is held in clear."""
+        assert self.tokens is not None
+        header = dict(scope["headers"]).get(b"authorization", b"").decode("latin-1")
+        scheme, _, given = header.partition(" ")
+        if scheme.lower() != "bearer":
+            return None
+        return self.tokens.get(digest(given.strip()))
 
 
 def _under(scope: Scope, prefix: str) -> bool:

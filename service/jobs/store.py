@@ -17,6 +17,10 @@ Contract (the same for every backend, tested by one suite):
   the service's history and resume where a killed run stopped.
 - What leaves the store is a frozen `Job` snapshot; listing is cursor-paginated in
   submission order.
+- Every job has a `tenant`. With `tenant=` given, `get`, `cancel` and `list_jobs` see only
+  that tenant's jobs, an idempotency key is the tenant's own, and `submit` with
+  `max_unfinished` refuses (`QuotaExceeded`) a tenant with that many jobs queued or running.
+  Jobs stored before tenants belong to `DEFAULT_TENANT`.
 """
 
 from __future__ import annotations
@@ -42,6 +46,14 @@ class InvalidQueryError(ValueError):
     """A listing's `limit` or `cursor` that the store cannot use (named in the message)."""
 
 
+#: The tenant of jobs submitted without one, and of jobs stored before tenants.
+DEFAULT_TENANT = "default"
+
+
+class QuotaExceeded(Exception):  # noqa: N818 (the contract's word)
+    """The tenant has as many unfinished jobs as it may."""
+
+
 class IdempotencyConflict(Exception):  # noqa: N818 (the contract's word)
     """The idempotency key was used before with another request body."""
 
@@ -51,6 +63,7 @@ class Job:
     """Immutable snapshot of a stored job."""
 
     id: str
+    tenant: str
     state: JobState
     request: dict[str, Any]
     idempotency_key: str | None
@@ -76,7 +89,9 @@ _jobs = sa.Table(
     # the body, dvatune's version and the solver's accuracy settings: what makes a stored
     # result reusable (`finished`); null on rows from before it existed, never reused
     sa.Column("reuse_key", sa.String(64), index=True),
-    sa.Column("idempotency_key", sa.String(200), unique=True),
+    # unique per tenant: stored as `_scoped` (the key alone for the default tenant)
+    sa.Column("idempotency_key", sa.String(300), unique=True),
+    sa.Column("tenant", sa.String(64), nullable=False, index=True, default=DEFAULT_TENANT),
     sa.Column("evaluations", sa.Integer, nullable=False, default=0),
     sa.Column("best", sa.Float),
     sa.Column("result", sa.Text),
@@ -153,22 +168,33 @@ class JobStore:
             conn.execute(sa.text("SELECT 1"))
 
     # --- writes ------------------------------------------------------------------------
-    def submit(self, request: dict[str, Any], idempotency_key: str | None = None) -> Job:
-        """Store a queued job for `request`, or return the one stored under the same key."""
+    def submit(
+        self,
+        request: dict[str, Any],
+        idempotency_key: str | None = None,
+        *,
+        tenant: str = DEFAULT_TENANT,
+        max_unfinished: int | None = None,
+    ) -> Job:
+        """Store a queued job for `request`, or return the one `tenant` stored under the same
+        key. Raises `QuotaExceeded` when `tenant` has `max_unfinished` jobs queued or running
+        (concurrent submits may each pass the count once)."""
         digest = canonical_hash(request)
-        if idempotency_key is not None:
-            old = self._by("idempotency_key", idempotency_key)
+        key = None if idempotency_key is None else _scoped(tenant, idempotency_key)
+        if key is not None:
+            old = self._by("idempotency_key", key)
             if old is not None:
                 return self._same_body(old, digest)
         now = _now()
         job_id = secrets.token_urlsafe(18)
         row = {
             "id": job_id,
+            "tenant": tenant,
             "state": JobState.queued.value,
             "request": json.dumps(request, allow_nan=False),
             "body_hash": digest,
             "reuse_key": reuse_key(request),
-            "idempotency_key": idempotency_key,
+            "idempotency_key": key,
             "evaluations": 0,
             "cancel_requested": False,
             "attempts": 0,
@@ -177,9 +203,20 @@ class JobStore:
         }
         try:
             with self.engine.begin() as c:
+                if max_unfinished is not None:
+                    unfinished = c.execute(
+                        sa.select(sa.func.count())
+                        .select_from(_jobs)
+                        .where(_jobs.c.tenant == tenant, _jobs.c.state.in_(UNFINISHED))
+                    ).scalar_one()
+                    if unfinished >= max_unfinished:
+                        raise QuotaExceeded(
+                            f"tenant {tenant!r} has {unfinished} jobs queued or running, as "
+                            f"many as it may (`max_queued_jobs` = {max_unfinished})"
+                        )
                 c.execute(_jobs.insert().values(**row))
         except sa.exc.IntegrityError:  # a concurrent submit won the key
-            old = self._by("idempotency_key", idempotency_key)
+            old = self._by("idempotency_key", key)
             if old is None:
                 raise
             return self._same_body(old, digest)
@@ -278,22 +315,24 @@ class JobStore:
             raise KeyError(job_id)
         return job
 
-    def cancel(self, job_id: str) -> Job | None:
-        """Cancel a job: a queued one at once, a running one at its next progress report."""
+    def cancel(self, job_id: str, *, tenant: str | None = None) -> Job | None:
+        """Cancel a job: a queued one at once, a running one at its next progress report.
+        None when there is no such job (of `tenant`, when given)."""
         if _JOB_ID.fullmatch(job_id) is None:
             return None
+        mine = [_jobs.c.id == job_id, *_of(tenant)]
         with self.engine.begin() as c:
             c.execute(
                 _jobs.update()
-                .where(_jobs.c.id == job_id, _jobs.c.state == JobState.queued.value)
+                .where(*mine, _jobs.c.state == JobState.queued.value)
                 .values(state=JobState.cancelled.value, updated_at=_now())
             )
             c.execute(
                 _jobs.update()
-                .where(_jobs.c.id == job_id, _jobs.c.state == JobState.running.value)
+                .where(*mine, _jobs.c.state == JobState.running.value)
                 .values(cancel_requested=True, updated_at=_now())
             )
-        return self.get(job_id)
+        return self.get(job_id, tenant=tenant)
 
     def take(self, job_id: str) -> Job:
         """Move an unfinished job (queued, running, failed or cancelled) to running, afresh.
@@ -360,11 +399,13 @@ class JobStore:
             )
 
     # --- reads -------------------------------------------------------------------------
-    def get(self, job_id: str) -> Job | None:
-        """Snapshot of one job, or None (also for an id this store never hands out)."""
+    def get(self, job_id: str, *, tenant: str | None = None) -> Job | None:
+        """Snapshot of one job, or None (also for an id this store never hands out, and for
+        another tenant's job when `tenant` is given)."""
         if _JOB_ID.fullmatch(job_id) is None:
             return None
-        return self._by("id", job_id)
+        job = self._by("id", job_id)
+        return None if job is None or (tenant is not None and job.tenant != tenant) else job
 
     def finished(self, key: str) -> Job | None:
         """The latest succeeded job whose request has the `reuse_key` `key`, or None."""
@@ -387,13 +428,24 @@ class JobStore:
         return None if row is None else _snapshot(row)
 
     def list_jobs(
-        self, state: JobState | None = None, limit: int = 50, cursor: str | None = None
+        self,
+        state: JobState | None = None,
+        limit: int = 50,
+        cursor: str | None = None,
+        *,
+        tenant: str | None = None,
     ) -> tuple[list[Job], str | None]:
-        """A page of jobs in submission order and the cursor of the next page (None: last)."""
+        """A page of jobs (of `tenant`, when given) in submission order and the cursor of the
+        next page (None: last)."""
         if not 1 <= limit <= MAX_PAGE:
             raise InvalidQueryError(f"`limit` must be in [1, {MAX_PAGE}], got {limit}")
         after = _decode(cursor)
-        q = sa.select(_jobs).where(_jobs.c.seq > after).order_by(_jobs.c.seq).limit(limit + 1)
+        q = (
+            sa.select(_jobs)
+            .where(_jobs.c.seq > after, *_of(tenant))
+            .order_by(_jobs.c.seq)
+            .limit(limit + 1)
+        )
         if state is not None:
             q = q.where(_jobs.c.state == JobState(state).value)
         with self.engine.connect() as c:
@@ -408,20 +460,52 @@ def _fence(attempt: int | None) -> list[Any]:
     return [] if attempt is None else [_jobs.c.attempts == attempt]
 
 
+#: The states of a job that has not ended.
+UNFINISHED = (JobState.queued.value, JobState.running.value)
+
+
+def _of(tenant: str | None) -> list[Any]:
+    """The condition that a job is `tenant`'s (none: any tenant's)."""
+    return [] if tenant is None else [_jobs.c.tenant == tenant]
+
+
+def _scoped(tenant: str, key: str) -> str:
+    """The stored form of `tenant`'s idempotency `key`: unique across tenants (a header
+    value never holds a newline), and the key alone for the default tenant, as before."""
+    return key if tenant == DEFAULT_TENANT else f"{tenant}\n{key}"
+
+
+#: Columns later versions gave the jobs table: name, SQL type and clause, index or not.
+_ADDED = (
+    ("reuse_key", "VARCHAR(64)", True),
+    ("tenant", f"VARCHAR(64) NOT NULL DEFAULT '{DEFAULT_TENANT}'", True),
+)
+
+
 def _migrate(engine: sa.Engine) -> None:
-    """Add the columns later versions gave the jobs table to a table made before them."""
-    have = {c["name"] for c in sa.inspect(engine).get_columns(_jobs.name)}
-    if "reuse_key" not in have:
+    """Add the columns later versions gave the jobs table to a table made before them (the
+    jobs stored before tenants are the default tenant's), and widen the idempotency key."""
+    table = _jobs.name
+    for name, kind, indexed in _ADDED:
+        if name in {c["name"] for c in sa.inspect(engine).get_columns(table)}:
+            continue
         try:
             with engine.begin() as c:
-                c.execute(sa.text(f"ALTER TABLE {_jobs.name} ADD COLUMN reuse_key VARCHAR(64)"))
-                c.execute(
-                    sa.text(f"CREATE INDEX ix_{_jobs.name}_reuse_key ON {_jobs.name} (reuse_key)")
-                )
+                c.execute(sa.text(f"ALTER TABLE {table} ADD COLUMN {name} {kind}"))
+                if indexed:
+                    c.execute(sa.text(f"CREATE INDEX ix_{table}_{name} ON {table} ({name})"))
         except sa.exc.DBAPIError:  # another process sharing the store added it first
-            have = {c["name"] for c in sa.inspect(engine).get_columns(_jobs.name)}
-            if "reuse_key" not in have:
+            if name not in {c["name"] for c in sa.inspect(engine).get_columns(table)}:
                 raise
+    if engine.dialect.name == "postgresql":  # SQLite does not enforce a VARCHAR's length
+        key = next(
+            c for c in sa.inspect(engine).get_columns(table) if c["name"] == "idempotency_key"
+        )
+        if getattr(key["type"], "length", None) != 300:
+            with engine.begin() as c:
+                c.execute(
+                    sa.text(f"ALTER TABLE {table} ALTER COLUMN idempotency_key TYPE VARCHAR(300)")
+                )
 
 
 def _encode(seq: int) -> str:
@@ -443,6 +527,11 @@ def _decode(cursor: str | None) -> int:
     return int(found.group(1))
 
 
+def _unscoped(stored: str | None) -> str | None:
+    """The client's idempotency key of its stored form (`_scoped`)."""
+    return None if stored is None else stored.rpartition("\n")[2]
+
+
 def _aware(t: datetime) -> datetime:
     return t if t.tzinfo is not None else t.replace(tzinfo=UTC)  # SQLite drops the zone
 
@@ -450,9 +539,10 @@ def _aware(t: datetime) -> datetime:
 def _snapshot(row: Any) -> Job:
     return Job(
         id=row["id"],
+        tenant=row["tenant"],
         state=JobState(row["state"]),
         request=json.loads(row["request"]),
-        idempotency_key=row["idempotency_key"],
+        idempotency_key=_unscoped(row["idempotency_key"]),
         evaluations=int(row["evaluations"]),
         best=row["best"],
         result=None if row["result"] is None else json.loads(row["result"]),

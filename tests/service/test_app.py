@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -11,6 +13,7 @@ from fastapi.testclient import TestClient
 
 from optim import DesignResult
 from service.api.factory import create_app
+from service.api.tenants import TokensFileError, digest
 from service.openapi import PATH, document
 from service.settings import Settings
 from solver import Scenario, SimulationResult, simulate
@@ -139,6 +142,80 @@ def test_token_guards_everything_but_health() -> None:
         assert ok.status_code == 200
 
 
+def test_tenants_see_and_cancel_only_their_own_jobs_within_their_limits(tmp_path: Path) -> None:
+    """A tokens file of digests: each token a tenant with its own jobs and limits; the single
+    token keeps working (the default tenant); an unknown token is a 401."""
+    tokens = tmp_path / "tokens"
+    tokens.write_text(
+        f"# tenant, sha256 of its token, limits\nalice {digest('a-tok')}\n\n"
+        f"bob {digest('b-tok')} max_queued_jobs=1 max_job_time_limit=100"
+        " max_job_evaluations=50  # a small one\n"
+    )
+    settings = Settings(
+        workers=1,
+        job_workers=0,
+        database_url=f"sqlite:///{tmp_path / 'jobs.db'}",
+        api_tokens=tokens,
+        api_token="legacy",
+    )
+    alice, bob = {"authorization": "Bearer a-tok"}, {"authorization": "bearer b-tok"}
+    legacy = {"authorization": "BEARER legacy"}
+    with TestClient(create_app(settings)) as c:
+        a = c.post("/v1/jobs", json=PROBLEM_BODY, headers={**alice, "idempotency-key": "k"})
+        assert a.status_code == 202, a.text
+        job = a.json()["id"]
+        for method in (c.get, c.delete):
+            _problem(method(f"/v1/jobs/{job}", headers=bob), 404)  # not even its existence
+            _problem(method(f"/v1/jobs/{job}", headers=legacy), 404)
+        assert c.get(f"/v1/jobs/{job}", headers=alice).json()["state"] == "queued"
+        assert c.get("/v1/jobs", headers=bob).json()["jobs"] == []
+        same_key = c.post("/v1/jobs", json=PROBLEM_BODY, headers={**bob, "idempotency-key": "k"})
+        assert same_key.status_code == 202 and same_key.json()["id"] != job  # bob's own key
+        assert [j["id"] for j in c.get("/v1/jobs", headers=bob).json()["jobs"]] == [
+            same_key.json()["id"]
+        ]
+        full = c.post("/v1/jobs", json=PROBLEM_BODY, headers=bob)
+        assert _problem(full, 429)["detail"].endswith("(`max_queued_jobs` = 1)")
+        assert full.headers["retry-after"] == "30"
+        over = c.post(
+            "/v1/jobs",
+            json=dict(PROBLEM_BODY, time_limit=86400, max_evaluations=10**7),
+            headers=bob,
+        )
+        errors = _problem(over, 422)["errors"]
+        assert [e["loc"] for e in errors] == [["body", "time_limit"], ["body", "max_evaluations"]]
+        assert "at most 100 s for tenant 'bob' (its `max_job_time_limit`)" in errors[0]["msg"]
+        assert c.delete(f"/v1/jobs/{same_key.json()['id']}", headers=bob).status_code == 200
+        assert c.post("/v1/jobs", json=PROBLEM_BODY, headers=bob).status_code == 202  # room again
+        assert c.post("/v1/jobs", json=PROBLEM_BODY, headers=legacy).status_code == 202
+        assert len(c.get("/v1/jobs", headers=legacy).json()["jobs"]) == 1
+        assert c.delete(f"/v1/jobs/{job}", headers=alice).json()["state"] == "cancelled"
+        _problem(c.get("/v1/jobs", headers={"authorization": "Bearer a-tok2"}), 401)
+        _problem(c.get("/v1/jobs", headers={"authorization": f"Bearer {digest('a-tok')}"}), 401)
+
+
+@pytest.mark.parametrize(
+    ("line", "says"),
+    [
+        ("alice", "line 1: expected `<tenant> <sha256"),
+        ("al ice " + "0" * 64, "line 1: expected"),
+        ("alice " + "0" * 64 + " max_queued=3", "unknown limit 'max_queued'"),
+        ("alice " + "0" * 64 + " max_queued_jobs=x", "`max_queued_jobs` must be a number"),
+        ("alice " + "0" * 64 + " max_job_time_limit=-1", "must be positive"),
+        (f"a {'0' * 64}\nb {'0' * 64}", "line 2: this token's digest is listed twice"),
+    ],
+)
+def test_a_tokens_file_it_cannot_use_is_refused_at_start(
+    tmp_path: Path, line: str, says: str
+) -> None:
+    tokens = tmp_path / "tokens"
+    tokens.write_text(line + "\n")
+    with pytest.raises(TokensFileError, match=re.escape(says)):
+        create_app(Settings(api_tokens=tokens))
+    with pytest.raises(TokensFileError, match="cannot read"):
+        create_app(Settings(api_tokens=tmp_path / "none"))
+
+
 def test_openapi_file_matches_the_app() -> None:
     assert PATH.read_text() == document(), "run: python -m service.openapi"
     spec = create_app(Settings()).openapi()
@@ -147,6 +224,7 @@ def test_openapi_file_matches_the_app() -> None:
         "livez",
         "health",
         "simulate",
+        "simulate_series",
         "optimize",
         "submit_job",
         "get_job",
@@ -169,10 +247,14 @@ def test_openapi_tells_the_truth() -> None:
         "409",
         "413",
         "422",
+        "429",
         "500",
         "503",
     }
-    assert "503" in ops["/v1/simulate", "post"]["responses"]
+    csv = ops["/v1/simulate/series", "post"]["responses"]["200"]["content"]
+    assert csv == {"text/csv": {"schema": {"type": "string"}}}
+    for route in ("/v1/simulate", "/v1/simulate/series", "/v1/optimize"):
+        assert {"503", "504"} <= set(ops[route, "post"]["responses"])
     located = ops["/v1/jobs", "post"]["responses"]["202"]["headers"]
     assert located["Location"]["schema"] == {"type": "string"}
     health = ops["/health", "get"]["responses"]["503"]["content"]  # readiness: which part
@@ -251,7 +333,7 @@ def test_an_unexpected_error_is_logged_and_discloses_nothing(
     exception, a ValueError of a library included, is a 500 whose trace is in the log."""
     from service.jobs.store import JobStore
 
-    def broken(self: JobStore, job_id: str) -> None:
+    def broken(self: JobStore, job_id: str, **_: object) -> None:
         raise error("SELECT secret FROM internals")
 
     monkeypatch.setattr(JobStore, "get", broken)

@@ -177,3 +177,23 @@ def test_extreme_bounds_on_the_command_line(tmp_path: Path, capsys) -> None:  # 
     assert main(["optimize", str(path), "--quiet", "--max-evaluations", "60"]) == 0
     out = " ".join(capsys.readouterr().out.split())  # the message wraps
     assert "Traceback" not in out and "Den Hartog's tuning for" in out
+
+
+def test_token_makes_a_tenant_line_a_server_accepts(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from service.api.tenants import digest, read_tokens
+    from service.settings import Settings
+
+    assert main(["token", "alice"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    token = out[0].rsplit(" ", 1)[1]
+    (tokens := tmp_path / "tokens").write_text(out[-1] + "\n")
+    assert read_tokens(tokens, Settings().open_tenant())[digest(token)].name == "alice"
+    assert token not in tokens.read_text()
+    assert main(["token", "al ice"]) == 2
+    assert "letters, digits" in capsys.readouterr().err
+
+
+def test_serve_refuses_a_tokens_file_it_cannot_use(monkeypatch: pytest.MonkeyPatch, capsys) -> None:  # type: ignore[no-untyped-def]
+    monkeypatch.setenv("DVATUNE_API_TOKENS", "/nonexistent/tokens")
+    assert main(["serve", "--port", "1"]) == 2
+    assert "DVATUNE_API_TOKENS: cannot read /nonexistent/tokens" in capsys.readouterr().err

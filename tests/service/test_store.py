@@ -11,10 +11,12 @@ import pytest
 import sqlalchemy as sa
 
 from service.jobs.store import (
+    DEFAULT_TENANT,
     IdempotencyConflict,
     InvalidQueryError,
     JobState,
     JobStore,
+    QuotaExceeded,
     canonical_hash,
     reuse_key,
 )
@@ -221,13 +223,47 @@ def test_a_store_made_before_reuse_keys_is_migrated(tmp_path: Path) -> None:
         )
     engine.dispose()
     store = JobStore(url)
-    assert store.get("old") is not None  # nothing stored is lost
+    old = store.get("old")
+    assert old is not None and old.tenant == DEFAULT_TENANT  # nothing stored is lost
+    assert store.get("old", tenant="alice") is None
     assert store.finished(reuse_key(BODY)) is None  # an old result is solved again
     job = store.submit(BODY)
     store.claim()
     store.succeed(job.id, {"objective": 1.0})
     assert store.finished(reuse_key(BODY)).id == job.id  # type: ignore[union-attr]
     store.close()
+
+
+def test_tenants_see_cancel_and_key_only_their_own_jobs(store: JobStore) -> None:
+    a = store.submit(BODY, "k", tenant="alice")
+    b = store.submit(BODY, "k", tenant="bob")  # the same key: bob's own job
+    assert a.id != b.id and (a.tenant, b.tenant) == ("alice", "bob")
+    assert a.idempotency_key == b.idempotency_key == "k"
+    assert store.submit(BODY, "k", tenant="alice").id == a.id
+    with pytest.raises(IdempotencyConflict):
+        store.submit({**BODY, "seed": 9}, "k", tenant="bob")
+    plain = store.submit(BODY, "k")  # the default tenant's key, as before tenants
+    assert plain.tenant == DEFAULT_TENANT and plain.id not in (a.id, b.id)
+    assert store.get(a.id, tenant="bob") is None and store.cancel(a.id, tenant="bob") is None
+    assert store.get(a.id, tenant="alice").state is JobState.queued  # type: ignore[union-attr]
+    assert [j.id for j in store.list_jobs(tenant="bob")[0]] == [b.id]
+    assert {j.id for j in store.list_jobs()[0]} == {a.id, b.id, plain.id}  # the workers' view
+    assert store.cancel(a.id, tenant="alice").state is JobState.cancelled  # type: ignore[union-attr]
+
+
+def test_a_tenant_queue_is_bounded(store: JobStore) -> None:
+    first = store.submit(BODY, tenant="alice", max_unfinished=2)
+    store.submit({**BODY, "seed": 2}, tenant="alice", max_unfinished=2)
+    with pytest.raises(QuotaExceeded, match="`max_queued_jobs` = 2"):
+        store.submit({**BODY, "seed": 3}, tenant="alice", max_unfinished=2)
+    assert store.submit(BODY, tenant="bob", max_unfinished=2).tenant == "bob"  # its own queue
+    assert store.submit(BODY, "k", tenant="alice").tenant == "alice"  # no limit asked
+    claimed = store.claim()
+    assert claimed is not None and claimed.id == first.id
+    with pytest.raises(QuotaExceeded):  # running counts as unfinished
+        store.submit({**BODY, "seed": 4}, tenant="alice", max_unfinished=3)
+    store.succeed(first.id, {"objective": 1.0})
+    assert store.submit({**BODY, "seed": 4}, tenant="alice", max_unfinished=3).tenant == "alice"
 
 
 @pytest.mark.parametrize(
