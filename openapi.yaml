@@ -47,7 +47,9 @@ paths:
       - solver
       summary: Simulate Endpoint
       description: 'Simulate a scenario: peaks (value, time) of every quantity, histories
-        if asked.'
+        if asked (at
+
+        most `DVATUNE_MAX_SERIES_VALUES`; longer ones from ``POST /v1/simulate/series``).'
       operationId: simulate
       security:
       - HTTPBearer: []
@@ -76,6 +78,84 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/SimulationResult'
+        '401':
+          description: Missing or wrong bearer token (when the service has one).
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '500':
+          description: Unexpected server error (no internals disclosed).
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '413':
+          description: Request body too large.
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: 'Invalid request: `errors` names every bad field as {loc, msg}.'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '503':
+          description: 'Busy or briefly unable (a full or restarting solver pool):
+            retry after `Retry-After` s.'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '504':
+          description: The computation did not end within its time limit plus the
+            grace, and was stopped.
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+  /v1/simulate/series:
+    post:
+      tags:
+      - solver
+      summary: Simulate Series Endpoint
+      description: 'A scenario''s histories as CSV (``time``, ``midspan_deflection``,
+        then
+
+        ``subsystems[j].<quantity>``), streamed: the answer''s size does not weigh
+        on the server
+
+        (at most `DVATUNE_MAX_STREAMED_VALUES` values).'
+      operationId: simulate_series
+      security:
+      - HTTPBearer: []
+      parameters:
+      - name: samples
+        in: query
+        required: true
+        schema:
+          type: integer
+          maximum: 100000
+          minimum: 2
+          description: Evenly spaced series samples.
+          title: Samples
+        description: Evenly spaced series samples.
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/Scenario'
+      responses:
+        '200':
+          description: 'The histories as CSV: a header row of column names, then one
+            row per sample.'
+          content:
+            text/csv:
+              schema:
+                type: string
         '401':
           description: Missing or wrong bearer token (when the service has one).
           content:
@@ -186,7 +266,10 @@ paths:
       tags:
       - jobs
       summary: Submit Job
-      description: Queue an optimisation; `Location` points to the job.
+      description: 'Queue an optimisation; `Location` points to the job. The tenant''s
+        limits apply: a
+
+        `time_limit` or `max_evaluations` over them is a 422, a full queue a 429.'
       operationId: submit_job
       security:
       - HTTPBearer: []
@@ -250,6 +333,13 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
+        '429':
+          description: 'The tenant has as many jobs queued or running as it may: retry
+            after `Retry-After` s.'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '503':
           description: 'Busy or briefly unable (a full or restarting solver pool):
             retry after `Retry-After` s.'
@@ -261,8 +351,10 @@ paths:
       tags:
       - jobs
       summary: List Jobs
-      description: Jobs in submission order, optionally of one state, a page at a
-        time.
+      description: 'The caller''s tenant''s jobs in submission order, optionally of
+        one state, a page at a
+
+        time.'
       operationId: list_jobs
       security:
       - HTTPBearer: []
@@ -329,8 +421,10 @@ paths:
       tags:
       - jobs
       summary: Get Job
-      description: 'A job: state, progress (evaluations, best objective), result or
-        error.'
+      description: 'A job of the caller''s tenant: state, progress (evaluations, best
+        objective), result
+
+        or error.'
       operationId: get_job
       security:
       - HTTPBearer: []
@@ -377,7 +471,10 @@ paths:
       tags:
       - jobs
       summary: Cancel Job
-      description: Cancel a queued or running job; a finished job is left as it is.
+      description: 'Cancel a queued or running job of the caller''s tenant; a finished
+        job is left as it
+
+        is.'
       operationId: cancel_job
       security:
       - HTTPBearer: []
@@ -1333,5 +1430,6 @@ components:
   securitySchemes:
     HTTPBearer:
       type: http
-      description: '`Authorization: Bearer <token>`, when the service sets DVATUNE_API_TOKEN.'
+      description: '`Authorization: Bearer <token>`, when the service sets DVATUNE_API_TOKEN
+        or DVATUNE_API_TOKENS; the token names the tenant whose jobs the request sees.'
       scheme: bearer

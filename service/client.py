@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import os
 import time
+from pathlib import Path
 from typing import Any, TypeVar
 
 import httpx
@@ -176,6 +177,16 @@ class Client:
         r = self._call("POST", "/v1/simulate", body, {"samples": samples})
         return SimulationResult.model_validate(r.json())
 
+    def series(self, scenario: Scenario, samples: int, into: str | Path) -> Path:
+        """The histories of `scenario` at `samples` evenly spaced times, as the CSV of ``POST
+        /v1/simulate/series`` written to the file `into` as it arrives (any length within the
+        service's cap, at constant memory); its path. ``numpy.loadtxt(path, delimiter=",",
+        skiprows=1)`` reads it back."""
+        body = scenario.model_dump(mode="json")
+        out = Path(into)
+        self._call("POST", "/v1/simulate/series", body, {"samples": samples}, into=out)
+        return out
+
     def optimize(self, problem: DesignProblem) -> DesignResult:
         """`optim.optimize` on the service (short budgets; longer ones are jobs)."""
         r = self._call("POST", "/v1/optimize", problem.model_dump(mode="json"), {})
@@ -244,19 +255,33 @@ class Client:
         *,
         headers: dict[str, str] | None = None,
         retry: bool = True,
+        into: Path | None = None,
     ) -> httpx.Response:
+        """`method` `path`, retried on transport errors and 503s; with `into`, a successful
+        answer's body is streamed into that file instead of read."""
         delay = 0.2
         attempts = self._retries + 1 if retry else 1
         for attempt in range(attempts):
             last = attempt == attempts - 1
             try:
-                r = self._http.request(
+                request = self._http.build_request(
                     method,
                     path,
                     json=body,
                     params=params,
                     headers={**self._auth, **(headers or {})},
                 )
+                r = self._http.send(request, stream=into is not None)
+                if into is not None:
+                    try:
+                        if r.is_success:
+                            with into.open("wb") as f:
+                                for chunk in r.iter_bytes():
+                                    f.write(chunk)
+                        else:
+                            r.read()
+                    finally:
+                        r.close()
             except httpx.TransportError as exc:
                 if last:
                     raise TransportError(f"{method} {path}: {exc}") from exc

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import gc
+import tempfile
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
@@ -47,10 +48,13 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
 
     sweeper = asyncio.create_task(sweep())
     pool = app.state.pool = SolverPool(cfg.workers, cfg.max_pending)
+    spool = tempfile.TemporaryDirectory(prefix="dvatune-series-")  # streamed CSV files
+    app.state.spool = spool.name
     try:
         yield
     finally:
         sweeper.cancel()
+        spool.cleanup()
         pool.shutdown()
         workers.shutdown()
         store.close()
@@ -68,7 +72,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings or Settings()
     app.openapi = lambda: document(app)  # type: ignore[method-assign]
     app.add_middleware(BodyLimit, limit=app.state.settings.max_body_bytes)
-    app.add_middleware(BearerGate, token=app.state.settings.api_token)  # outermost: first
+    cfg = app.state.settings
+    app.add_middleware(BearerGate, tokens=cfg.tokens(), open_tenant=cfg.open_tenant())  # first
     errors.install(app)
     v1 = APIRouter(
         prefix="/v1", dependencies=[Depends(authorised)], responses=errors.errors(401, 500)

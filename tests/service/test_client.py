@@ -7,6 +7,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
@@ -79,11 +80,19 @@ def server(tmp_path: Path) -> Iterator[str]:
         proc.wait(timeout=30)
 
 
-def test_against_real_uvicorn(server: str) -> None:
+def test_against_real_uvicorn(server: str, tmp_path: Path) -> None:
     with Client(server) as client:
         assert client.health()
         res = client.simulate(SCENARIO)
         assert res.subsystems == simulate(SCENARIO).subsystems
+        path = client.series(SCENARIO, 3000, tmp_path / "series.csv")  # streamed to a file
+        table = np.loadtxt(path, delimiter=",", skiprows=1)
+        expected = simulate(SCENARIO, samples=3000).series
+        assert expected is not None and table.shape == (3000, 8)
+        assert table[:, 1].tolist() == expected.midspan_deflection
+        with pytest.raises(InvalidRequestError, match="samples"):
+            client.series(SCENARIO, 1, tmp_path / "no.csv")
+        assert not (tmp_path / "no.csv").exists()
 
 
 @pytest.fixture

@@ -31,11 +31,16 @@ CHECKS = [
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
-    """A real ``dvatune serve``; its jobs queue but never run, its sync optimise is short."""
+    """A real ``dvatune serve``; its jobs queue but never run, its sync optimise is short, its
+    streamed series small."""
     port = free_port()
     db = tmp_path_factory.mktemp("fuzz") / "jobs.db"
     proc: subprocess.Popen[bytes] = start_server(
-        port, Path(db), workers=1, job_workers=0, env={"DVATUNE_MAX_SYNC_TIME_LIMIT": "0.5"}
+        port,
+        Path(db),
+        workers=1,
+        job_workers=0,
+        env={"DVATUNE_MAX_SYNC_TIME_LIMIT": "0.5", "DVATUNE_MAX_STREAMED_VALUES": "100000"},
     )
     try:
         yield f"http://127.0.0.1:{port}"

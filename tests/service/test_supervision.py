@@ -12,6 +12,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import httpx
+import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 from starlette.exceptions import HTTPException
@@ -212,7 +213,23 @@ def test_liveness_readiness_and_the_series_cap() -> None:
         assert r.status_code == 422
         assert [e["loc"] for e in r.json()["errors"]] == [["query", "samples"]]
         assert "at most 1250 samples" in r.json()["errors"][0]["msg"]
-        assert http.post("/v1/simulate?samples=1250", json=SCENARIO).status_code == 200
+        assert "POST /v1/simulate/series" in r.json()["errors"][0]["msg"]
+        whole = http.post("/v1/simulate?samples=1250", json=SCENARIO)
+        assert whole.status_code == 200
+        series = whole.json()["series"]
+        csv = http.post("/v1/simulate/series?samples=1250", json=SCENARIO)
+        assert csv.status_code == 200 and csv.headers["content-type"].startswith("text/csv")
+        head, *rows = csv.text.splitlines()
+        assert head.split(",") == ["time", "midspan_deflection"] + [
+            f"subsystems[0].{q}" for q in series["subsystems"][0]
+        ]
+        table = np.loadtxt(rows, delimiter=",")
+        assert table.shape == (1250, 8)
+        assert table[:, 0].tolist() == series["time"]  # the same numbers, every digit
+        assert table[:, 7].tolist() == series["subsystems"][0]["beam_deflection"]
+        long = http.post("/v1/simulate/series?samples=20000", json=SCENARIO)  # past the cap
+        assert long.status_code == 200 and len(long.text.splitlines()) == 20001
+        assert os.listdir(http.app.state.spool) == []  # each file gone once read
 
 
 def test_a_store_that_goes_away_is_a_503_and_comes_back() -> None:

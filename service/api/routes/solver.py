@@ -1,11 +1,16 @@
-"""``/v1/simulate``: the solver's front door over HTTP."""
+"""``/v1/simulate``: the solver's front door over HTTP; ``/v1/simulate/series``: long
+histories as CSV, streamed from a file at constant memory however slowly they are read."""
 
 from __future__ import annotations
 
+import os
+import tempfile
+from collections.abc import Iterator
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request, Response
 from fastapi.exceptions import RequestValidationError
+from fastapi.responses import StreamingResponse
 
 from service.api.deps import Config, in_pool
 from service.api.errors import errors
@@ -25,6 +30,60 @@ def simulate_json(scenario: Scenario, samples: int, time_limit: float) -> bytes:
     return simulate(scenario, samples=samples, time_limit=time_limit).model_dump_json().encode()
 
 
+def series_csv(scenario: Scenario, samples: int, time_limit: float, folder: str) -> str:
+    """`solver.simulate`'s histories written as CSV to a new file in `folder`, in the pool's
+    process; its path. Columns: ``time`` (s), ``midspan_deflection`` (m), then per subsystem
+    ``subsystems[j].<quantity>`` (SI units, `solver.models.SubsystemSeries`)."""
+    import numpy as np
+
+    from solver import simulate
+
+    series = simulate(scenario, samples=samples, time_limit=time_limit).series
+    assert series is not None
+    names, columns = ["time", "midspan_deflection"], [series.time, series.midspan_deflection]
+    for j, sub in enumerate(series.subsystems):
+        for quantity, values in sub:
+            if values is not None:
+                names.append(f"subsystems[{j}].{quantity}")
+                columns.append(values)
+    fd, path = tempfile.mkstemp(suffix=".csv", dir=folder)
+    with os.fdopen(fd, "w") as out:
+        np.savetxt(
+            out,
+            np.column_stack(columns),
+            fmt="%.17g",
+            delimiter=",",
+            header=",".join(names),
+            comments="",
+        )
+    return path
+
+
+def _streamed(path: str, chunk: int = 1 << 16) -> Iterator[bytes]:
+    """The file at `path`, a chunk at a time; removed at once (freed once read or dropped)."""
+    with open(path, "rb") as f:
+        os.unlink(path)
+        while data := f.read(chunk):
+            yield data
+
+
+def _at_most(samples: int, scenario: Scenario, cap: int, hint: str) -> None:
+    """A 422 naming `samples` when the series would exceed `cap` values."""
+    per_sample = 2 + len(QUANTITIES) * len(scenario.subsystems)
+    if samples * per_sample > cap:
+        raise RequestValidationError(
+            [
+                {
+                    "loc": ("query", "samples"),
+                    "msg": f"at most {cap // per_sample} samples for "
+                    f"{len(scenario.subsystems)} subsystem(s): the series are capped at "
+                    f"{cap} values{hint}",
+                    "type": "value_error",
+                }
+            ]
+        )
+
+
 @router.post(
     "/simulate",
     operation_id="simulate",
@@ -39,20 +98,46 @@ async def simulate_endpoint(
         int, Query(ge=0, le=MAX_SAMPLES, description="Evenly spaced series samples.")
     ] = 0,
 ) -> Response:
-    """Simulate a scenario: peaks (value, time) of every quantity, histories if asked."""
-    per_sample = 2 + len(QUANTITIES) * len(scenario.subsystems)
-    if samples * per_sample > cfg.max_series_values:
-        raise RequestValidationError(
-            [
-                {
-                    "loc": ("query", "samples"),
-                    "msg": f"at most {cfg.max_series_values // per_sample} samples for "
-                    f"{len(scenario.subsystems)} subsystem(s): the series are capped at "
-                    f"{cfg.max_series_values} values",
-                    "type": "value_error",
-                }
-            ]
-        )
+    """Simulate a scenario: peaks (value, time) of every quantity, histories if asked (at
+    most `DVATUNE_MAX_SERIES_VALUES`; longer ones from ``POST /v1/simulate/series``)."""
+    _at_most(samples, scenario, cfg.max_series_values, "; longer series: POST /v1/simulate/series")
     within = cfg.max_simulate_time + cfg.sync_grace
     body = await in_pool(request, within, simulate_json, scenario, samples, cfg.max_simulate_time)
     return Response(body, media_type="application/json")
+
+
+@router.post(
+    "/simulate/series",
+    operation_id="simulate_series",
+    response_class=StreamingResponse,
+    responses={
+        200: {
+            "description": "The histories as CSV: a header row of column names, then one row "
+            "per sample.",
+            "content": {"text/csv": {"schema": {"type": "string"}}},
+        },
+        **errors(413, 422, 503, 504),
+    },
+)
+async def simulate_series_endpoint(
+    request: Request,
+    cfg: Config,
+    scenario: Scenario,
+    samples: Annotated[
+        int, Query(ge=2, le=MAX_SAMPLES, description="Evenly spaced series samples.")
+    ],
+) -> StreamingResponse:
+    """A scenario's histories as CSV (``time``, ``midspan_deflection``, then
+    ``subsystems[j].<quantity>``), streamed: the answer's size does not weigh on the server
+    (at most `DVATUNE_MAX_STREAMED_VALUES` values)."""
+    _at_most(samples, scenario, cfg.max_streamed_values, "")
+    within = cfg.max_simulate_time + cfg.sync_grace
+    folder = request.app.state.spool
+    path = await in_pool(
+        request, within, series_csv, scenario, samples, cfg.max_simulate_time, folder
+    )
+    return StreamingResponse(
+        _streamed(path),
+        media_type="text/csv",
+        headers={"Content-Disposition": 'attachment; filename="series.csv"'},
+    )
