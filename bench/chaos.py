@@ -79,7 +79,7 @@ def _until(condition: Callable[[], object], timeout: float = 120.0) -> float:
         except httpx.HTTPError:
             pass
         if time.monotonic() - start > timeout:
-            raise TimeoutError("the service did not recover")
+            raise TimeoutError(f"the service did not recover: {condition.__doc__ or condition}")
         time.sleep(0.05)
 
 
@@ -212,7 +212,12 @@ def faults(service: Service, jobs: Jobs) -> tuple[dict[str, float], int]:
     worker = _job_workers(service.proc.pid)[0]
     os.kill(worker, signal.SIGKILL)
     t = time.monotonic()
-    _until(lambda: len(_job_workers(service.proc.pid)) == 2 and service.healthy())
+    def replaced() -> bool:
+        """the job worker replaced, /health 200"""
+        workers = _job_workers(service.proc.pid)
+        return len(workers) == 2 and worker not in workers and service.healthy()
+
+    _until(replaced)
     recovered["SIGKILL job worker: replaced, /health 200"] = time.monotonic() - t
     _until(lambda: jobs.ended(job) or jobs.attempts(job) > before)
     recovered["SIGKILL job worker: its job claimed again or ended"] = time.monotonic() - t

@@ -41,13 +41,15 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
             await asyncio.sleep(min(SUPERVISE, cfg.job_lease / 2))
             if workers.revive():
                 errors.log.warning("restarted dead job workers")
+            if pool.revive():
+                errors.log.warning("replaced the solver pool: a solver process died idle")
             try:
                 await asyncio.to_thread(store.recover, cfg.job_lease)
             except Exception:  # the store may be briefly away: sweep again next time
                 errors.log.exception("recovering expired jobs failed")
 
-    sweeper = asyncio.create_task(sweep())
     pool = app.state.pool = SolverPool(cfg.workers, cfg.max_pending)
+    sweeper = asyncio.create_task(sweep())
     spool = tempfile.TemporaryDirectory(prefix="dvatune-series-")  # streamed CSV files
     app.state.spool = spool.name
     try:

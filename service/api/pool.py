@@ -9,7 +9,7 @@
 - **Replaced when dead**: a child that dies (killed, out of memory) is replaced; only the
   call it was running fails, and that call runs again once (a 503 with ``Retry-After`` if
   it dies again). A pool that gives up (`pebble` does when a child dies idle) is replaced
-  whole, on the next call.
+  whole, by the next call or by `revive` (the server's sweep, every 2 s), whichever first.
 - **Tied to its server**: children are forked from a fork server (they never hold the
   server's listening socket) and die with it: ``PR_SET_PDEATHSIG`` on Linux, and a thread
   that watches the server's process everywhere.
@@ -194,6 +194,14 @@ class SolverPool:
             self.replaced += 1
         broken.stop()
 
+    def revive(self) -> bool:
+        """Replace the pool if it gave up; whether it did."""
+        pool = self._pool
+        if pool.active:
+            return False
+        self._replace(pool)
+        return True
+
     @property
     def pending(self) -> int:
         """Calls under way or waiting."""
@@ -201,7 +209,7 @@ class SolverPool:
 
     def healthy(self) -> bool:
         """Whether the pool takes work: a child that dies under a call is replaced at once; a
-        pool that gave up is replaced on the next call."""
+        pool that gave up is replaced by `revive` or the next call."""
         return bool(self._pool.active)
 
     def shutdown(self) -> None:

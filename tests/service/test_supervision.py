@@ -189,6 +189,25 @@ def test_abandoned_and_overdue_calls_are_stopped_and_their_process_replaced(
         pool.shutdown()
 
 
+def test_a_pool_that_gives_up_on_an_idle_death_is_revived() -> None:
+    """pebble declares its pool broken when a child dies between calls: readiness says so
+    and the server's sweep (`revive`) replaces the pool, with no call needed."""
+
+    async def scenario() -> None:
+        child = await pool.run(os.getpid)
+        os.kill(child, signal.SIGKILL)
+        _until(lambda: not pool.healthy(), "pebble kept a pool whose child died")
+        assert pool.revive() and pool.healthy() and pool.replaced == 1
+        assert not pool.revive()  # once
+        assert await pool.run(os.getpid) not in (child, os.getpid())
+
+    pool = SolverPool(workers=1, queue=0)
+    try:
+        asyncio.run(scenario())
+    finally:
+        pool.shutdown()
+
+
 def test_the_work_of_a_client_that_gives_up_is_stopped(server: tuple[str, int]) -> None:
     """Over HTTP: a client that gives up on a slow optimisation frees its solver process."""
     url, pid = server

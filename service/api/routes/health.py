@@ -44,7 +44,7 @@ async def health(request: Request) -> JSONResponse:
     except Exception as exc:  # any failure to reach it is the answer
         checks["store"] = f"unreachable ({type(exc).__name__})"
     if not pool.healthy():
-        checks["solver_pool"] = "a solver process died; the pool is replaced on the next call"
+        checks["solver_pool"] = "a solver process died; the pool is replaced within 2 s"
     restarted = workers.revive()
     if restarted:
         checks["job_workers"] = f"{restarted} dead job worker(s) restarted"
