@@ -143,7 +143,7 @@ class Jobs:
     def submit(self, n: int) -> None:
         for _ in range(n):
             key = f"chaos-{len(self.ids)}"
-            body = dict(PROBLEM, method="optuna", max_evaluations=150, seed=len(self.ids))
+            body = dict(PROBLEM, method="optuna", max_evaluations=600, seed=len(self.ids))
             for _attempt in range(100):  # the store may be away: retry as a client would
                 try:
                     r = httpx.post(
@@ -177,6 +177,11 @@ class Jobs:
 
         _until(running)
         return found[0]
+
+    def running(self) -> dict[str, int]:
+        """The running jobs and their attempts."""
+        page = httpx.get(f"{self.service.url}/v1/jobs?state=running", timeout=10).json()["jobs"]
+        return {j["id"]: self.attempts(j["id"]) for j in page}
 
     def attempts(self, job: str) -> int:
         engine = sa.create_engine(ADMIN.rsplit("/", 1)[0] + f"/{DATABASE}")
@@ -212,6 +217,7 @@ def faults(service: Service, jobs: Jobs) -> tuple[dict[str, float], int]:
     worker = _job_workers(service.proc.pid)[0]
     os.kill(worker, signal.SIGKILL)
     t = time.monotonic()
+
     def replaced() -> bool:
         """the job worker replaced, /health 200"""
         workers = _job_workers(service.proc.pid)
@@ -231,24 +237,35 @@ def faults(service: Service, jobs: Jobs) -> tuple[dict[str, float], int]:
     recovered["SIGKILL server: restarted on its port, /health 200"] = time.monotonic() - t
 
     jobs.submit(JOBS_BETWEEN_FAULTS)
-    job = jobs.one_running()
-    before = jobs.attempts(job)
+    jobs.one_running()
     paused = next(
         w for w in _job_workers(service.proc.pid) if psutil.Process(w).cpu_percent(0.5) > 20
     )
+    running = jobs.running()
     os.kill(paused, signal.SIGSTOP)
     t = time.monotonic()
-    _until(lambda: jobs.ended(job) or jobs.attempts(job) > before)
+
+    def claimed_again() -> bool:
+        """a running job of the paused worker claimed again"""
+        return any(jobs.attempts(job) > n for job, n in running.items())
+
+    _until(claimed_again)
     recovered["SIGSTOP job worker past its lease: its job claimed again"] = time.monotonic() - t
-    time.sleep(LEASE)
+
+    def drained() -> bool:
+        """no job queued: a resumed worker has no new job to take"""
+        page = httpx.get(f"{service.url}/v1/jobs?state=queued&limit=1", timeout=10).json()
+        return not page["jobs"]
+
+    _until(drained, 600)
     os.kill(paused, signal.SIGCONT)
     time.sleep(LEASE)  # its next renewal is refused within a third of the lease: it stops
     cpu = psutil.Process(paused).cpu_times()
     time.sleep(3.0)
     again = psutil.Process(paused).cpu_times()
     busy = (again.user + again.system) - (cpu.user + cpu.system)
-    if busy > 1.5:  # idle polling costs a few ms a second; a search costs a whole core
-        twice += 1
+    if busy > 1.5:  # idle polling costs a few ms a second; a search a whole core
+        twice += 1  # the fenced worker went on computing its old claim
 
     jobs.submit(JOBS_BETWEEN_FAULTS)
     service.proxy.drop()
@@ -297,21 +314,27 @@ def abandoned(service: Service) -> tuple[float, float]:
             th.start()
         for th in threads:
             th.join()
-        loaded += _fast(service.url, FAST_PER_ROUND)
+        after = _fast(service.url, FAST_PER_ROUND)
+        print("   round: first fast calls " + " ".join(f"{x * 1e3:.0f}" for x in after[:4]) + " ms")
+        loaded += after
     return _pct(idle, 0.99), _pct(loaded, 0.99)
 
 
-def slow_readers(service: Service) -> tuple[float, int]:
-    """Peak RSS (bytes) of the server's process tree while `READERS` read the largest
-    series slowly; and the bytes each read."""
-    per_sample = 2 + 6 * len(SCENARIO["subsystems"])
-    samples = 1_000_000 // per_sample  # DVATUNE_MAX_SERIES_VALUES, the default
-    request = json.dumps(SCENARIO).encode()
+def slow_readers(service: Service) -> tuple[int, int, int]:
+    """While `READERS` read the largest series the cap allows slowly: the peak resident
+    memory of the server's own process (which holds the answers), and the peak proportional
+    memory (PSS: pages shared after a fork counted once) of it and all its processes, bytes;
+    and the bytes each reader read."""
+    twin = dict(SCENARIO["subsystems"][0], position=SCENARIO["beam"]["length"] / 4)
+    scenario = dict(SCENARIO, subsystems=[SCENARIO["subsystems"][0], twin])
+    samples = 1_000_000 // (2 + 6 * 2)  # DVATUNE_MAX_SERIES_VALUES, the default
+    request = json.dumps(scenario).encode()
     head = (
-        f"POST /v1/simulate?samples={samples} HTTP/1.1\r\nHost: x\r\nContent-Type: application/json"
-        f"\r\nContent-Length: {len(request)}\r\nConnection: close\r\n\r\n"
+        f"POST /v1/simulate?samples={samples} HTTP/1.1\r\nHost: x\r\nContent-Type: "
+        f"application/json\r\nContent-Length: {len(request)}\r\nConnection: close\r\n\r\n"
     ).encode()
-    peak, got = 0, []
+    peaks = [0, 0]
+    got: list[int] = []
     done = threading.Event()
 
     def read() -> None:
@@ -324,31 +347,29 @@ def slow_readers(service: Service) -> tuple[float, int]:
                 time.sleep(len(chunk) / READ_RATE)
             got.append(n)
 
-    threads = [threading.Thread(target=read) for _ in range(READERS)]
-    for th in threads:
-        th.start()
-
     def watch() -> None:
-        nonlocal peak
         root = psutil.Process(service.proc.pid)
         while not done.is_set():
-            procs = [root, *root.children(recursive=True)]
+            peaks[0] = max(peaks[0], root.memory_info().rss)
             total = 0
-            for p in procs:
+            for p in [root, *root.children(recursive=True)]:
                 try:
-                    total += p.memory_info().rss
+                    total += p.memory_full_info().pss
                 except psutil.Error:
                     pass
-            peak = max(peak, total)
+            peaks[1] = max(peaks[1], total)
             time.sleep(0.1)
 
+    threads = [threading.Thread(target=read) for _ in range(READERS)]
     watcher = threading.Thread(target=watch)
     watcher.start()
+    for th in threads:
+        th.start()
     for th in threads:
         th.join()
     done.set()
     watcher.join()
-    return peak, int(statistics.mean(got))
+    return peaks[0], peaks[1], int(statistics.mean(got))
 
 
 def main() -> None:
@@ -385,14 +406,14 @@ def main() -> None:
                 f"{loaded / idle:.2f} x (target <= 2 x)"
             )
 
-            peak, size = slow_readers(service)
+            server, tree, size = slow_readers(service)
             print(
                 f"3. {READERS} slow readers of a {size / 2**20:.1f} MiB series"
                 f" at {READ_RATE // 1024} KiB/s"
             )
             print(
-                f"   peak RSS of the server and its processes {peak / 2**20:.0f} MiB"
-                " (target < 1024 MiB)"
+                f"   peak memory: server process RSS {server / 2**20:.0f} MiB, the server and all"
+                f" its processes PSS {tree / 2**20:.0f} MiB (target < 1024 MiB)"
             )
         finally:
             service.stop()

@@ -40,8 +40,15 @@ T = TypeVar("T")
 RETRY_AFTER = 1
 #: ``prctl`` option: the signal a process receives when its parent dies (Linux).
 PR_SET_PDEATHSIG = 1
-#: Modules the fork server imports once, so that every child starts warm.
-PRELOAD = ["solver", "optim", "service.api.routes.solver", "service.api.routes.optimiser"]
+#: Modules the fork server imports once, so that every child starts warm (`warmup` runs the
+#: solver's compiled kernels once).
+PRELOAD = [
+    "solver",
+    "optim",
+    "service.api.routes.solver",
+    "service.api.routes.optimiser",
+    "service.api.warmup",
+]
 #: The status of a call whose client closed its connection (nginx's convention; never seen
 #: by that client, only in the access log).
 CLIENT_CLOSED = 499
@@ -93,6 +100,7 @@ class SolverPool:
         self.lost = 0  # calls whose process died under them
         self._pending = 0
         self._lock = threading.Lock()
+        self._slots = asyncio.Semaphore(workers)  # free processes
         self.replaced = 0  # pools replaced since start
         ctx = mp.get_context("forkserver")
         ctx.set_forkserver_preload(PRELOAD)
@@ -134,56 +142,77 @@ class SolverPool:
                     " calls wait; try again shortly"
                 )
             self._pending += 1
-        deadline = None if within is None else asyncio.get_running_loop().time() + within
+        loop = asyncio.get_running_loop()
+        deadline = None if within is None else loop.time() + within
+        left = asyncio.ensure_future(gone()) if gone else None
         try:
-            for attempt in range(2):
-                pool = self._pool
-                try:
-                    return await self._once(pool, fn, args, deadline, within, gone)
-                except (ProcessExpired, BrokenProcessPool):
-                    self.lost += 1
-                    if not pool.active:
-                        self._replace(pool)
-                    if attempt:
-                        raise Busy("a solver process died; try again shortly") from None
-            raise AssertionError("unreachable")
+            # the call waits here, not in pebble's queue: pebble hands a queued call to its
+            # processes' pipe before one is free, and cancelling it there costs a process
+            take = asyncio.ensure_future(self._slots.acquire())
+            try:
+                await self._first(take, left, deadline, within)
+            except BaseException:
+                if not take.cancel() and not take.cancelled() and take.exception() is None:
+                    self._slots.release()  # it took the slot as it was stopped
+                raise
+            try:
+                return await self._attempts(fn, args, left, deadline, within)
+            finally:
+                self._slots.release()
         finally:
             with self._lock:
                 self._pending -= 1
-
-    async def _once(
-        self,
-        pool: ProcessPool,
-        fn: Callable[..., T],
-        args: tuple[Any, ...],
-        deadline: float | None,
-        within: float | None,
-        gone: Callable[[], Awaitable[object]] | None,
-    ) -> T:
-        loop = asyncio.get_running_loop()
-        try:
-            future = pool.schedule(fn, args)
-        except RuntimeError as exc:  # the pool is no longer active
-            raise BrokenProcessPool(str(exc)) from exc
-        result = asyncio.wrap_future(future)
-        left = gone and asyncio.ensure_future(gone())
-        try:
-            timeout = None if deadline is None else max(deadline - loop.time(), 0.0)
-            done, _ = await asyncio.wait(
-                [result] + ([left] if left else []),
-                timeout=timeout,
-                return_when=asyncio.FIRST_COMPLETED,
-            )
-            if result in done:
-                return result.result()
-            self.stopped += 1
-            if left and left in done:
-                raise HTTPException(CLIENT_CLOSED, "the client closed the connection")
-            raise Overdue(within or 0.0)
-        finally:
-            future.cancel()  # a no-op once done; stops (kills) the call otherwise
             if left:
                 left.cancel()
+
+    async def _attempts(
+        self,
+        fn: Callable[..., T],
+        args: tuple[Any, ...],
+        left: asyncio.Future[object] | None,
+        deadline: float | None,
+        within: float | None,
+    ) -> T:
+        """`fn(*args)` in a child, run again once if its process dies."""
+        for attempt in range(2):
+            pool = self._pool
+            try:
+                try:
+                    future = pool.schedule(fn, args)
+                except RuntimeError as exc:  # the pool is no longer active
+                    raise BrokenProcessPool(str(exc)) from exc
+                try:
+                    return await self._first(asyncio.wrap_future(future), left, deadline, within)
+                finally:
+                    future.cancel()  # a no-op once done; stops (kills) the call otherwise
+            except (ProcessExpired, BrokenProcessPool):
+                self.lost += 1
+                if not pool.active:
+                    self._replace(pool)
+                if attempt:
+                    raise Busy("a solver process died; try again shortly") from None
+        raise AssertionError("unreachable")
+
+    async def _first(
+        self,
+        work: asyncio.Future[T],
+        left: asyncio.Future[object] | None,
+        deadline: float | None,
+        within: float | None,
+    ) -> T:
+        """`work`'s result, unless the caller goes (499) or the deadline passes (`Overdue`)
+        first."""
+        loop = asyncio.get_running_loop()
+        timeout = None if deadline is None else max(deadline - loop.time(), 0.0)
+        done, _ = await asyncio.wait(
+            [work] + ([left] if left else []), timeout=timeout, return_when=asyncio.FIRST_COMPLETED
+        )
+        if work in done:
+            return work.result()
+        self.stopped += 1
+        if left and left in done:
+            raise HTTPException(CLIENT_CLOSED, "the client closed the connection")
+        raise Overdue(within or 0.0)
 
     def _replace(self, broken: ProcessPool) -> None:
         """A fresh pool in place of `broken` (once, however many calls met it)."""

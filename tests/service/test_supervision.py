@@ -189,6 +189,33 @@ def test_abandoned_and_overdue_calls_are_stopped_and_their_process_replaced(
         pool.shutdown()
 
 
+def test_a_waiting_call_whose_client_goes_costs_no_process(tmp_path: Path) -> None:
+    """A call still waiting for a process when its client goes is dropped: it never reaches
+    a process, so no process is killed for it (pebble would have handed it to one)."""
+
+    async def scenario() -> None:
+        mark = tmp_path / "running"
+        running = asyncio.create_task(pool.run(_mark_and_sleep, str(mark), 2.0))
+        while not mark.exists():
+            await asyncio.sleep(0.05)
+        left = asyncio.Event()
+        waiting = asyncio.create_task(pool.run(os.getpid, gone=left.wait))
+        await asyncio.sleep(0.2)
+        left.set()
+        with pytest.raises(HTTPException) as closed:
+            await waiting
+        assert closed.value.status_code == CLIENT_CLOSED
+        await running  # undisturbed
+        assert await pool.run(os.getpid) == int(mark.read_text())  # the same process
+        assert pool.stopped == 1 and pool.pending == 0
+
+    pool = SolverPool(workers=1, queue=1)
+    try:
+        asyncio.run(scenario())
+    finally:
+        pool.shutdown()
+
+
 def test_a_pool_that_gives_up_on_an_idle_death_is_revived() -> None:
     """pebble declares its pool broken when a child dies between calls: readiness says so
     and the server's sweep (`revive`) replaces the pool, with no call needed."""
