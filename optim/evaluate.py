@@ -17,7 +17,7 @@ from optim.problem import DesignProblem, HistoryPoint, ScenarioValue, log_box
 from solver import Absorber, Scenario, channels, closed_form, simulate
 from solver.batch import batch_peaks
 from solver.expsum import DefectiveError
-from solver.integrate import TimeLimitError, deadline
+from solver.integrate import TimeLimitError, deadline, stop_asked
 from solver.peaks import peaks_and_contenders
 
 Real = NDArray[np.float64]
@@ -230,6 +230,13 @@ class Evaluator:
     def count(self, n: int) -> None:
         """Count `n` evaluations made elsewhere (the casadi twin); may raise `Stop`."""
         self._count(n)
+
+    def poll(self) -> None:
+        """Raise `Stop` when the caller asks the run to stop (`solver.integrate.stop_when`):
+        the methods call it between steps that are no evaluation (an optuna ask, which takes
+        milliseconds once the study has thousands of trials)."""
+        if stop_asked():
+            raise Stop("stopped on request")
 
     # --- evaluation --------------------------------------------------------------------
     def screen(self, designs: NDArray[np.floating]) -> tuple[Real, Real]:

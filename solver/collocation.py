@@ -46,7 +46,7 @@ from solver._batch_stepped import DEGREE, Trace, hermite, stepped_peaks
 from solver.channels import PER_SUBSYSTEM
 from solver.errors import SolverError
 from solver.expsum import MAX_CONDITION, DefectiveError, ExpSum
-from solver.integrate import TimeLimitError, end_time, fold_samples
+from solver.integrate import TimeLimitError, check_stop, end_time, fold_samples
 from solver.models import QUANTITIES, Coupling, LoadModel, Scenario
 from solver.peaks import segment_peaks
 from solver.system import (
@@ -840,6 +840,7 @@ def _chunks(y: Real, t0: float, h: float, n: int, sy: System, clock: _Clock, scn
     states = np.empty((n + 1, y.size))
     states[0] = y
     for i in range(0, n, CHUNK):
+        check_stop()
         if time.perf_counter() > clock.end:
             raise TimeLimitError(
                 f"`modes`: the collocation of this scenario ({scn.load_model}, {scn.modes} "

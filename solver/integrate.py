@@ -193,7 +193,7 @@ def integrate(
     y = np.zeros(md.size)
     t_ev = events(scn)
     end = end_time(time_limit)
-    rhs = _bounded(md.rhs, end, scn) if end < math.inf else md.rhs
+    rhs = _bounded(md.rhs, end, scn) if end < math.inf or _STOP.get() else md.rhs
     ch = channels.count(len(scn.subsystems))
     values, times = np.zeros(ch), np.zeros(ch)
     t_series = np.linspace(0.0, scn.window, samples) if samples else np.zeros(0)
@@ -257,6 +257,38 @@ def deadline(seconds: float) -> Iterator[None]:
         _DEADLINE.reset(token)
 
 
+class StoppedError(TimeLimitError):
+    """The simulation was stopped: its caller asked (`stop_when`)."""
+
+
+#: What every time integration and collocation in this context polls, with the clock, to be
+#: stopped early (its caller gone).
+_STOP: ContextVar[Callable[[], bool] | None] = ContextVar("stop", default=None)
+
+
+@contextmanager
+def stop_when(asked: Callable[[], bool]) -> Iterator[None]:
+    """Within the block, time integrations and collocations raise `StoppedError` once
+    `asked()` is true (polled as often as the clock, about every millisecond)."""
+    token = _STOP.set(asked)
+    try:
+        yield
+    finally:
+        _STOP.reset(token)
+
+
+def stop_asked() -> bool:
+    """Whether the enclosing `stop_when` asks to stop (False outside one)."""
+    asked = _STOP.get()
+    return asked is not None and asked()
+
+
+def check_stop() -> None:
+    """Raise `StoppedError` when the enclosing `stop_when` asks to stop."""
+    if stop_asked():
+        raise StoppedError("stopped: the caller asked")
+
+
 def end_time(time_limit: float | None) -> float:
     """``time.perf_counter()`` value by which a simulation started now must end: the earlier of
     `time_limit` (s) from now and the enclosing `deadline` (inf when neither is set)."""
@@ -273,6 +305,7 @@ def _bounded(
     allowed = max(0.0, end - time.perf_counter())
 
     def bounded(t: float, y: Real, active: list[int]) -> Real:
+        check_stop()
         if time.perf_counter() > end:
             raise TimeLimitError(
                 f"`modes`: the time integration of this scenario ({scn.load_model}, "

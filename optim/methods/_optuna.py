@@ -48,7 +48,10 @@ def run_optuna(ev: Evaluator, starts: list[Design], trials: int | None = None) -
     done = 0
     while done < budget:
         n = min(BATCH, budget - done)
-        batch = [study.ask(dist) for _ in range(n)]
+        batch = []
+        for _ in range(n):
+            ev.poll()
+            batch.append(study.ask(dist))
         z = np.array([[t.params[NAMES[i]] for i in free] for t in batch])
         designs = ev.to_design(z.reshape(n, len(free)))
         obj, stroke = ev.screen(designs)

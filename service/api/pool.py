@@ -4,8 +4,10 @@
   refused at once with a 503 and ``Retry-After``, instead of queueing without end behind
   work its clients may long have given up.
 - **Cancelled when abandoned**: a call whose client has gone, or that has not ended by its
-  deadline, is cancelled; if it is running, its process is killed and replaced, so no
-  abandoned work holds a process.
+  deadline, is stopped. Waiting, it is dropped. Running, it is asked to stop (a flag in
+  shared memory that the solver polls with its clock and the optimiser at every
+  evaluation: `solver.integrate.stop_when`), and if it has not within `COOPERATIVE` s its
+  process is killed and replaced; so no abandoned work holds a process.
 - **Replaced when dead**: a child that dies (killed, out of memory) is replaced; only the
   call it was running fails, and that call runs again once (a 503 with ``Retry-After`` if
   it dies again). A pool that gives up (`pebble` does when a child dies idle) is replaced
@@ -32,7 +34,6 @@ from pebble import ProcessExpired, ProcessPool
 from starlette.exceptions import HTTPException
 
 from service.jobs.leases import ORPHANED, PARENT_POLL
-from service.jobs.workers import settle
 
 T = TypeVar("T")
 
@@ -49,13 +50,28 @@ PRELOAD = [
     "service.api.routes.optimiser",
     "service.api.warmup",
 ]
+#: Seconds a running call that is asked to stop has to end before its process is killed.
+COOPERATIVE = 1.0
 #: The status of a call whose client closed its connection (nginx's convention; never seen
 #: by that client, only in the access log).
 CLIENT_CLOSED = 499
 
 
-def start_child(server: int) -> None:
-    """Initialise a pool child: `settle`, and die with the server (process `server`)."""
+#: In a child: the flags, one per process slot, that ask its call to stop (`start_child`).
+_FLAGS: Any = None
+
+
+def start_child(server: int, flags: Any) -> None:
+    """Initialise a pool child (forked ready: `service.api.warmup` ran in the fork server):
+    die with the server (process `server`).
+
+    SIGTERM, which pebble sends to stop a call, ends the child at once (the default action):
+    pebble's own handler waits for the interpreter, which a kernel in compiled code keeps
+    for up to 3 s before pebble kills it anyway. A stopped call has nothing to clean up.
+    """
+    global _FLAGS
+    _FLAGS = flags
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     if sys.platform.startswith("linux"):  # the fork server is our parent: killed with it
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
@@ -69,7 +85,33 @@ def start_child(server: int) -> None:
                 os._exit(ORPHANED)
 
     threading.Thread(target=watch, daemon=True, name="dvatune-server-watch").start()
-    settle()
+
+
+class Abandoned(BaseException):
+    """Raised in a child by `leave_if_asked`: nothing is left to do for a stopped call, not
+    even the epilogue an ``except Exception`` would run (a BaseException passes those)."""
+
+
+def leave_if_asked(*_: object) -> bool:
+    """A progress callback for the optimisers: raises `Abandoned` once the server asks the
+    call to stop; otherwise False (go on)."""
+    from solver.integrate import stop_asked
+
+    if stop_asked():
+        raise Abandoned
+    return False
+
+
+def stoppable(slot: int, fn: Callable[..., T], args: tuple[Any, ...]) -> T | None:
+    """`fn(*args)` in a child, stopped early once the server sets its slot's flag (None
+    then: nobody reads the result)."""
+    from solver.integrate import stop_when
+
+    with stop_when(lambda: bool(_FLAGS[slot])):
+        try:
+            return fn(*args)
+        except Abandoned:
+            return None
 
 
 class Busy(HTTPException):
@@ -101,17 +143,19 @@ class SolverPool:
         self._pending = 0
         self._lock = threading.Lock()
         self._slots = asyncio.Semaphore(workers)  # free processes
+        self._free = list(range(workers))  # their slots' numbers
         self.replaced = 0  # pools replaced since start
         ctx = mp.get_context("forkserver")
         ctx.set_forkserver_preload(PRELOAD)
         self._ctx = ctx
+        self._flags = ctx.RawArray("b", workers)  # per slot: 1 asks its call to stop
         self._pool = self._fresh()
 
     def _fresh(self) -> ProcessPool:
         return ProcessPool(
             max_workers=self.workers,
             initializer=start_child,
-            initargs=(os.getpid(),),
+            initargs=(os.getpid(), self._flags),
             context=self._ctx,
         )
 
@@ -155,9 +199,12 @@ class SolverPool:
                 if not take.cancel() and not take.cancelled() and take.exception() is None:
                     self._slots.release()  # it took the slot as it was stopped
                 raise
+            slot = self._free.pop()
             try:
-                return await self._attempts(fn, args, left, deadline, within)
+                await asyncio.sleep(0)  # a client gone with others is seen gone now
+                return await self._attempts(slot, fn, args, left, deadline, within)
             finally:
+                self._free.append(slot)
                 self._slots.release()
         finally:
             with self._lock:
@@ -167,6 +214,7 @@ class SolverPool:
 
     async def _attempts(
         self,
+        slot: int,
         fn: Callable[..., T],
         args: tuple[Any, ...],
         left: asyncio.Future[object] | None,
@@ -176,15 +224,25 @@ class SolverPool:
         """`fn(*args)` in a child, run again once if its process dies."""
         for attempt in range(2):
             pool = self._pool
+            if left and left.done():  # gone while it waited: a process would be lost to it
+                self.stopped += 1
+                raise HTTPException(CLIENT_CLOSED, "the client closed the connection")
             try:
+                self._flags[slot] = 0
                 try:
-                    future = pool.schedule(fn, args)
+                    future = pool.schedule(stoppable, (slot, fn, args))
                 except RuntimeError as exc:  # the pool is no longer active
                     raise BrokenProcessPool(str(exc)) from exc
+                result = asyncio.wrap_future(future)
                 try:
-                    return await self._first(asyncio.wrap_future(future), left, deadline, within)
+                    return await self._first(result, left, deadline, within)
                 finally:
-                    future.cancel()  # a no-op once done; stops (kills) the call otherwise
+                    if not future.done():
+                        self._flags[slot] = 1  # ask; then kill if it does not end in time
+                        await asyncio.wait([result], timeout=COOPERATIVE)
+                        future.cancel()  # a no-op once done
+                    if result.done() and not result.cancelled():
+                        result.exception()  # seen: a stopped call's error is nobody's
             except (ProcessExpired, BrokenProcessPool):
                 self.lost += 1
                 if not pool.active:

@@ -1,13 +1,15 @@
 """Imported by the solver pool's fork server (`service.api.pool.PRELOAD`): one small
-simulation down each path, so that every solver process forked from it starts with the
-solver's compiled kernels loaded, not just imported.
+simulation down each path, then `settle`, so that every solver process forked from it starts
+ready: the solver's compiled kernels loaded, BLAS on one thread, the start-up objects frozen
+out of the collector's way.
 
-Without it, each new process loads them on its first call (about 1 s), which a process that
-replaces one killed for an abandoned call would make the next client wait.
+A process that replaces one killed for an abandoned call is then ready as soon as it is
+forked, instead of about 0.3 s later (`settle` alone) while the next client waits.
 """
 
 from __future__ import annotations
 
+from service.jobs.workers import settle
 from solver import Scenario, simulate
 from solver.collocation import forget_beams
 
@@ -45,3 +47,4 @@ def warm() -> None:
 
 
 warm()
+settle()

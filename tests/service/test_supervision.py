@@ -189,6 +189,39 @@ def test_abandoned_and_overdue_calls_are_stopped_and_their_process_replaced(
         pool.shutdown()
 
 
+def _mark_and_poll(path: str) -> None:
+    """Write this process's pid to `path`, then wait, polling the pool's stop request as the
+    solver and the optimisers do (`solver.integrate.check_stop`)."""
+    from solver.integrate import check_stop
+
+    Path(path).write_text(str(os.getpid()))
+    while True:
+        check_stop()
+        time.sleep(0.001)
+
+
+def test_a_call_that_polls_is_stopped_and_keeps_its_process(tmp_path: Path) -> None:
+    """Asked to stop, a call that polls ends by itself: its process is not killed."""
+
+    async def scenario() -> None:
+        mark, left = tmp_path / "polling", asyncio.Event()
+        call = asyncio.create_task(pool.run(_mark_and_poll, str(mark), gone=left.wait))
+        while not mark.exists():
+            await asyncio.sleep(0.05)
+        left.set()
+        with pytest.raises(HTTPException) as closed:
+            await call
+        assert closed.value.status_code == CLIENT_CLOSED
+        assert await pool.run(os.getpid) == int(mark.read_text())  # the same process
+        assert pool.stopped == 1
+
+    pool = SolverPool(workers=1, queue=0)
+    try:
+        asyncio.run(scenario())
+    finally:
+        pool.shutdown()
+
+
 def test_a_waiting_call_whose_client_goes_costs_no_process(tmp_path: Path) -> None:
     """A call still waiting for a process when its client goes is dropped: it never reaches
     a process, so no process is killed for it (pebble would have handed it to one)."""
@@ -235,17 +268,25 @@ def test_a_pool_that_gives_up_on_an_idle_death_is_revived() -> None:
         pool.shutdown()
 
 
-def test_the_work_of_a_client_that_gives_up_is_stopped(server: tuple[str, int]) -> None:
-    """Over HTTP: a client that gives up on a slow optimisation frees its solver process."""
-    url, pid = server
-    assert httpx.post(f"{url}/v1/simulate", json=SCENARIO, timeout=60).status_code == 200
-    (child,) = _pool_children(pid)
-    body = dict(PROBLEM, method="optuna", max_evaluations=1_000_000, time_limit=10.0)
-    with pytest.raises(httpx.ReadTimeout):
-        httpx.post(f"{url}/v1/optimize", json=body, timeout=1.0)
-    _until(lambda: not alive(child), "the solver process kept computing for nobody")
-    r = httpx.post(f"{url}/v1/simulate", json=SCENARIO, timeout=60)
-    assert r.status_code == 200, r.text
+def test_the_work_of_a_client_that_gives_up_is_stopped(tmp_path: Path) -> None:
+    """Over HTTP: a client that gives up on a 10-minute optimisation frees the only solver
+    process, which stops at its next step (and is kept): the next call is served."""
+    port = free_port()
+    env = {"DVATUNE_MAX_SYNC_TIME_LIMIT": "600"}
+    proc = start_server(port, tmp_path / "jobs.db", workers=1, job_workers=0, env=env)
+    try:
+        url = f"http://127.0.0.1:{port}"
+        assert httpx.post(f"{url}/v1/simulate", json=SCENARIO, timeout=60).status_code == 200
+        (child,) = _pool_children(proc.pid)
+        body = dict(PROBLEM, method="optuna", max_evaluations=10_000_000, time_limit=600.0)
+        with pytest.raises(httpx.ReadTimeout):
+            httpx.post(f"{url}/v1/optimize", json=body, timeout=1.0)
+        r = httpx.post(f"{url}/v1/simulate", json=SCENARIO, timeout=120)  # not 600 s later
+        assert r.status_code == 200, r.text
+        assert _pool_children(proc.pid) == [child]  # it stopped by itself: not killed
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=60)
 
 
 def test_liveness_readiness_and_the_series_cap() -> None:

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from solver import QUANTITIES, Scenario, simulate
-from solver.integrate import TimeLimitError, deadline
+from solver.collocation import forget_beams
+from solver.integrate import StoppedError, TimeLimitError, deadline, stop_when
 from tests.conftest import ROOT
 from tests.solver.moving_mass_cases import moving_mass_scenario
 
@@ -163,6 +164,19 @@ def test_series_follow_the_peaks() -> None:
         top = max(abs(x) for x in ser.relative_displacement)
         assert top <= sub.peaks.relative_displacement.value * (1 + 1e-12)
         assert top >= 0.99 * sub.peaks.relative_displacement.value
+
+
+def test_a_simulation_asked_to_stop_stops() -> None:
+    """`stop_when`: the collocation and the time integration poll it with their clock."""
+    body = _crane()
+    body.update(load_model="moving_mass")
+    scn = Scenario.model_validate(body)
+    forget_beams()
+    for method in ("collocation", "time_integration"):
+        with stop_when(lambda: True), pytest.raises(StoppedError, match="stopped"):
+            simulate(scn, method=method)  # type: ignore[arg-type]
+    with stop_when(lambda: False):
+        assert simulate(scn, method="collocation").solver.method == "collocation"
 
 
 def test_collocation_keeps_its_bounds() -> None:

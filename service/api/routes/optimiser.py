@@ -10,6 +10,7 @@ from fastapi.exceptions import RequestValidationError
 from optim.problem import DesignProblem, DesignResult
 from service.api.deps import Config, in_pool
 from service.api.errors import errors
+from service.api.pool import leave_if_asked
 
 router = APIRouter(tags=["optimiser"])
 
@@ -19,13 +20,14 @@ MIN_TIME_LIMIT = 0.05
 
 def optimize(problem: DesignProblem, ends: float) -> DesignResult:
     """`optim.optimize`, in the pool's process, its `time_limit` cut to end by `ends` (s of
-    ``time.time``: the request's arrival plus its own `time_limit`), whatever it waited."""
+    ``time.time``: the request's arrival plus its own `time_limit`), whatever it waited;
+    stopped at its next evaluation when the pool asks (`service.api.pool.stoppable`)."""
     from optim import optimize
 
     left = max(ends - time.time(), MIN_TIME_LIMIT)
     if left < problem.time_limit:
         problem = problem.model_copy(update={"time_limit": left})
-    return optimize(problem)
+    return optimize(problem, progress=leave_if_asked)
 
 
 @router.post("/optimize", operation_id="optimize", responses=errors(413, 422, 503, 504))
