@@ -320,11 +320,11 @@ def abandoned(service: Service) -> tuple[float, float]:
     return _pct(idle, 0.99), _pct(loaded, 0.99)
 
 
-def slow_readers(service: Service) -> tuple[int, int, int]:
+def slow_readers(service: Service) -> tuple[tuple[int, int], tuple[int, int], int]:
     """While `READERS` read the largest series the cap allows slowly: the peak resident
     memory of the server's own process (which holds the answers), and the peak proportional
-    memory (PSS: pages shared after a fork counted once) of it and all its processes, bytes;
-    and the bytes each reader read."""
+    memory (PSS: pages shared after a fork counted once) of it and all its processes, bytes,
+    before and during; and the bytes each reader read."""
     twin = dict(SCENARIO["subsystems"][0], position=SCENARIO["beam"]["length"] / 4)
     scenario = dict(SCENARIO, subsystems=[SCENARIO["subsystems"][0], twin])
     samples = 1_000_000 // (2 + 6 * 2)  # DVATUNE_MAX_SERIES_VALUES, the default
@@ -348,18 +348,13 @@ def slow_readers(service: Service) -> tuple[int, int, int]:
             got.append(n)
 
     def watch() -> None:
-        root = psutil.Process(service.proc.pid)
         while not done.is_set():
             peaks[0] = max(peaks[0], root.memory_info().rss)
-            total = 0
-            for p in [root, *root.children(recursive=True)]:
-                try:
-                    total += p.memory_full_info().pss
-                except psutil.Error:
-                    pass
-            peaks[1] = max(peaks[1], total)
+            peaks[1] = max(peaks[1], _pss(root))
             time.sleep(0.1)
 
+    root = psutil.Process(service.proc.pid)
+    before = root.memory_info().rss, _pss(root)
     threads = [threading.Thread(target=read) for _ in range(READERS)]
     watcher = threading.Thread(target=watch)
     watcher.start()
@@ -369,7 +364,18 @@ def slow_readers(service: Service) -> tuple[int, int, int]:
         th.join()
     done.set()
     watcher.join()
-    return peaks[0], peaks[1], int(statistics.mean(got))
+    return before, (peaks[0], peaks[1]), int(statistics.mean(got))
+
+
+def _pss(root: psutil.Process) -> int:
+    """Proportional memory of `root` and all its processes, bytes."""
+    total = 0
+    for p in [root, *root.children(recursive=True)]:
+        try:
+            total += p.memory_full_info().pss
+        except psutil.Error:
+            pass
+    return total
 
 
 def main() -> None:
@@ -406,14 +412,15 @@ def main() -> None:
                 f"{loaded / idle:.2f} x (target <= 2 x)"
             )
 
-            server, tree, size = slow_readers(service)
+            (server0, tree0), (server, tree), size = slow_readers(service)
             print(
                 f"3. {READERS} slow readers of a {size / 2**20:.1f} MiB series"
                 f" at {READ_RATE // 1024} KiB/s"
             )
             print(
-                f"   peak memory: server process RSS {server / 2**20:.0f} MiB, the server and all"
-                f" its processes PSS {tree / 2**20:.0f} MiB (target < 1024 MiB)"
+                f"   server process RSS {server0 / 2**20:.0f} MiB before, peak"
+                f" {server / 2**20:.0f} MiB (target < 1024 MiB); the server and all its"
+                f" processes PSS {tree0 / 2**20:.0f} MiB before, peak {tree / 2**20:.0f} MiB"
             )
         finally:
             service.stop()

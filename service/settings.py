@@ -35,6 +35,13 @@ class Settings(BaseSettings):
         "POST /v1/optimize, `max_simulate_time` of POST /v1/simulate), its wait for a solver "
         "process included; then it is stopped and answered 504.",
     )
+    store_timeout: float = Field(
+        20.0,
+        gt=0.0,
+        le=600.0,
+        description="Seconds a request waits for the job store (a statement is bounded at "
+        "15 s by the database; a store that stalls answers nothing); then a 503.",
+    )
     max_pending: int = Field(
         8,
         ge=0,

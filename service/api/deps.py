@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import asyncio
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from functools import partial
 from typing import Annotated, Any, TypeVar
 
 from fastapi import Depends, Request
@@ -10,7 +13,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from service.api.pool import SolverPool
 from service.api.tenants import Tenant
-from service.jobs.store import JobStore
+from service.jobs.store import JobStore, StoreStalledError
 from service.settings import Settings
 
 T = TypeVar("T")
@@ -52,6 +55,22 @@ async def authorised(
 ) -> None:
     """Declare the bearer scheme of every /v1 route in the OpenAPI document. The check itself
     is `service.api.limits.BearerGate`'s, made before anything reads the body."""
+
+
+async def in_store(request: Request, fn: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+    """`fn(*args, **kwargs)`, a job store call, on the app's store threads, within
+    `Settings.store_timeout` s: a store that accepts but never answers is a 503
+    (`StoreStalledError`), not a request that hangs. The abandoned thread is freed when the
+    database answers or the kernel drops the connection (`service.jobs.store`); the store's
+    connection pool bounds how many such threads there can be."""
+    loop = asyncio.get_running_loop()
+    threads: ThreadPoolExecutor = request.app.state.store_threads
+    call = loop.run_in_executor(threads, partial(fn, *args, **kwargs))
+    timeout = settings_of(request).store_timeout
+    try:
+        return await asyncio.wait_for(call, timeout)
+    except TimeoutError:
+        raise StoreStalledError(f"no answer from the job store within {timeout} s") from None
 
 
 async def in_pool(request: Request, within: float, fn: Callable[..., T], *args: Any) -> T:

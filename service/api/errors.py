@@ -25,7 +25,7 @@ from optim.errors import OptimError
 from service import fields
 from service.api.schemas import Problem
 from service.fields import FieldError
-from service.jobs.store import InvalidQueryError
+from service.jobs.store import InvalidQueryError, StoreStalledError
 from solver.errors import SolverError
 
 PROBLEM = "application/problem+json"
@@ -58,7 +58,12 @@ TITLES = {
 #: The errors a client's input causes, their message starting with the field, in backticks.
 REFUSALS = (SolverError, OptimError, InvalidQueryError)
 #: The store's errors that mean it is away (unreachable, timed out, no free connection): 503.
-STORE_DOWN = (sa.exc.OperationalError, sa.exc.InterfaceError, sa.exc.TimeoutError)
+STORE_DOWN = (
+    sa.exc.OperationalError,
+    sa.exc.InterfaceError,
+    sa.exc.TimeoutError,
+    StoreStalledError,
+)
 #: Seconds a client is told to wait when the store is away (``Retry-After``).
 STORE_RETRY_AFTER = 5
 

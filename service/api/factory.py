@@ -6,6 +6,7 @@ import asyncio
 import gc
 import tempfile
 from collections.abc import AsyncIterator
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import asynccontextmanager
 
 from fastapi import APIRouter, Depends, FastAPI
@@ -30,6 +31,7 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     """The store, its sweeper (jobs of dead workers run again), the workers and the pool."""
     cfg: Settings = app.state.settings
     store = app.state.store = JobStore(cfg.database_url)
+    threads = app.state.store_threads = ThreadPoolExecutor(64, thread_name_prefix="dvatune-store")
     store.recover(cfg.job_lease)
     gc.collect()
     gc.freeze()  # see `settle`: no full collection walks the start-up objects again
@@ -44,8 +46,11 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
             if pool.revive():
                 errors.log.warning("replaced the solver pool: a solver process died idle")
             try:
-                await asyncio.to_thread(store.recover, cfg.job_lease)
-            except Exception:  # the store may be briefly away: sweep again next time
+                recovered = asyncio.get_running_loop().run_in_executor(
+                    threads, store.recover, cfg.job_lease
+                )
+                await asyncio.wait_for(recovered, cfg.store_timeout)
+            except Exception:  # the store may be away or stalled: sweep again next time
                 errors.log.exception("recovering expired jobs failed")
 
     pool = app.state.pool = SolverPool(cfg.workers, cfg.max_pending)
@@ -57,6 +62,7 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     finally:
         sweeper.cancel()
         spool.cleanup()
+        threads.shutdown(wait=False, cancel_futures=True)
         pool.shutdown()
         workers.shutdown()
         store.close()

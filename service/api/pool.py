@@ -28,7 +28,7 @@ import sys
 import threading
 from collections.abc import Awaitable, Callable
 from concurrent.futures.process import BrokenProcessPool
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 from pebble import ProcessExpired, ProcessPool
 from starlette.exceptions import HTTPException
@@ -233,7 +233,8 @@ class SolverPool:
                     future = pool.schedule(stoppable, (slot, fn, args))
                 except RuntimeError as exc:  # the pool is no longer active
                     raise BrokenProcessPool(str(exc)) from exc
-                result = asyncio.wrap_future(future)
+                # None only for a call asked to stop, which is never returned
+                result = cast("asyncio.Future[T]", asyncio.wrap_future(future))
                 try:
                     return await self._first(result, left, deadline, within)
                 finally:

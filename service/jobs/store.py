@@ -54,6 +54,11 @@ class QuotaExceeded(Exception):  # noqa: N818 (the contract's word)
     """The tenant has as many unfinished jobs as it may."""
 
 
+class StoreStalledError(TimeoutError):
+    """A store call that did not return within its caller's deadline: the database accepted
+    the connection but answers nothing (a hung server, a stalled network)."""
+
+
 class IdempotencyConflict(Exception):  # noqa: N818 (the contract's word)
     """The idempotency key was used before with another request body."""
 
@@ -133,13 +138,20 @@ POOL_TIMEOUT = 10
 
 
 def _timeouts(url: str) -> dict[str, Any]:
-    """Driver arguments that bound every wait on the database at `url`."""
+    """Driver arguments that bound every wait on the database at `url`: connecting, each
+    statement (on the server), and, for a network that goes silent, TCP keepalives and
+    ``tcp_user_timeout`` so that the kernel drops a connection nothing acknowledges."""
     if url.startswith("sqlite"):
         return {"timeout": STATEMENT_TIMEOUT}
     if url.startswith("postgresql"):
         return {
             "connect_timeout": CONNECT_TIMEOUT,
             "options": f"-c statement_timeout={STATEMENT_TIMEOUT * 1000}",
+            "keepalives": 1,
+            "keepalives_idle": 10,
+            "keepalives_interval": 5,
+            "keepalives_count": 3,
+            "tcp_user_timeout": STATEMENT_TIMEOUT * 2 * 1000,
         }
     return {}
 

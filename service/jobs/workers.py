@@ -8,6 +8,7 @@ import signal
 import threading
 import time
 import traceback
+from collections.abc import Callable
 
 import sqlalchemy as sa
 
@@ -64,8 +65,11 @@ def run_one(store: JobStore, lease: float = 30.0) -> bool:
         now = time.monotonic()
         if now - last >= REPORT:
             last = now
-            if not store.progress(job.id, evaluations, best, attempt=job.attempts):
-                stop.set()
+            try:
+                if not store.progress(job.id, evaluations, best, attempt=job.attempts):
+                    stop.set()
+            except sa.exc.SQLAlchemyError:  # a report lost to a store briefly away: go on
+                traceback.print_exc()
         return stop.is_set()
 
     with renewing(store, lease, lambda: [job], lambda _: stop.set()):
@@ -74,7 +78,8 @@ def run_one(store: JobStore, lease: float = 30.0) -> bool:
             result = optimize(problem, progress=progress)
             if stop.is_set():  # cancelled: the best design found so far is the job's result
                 result = cancelled(result)
-            store.succeed(job.id, result.model_dump(mode="json"), attempt=job.attempts)
+            body = result.model_dump(mode="json")
+            retrying(lambda: store.succeed(job.id, body, attempt=job.attempts))
         except sa.exc.SQLAlchemyError:
             raise  # the store, not the job: its lease expires and it runs again (`work`)
         except (SolverError, OptimError) as exc:  # the problem's own refusal: the job's error
@@ -84,6 +89,27 @@ def run_one(store: JobStore, lease: float = 30.0) -> bool:
             internal = "internal error while optimising; the server's log has the trace"
             store.fail(job.id, internal, attempt=job.attempts)
     return True
+
+
+#: Tries of a job's final write, and the first wait between them (doubled each time), s.
+WRITE_TRIES, WRITE_BACKOFF = 6, 0.5
+
+
+def retrying(write: Callable[[], object]) -> None:
+    """`write()`, tried again with exponential backoff while the store is away (about 15 s
+    in all); a result is not computed again for a store that blinked. Raises the last
+    error: the job's lease then expires and it runs again."""
+    pause = WRITE_BACKOFF
+    for attempt in range(WRITE_TRIES):
+        try:
+            write()
+            return
+        except sa.exc.SQLAlchemyError:
+            if attempt == WRITE_TRIES - 1:
+                raise
+            traceback.print_exc()
+            time.sleep(pause)
+            pause *= 2
 
 
 def cancelled(result: DesignResult) -> DesignResult:

@@ -10,7 +10,8 @@ from tests.service.servers import free_port
 
 class Proxy:
     """Forwards 127.0.0.1:`port` to `target`; `drop` cuts every connection and refuses new
-    ones until `restore`."""
+    ones until `restore`; `stall` keeps every connection open, and accepts new ones, but
+    forwards nothing until `resume` (a database that accepts and never answers)."""
 
     def __init__(self, target: tuple[str, int]) -> None:
         self.target = target
@@ -18,7 +19,17 @@ class Proxy:
         self._open: list[socket.socket] = []
         self._lock = threading.Lock()
         self._listener: socket.socket | None = None
+        self._flowing = threading.Event()
+        self._flowing.set()
         self.restore()
+
+    def stall(self) -> None:
+        """Forward nothing more, in either direction, until `resume`."""
+        self._flowing.clear()
+
+    def resume(self) -> None:
+        """Forward again what was held."""
+        self._flowing.set()
 
     def restore(self) -> None:
         """Listen and forward again."""
@@ -60,10 +71,10 @@ class Proxy:
             for a, b in ((client, upstream), (upstream, client)):
                 threading.Thread(target=self._pipe, args=(a, b), daemon=True).start()
 
-    @staticmethod
-    def _pipe(src: socket.socket, dst: socket.socket) -> None:
+    def _pipe(self, src: socket.socket, dst: socket.socket) -> None:
         try:
             while data := src.recv(65536):
+                self._flowing.wait()
                 dst.sendall(data)
         except OSError:
             pass

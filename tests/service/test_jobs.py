@@ -158,3 +158,31 @@ def test_a_store_error_leaves_the_job_to_its_lease(
     assert still is not None and still.state is JobState.running and still.error is None
     assert store.recover(0.0) == 1  # its lease taken as expired: queued again
     store.close()
+
+
+def test_a_final_write_is_retried_while_the_store_blinks(monkeypatch: pytest.MonkeyPatch) -> None:
+    """`retrying`: a store away for two tries still gets the result; one away for good raises
+    (the job's lease then expires and it runs again)."""
+    import sqlalchemy as sa
+
+    from service.jobs import workers
+
+    monkeypatch.setattr(workers, "WRITE_BACKOFF", 0.001)
+    calls = []
+
+    def blinking() -> None:
+        calls.append(1)
+        if len(calls) <= 2:
+            raise sa.exc.OperationalError("UPDATE", {}, ConnectionError("server closed"))
+
+    workers.retrying(blinking)
+    assert len(calls) == 3
+
+    def gone() -> None:
+        calls.append(1)
+        raise sa.exc.OperationalError("UPDATE", {}, ConnectionError("server closed"))
+
+    calls.clear()
+    with pytest.raises(sa.exc.OperationalError):
+        workers.retrying(gone)
+    assert len(calls) == workers.WRITE_TRIES

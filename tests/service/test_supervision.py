@@ -345,6 +345,42 @@ def test_a_store_that_goes_away_is_a_503_and_comes_back() -> None:
         proxy.close()
 
 
+def test_a_store_that_stalls_is_a_503_not_a_hang_and_comes_back() -> None:
+    """PostgreSQL behind a proxy that accepts and forwards nothing: no request hangs (503 with
+    Retry-After after `store_timeout`), readiness says why, liveness stays 200, and once the
+    proxy forwards again every request is answered and nothing stored was lost."""
+    from tests.service.proxy import Proxy
+
+    proxy = Proxy(("127.0.0.1", 5432))
+    url = f"postgresql+psycopg://postgres@127.0.0.1:{proxy.port}/test"
+    settings = Settings(database_url=url, workers=1, job_workers=0, store_timeout=2.0)
+    try:
+        with TestClient(create_app(settings)) as http:
+            job = http.post("/v1/jobs", json=PROBLEM).json()["id"]
+            proxy.stall()
+            for r in (
+                http.get("/v1/jobs"),
+                http.get(f"/v1/jobs/{job}"),
+                http.post("/v1/jobs", json=PROBLEM),
+                http.delete(f"/v1/jobs/{job}"),
+            ):
+                assert r.status_code == 503, r.text
+                assert r.headers["Retry-After"] == "5"
+                assert "not answering" in r.json()["detail"]
+            health = http.get("/health")
+            assert health.status_code == 503
+            assert health.json()["checks"]["store"] == "no answer within 2.0 s"
+            assert http.get("/livez").status_code == 200
+            assert http.post("/v1/simulate", json=SCENARIO).status_code == 200  # no store
+            proxy.resume()
+            _until(lambda: http.get(f"/v1/jobs/{job}").status_code == 200, "no recovery")
+            assert http.get(f"/v1/jobs/{job}").json()["state"] in ("queued", "cancelled")
+            assert http.get("/health").status_code == 200
+    finally:
+        proxy.resume()
+        proxy.close()
+
+
 @pytest.mark.slow
 def test_a_worker_paused_past_its_lease_is_fenced(tmp_path: Path) -> None:
     """SIGSTOP of a job worker past its lease: a second server claims the job anew. Paused

@@ -38,7 +38,8 @@ async def health(request: Request) -> JSONResponse:
     workers: Workers = state.workers
     checks = {"store": "ok", "solver_pool": "ok", "job_workers": "ok"}
     try:
-        await asyncio.wait_for(asyncio.to_thread(store.ping), STORE_TIMEOUT)
+        pinged = asyncio.get_running_loop().run_in_executor(state.store_threads, store.ping)
+        await asyncio.wait_for(pinged, STORE_TIMEOUT)
     except TimeoutError:
         checks["store"] = f"no answer within {STORE_TIMEOUT} s"
     except Exception as exc:  # any failure to reach it is the answer

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Header, Query, Response
+from fastapi import APIRouter, Header, Query, Request, Response
 from fastapi.exceptions import RequestValidationError
 from starlette.exceptions import HTTPException
 
 from optim.problem import DesignProblem
-from service.api.deps import Caller, Store
+from service.api.deps import Caller, Store, in_store
 from service.api.errors import errors
 from service.api.schemas import JobPage, JobView
 from service.api.tenants import Tenant
@@ -71,7 +71,8 @@ def _within_limits(body: DesignProblem, tenant: Tenant) -> None:
     status_code=202,
     responses={**LOCATION, **errors(409, 413, 422, 429, 503)},
 )
-def submit_job(
+async def submit_job(
+    request: Request,
     body: DesignProblem,
     store: Store,
     tenant: Caller,
@@ -85,7 +86,9 @@ def submit_job(
     `time_limit` or `max_evaluations` over them is a 422, a full queue a 429."""
     _within_limits(body, tenant)
     try:
-        job = store.submit(
+        job = await in_store(
+            request,
+            store.submit,
             body.model_dump(mode="json"),
             idempotency_key,
             tenant=tenant.name,
@@ -100,21 +103,22 @@ def submit_job(
 
 
 @router.get("/{job_id}", operation_id="get_job", responses=errors(404, 503))
-def get_job(job_id: str, store: Store, tenant: Caller) -> JobView:
+async def get_job(request: Request, job_id: str, store: Store, tenant: Caller) -> JobView:
     """A job of the caller's tenant: state, progress (evaluations, best objective), result
     or error."""
-    return _found(store.get(job_id, tenant=tenant.name), job_id)
+    return _found(await in_store(request, store.get, job_id, tenant=tenant.name), job_id)
 
 
 @router.delete("/{job_id}", operation_id="cancel_job", responses=errors(404, 503))
-def cancel_job(job_id: str, store: Store, tenant: Caller) -> JobView:
+async def cancel_job(request: Request, job_id: str, store: Store, tenant: Caller) -> JobView:
     """Cancel a queued or running job of the caller's tenant; a finished job is left as it
     is."""
-    return _found(store.cancel(job_id, tenant=tenant.name), job_id)
+    return _found(await in_store(request, store.cancel, job_id, tenant=tenant.name), job_id)
 
 
 @router.get("", operation_id="list_jobs", responses=errors(422, 503))
-def list_jobs(
+async def list_jobs(
+    request: Request,
     store: Store,
     tenant: Caller,
     state: JobState | None = None,
@@ -123,5 +127,9 @@ def list_jobs(
 ) -> JobPage:
     """The caller's tenant's jobs in submission order, optionally of one state, a page at a
     time."""
-    jobs, nxt = store.list_jobs(state, limit, cursor, tenant=tenant.name)
-    return JobPage(jobs=[JobView.of(j) for j in jobs], next_cursor=nxt)
+
+    def page() -> JobPage:  # the views too off the event loop: up to MAX_PAGE results
+        jobs, nxt = store.list_jobs(state, limit, cursor, tenant=tenant.name)
+        return JobPage(jobs=[JobView.of(j) for j in jobs], next_cursor=nxt)
+
+    return await in_store(request, page)
