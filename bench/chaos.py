@@ -7,8 +7,10 @@ its own (``dvatune_chaos``), and prints:
 1. **Faults under a stream of jobs.** Jobs are submitted throughout (each an optuna search of
    the crane cab, its own seed and idempotency key). In turn: SIGKILL of a solver process, of
    a job worker, of the server (started again on the same port); SIGSTOP of a job worker past
-   its lease, then SIGCONT; the database cut away for 5 s. For each fault, the time until the
-   service does that work again. At the end: jobs submitted, completed, lost (target 0), stored
+   its lease, then SIGCONT; the database cut away for 5 s; the database stalled (connections
+   held open, nothing forwarded) for 5 s. For each fault, the time until the service does
+   that work again (and, stalled, how long a request waits for its 503). At the end: jobs
+   submitted, completed, lost (target 0), stored
    twice (0), and run twice at once (0: a worker resumed after its job was claimed again must
    stop computing, which its CPU time shows).
 2. **Abandoned slow calls.** The p99 of a fast ``POST /v1/simulate`` on an idle server, then
@@ -277,6 +279,17 @@ def faults(service: Service, jobs: Jobs) -> tuple[dict[str, float], int]:
     done = sum(s == "succeeded" for s in jobs.states().values())
     _until(lambda: sum(s == "succeeded" for s in jobs.states().values()) > done, 180)
     recovered["database away 5 s: next job completed"] = time.monotonic() - t
+
+    jobs.submit(JOBS_BETWEEN_FAULTS)
+    service.proxy.stall()
+    t = time.monotonic()
+    stalled = httpx.get(f"{service.url}/v1/jobs?limit=1", timeout=60)
+    recovered[f"database stalls: answered {stalled.status_code} after"] = time.monotonic() - t
+    time.sleep(5.0)
+    service.proxy.resume()
+    t = time.monotonic()
+    _until(lambda: httpx.get(f"{service.url}/v1/jobs?limit=1", timeout=30).status_code == 200)
+    recovered["database stalled 5 s: /v1/jobs 200 again"] = time.monotonic() - t
     return recovered, twice
 
 

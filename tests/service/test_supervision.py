@@ -20,6 +20,7 @@ from starlette.exceptions import HTTPException
 from service.api.factory import create_app
 from service.api.pool import CLIENT_CLOSED, Busy, Overdue, SolverPool
 from service.settings import Settings
+from solver import SimulationResult
 from tests.conftest import ROOT
 from tests.service.procs import alive, children
 from tests.service.servers import free_port, start_server
@@ -317,6 +318,20 @@ def test_liveness_readiness_and_the_series_cap() -> None:
         long = http.post("/v1/simulate/series?samples=20000", json=SCENARIO)  # past the cap
         assert long.status_code == 200 and len(long.text.splitlines()) == 20001
         assert os.listdir(http.app.state.spool) == []  # each file gone once read
+
+
+def test_a_long_answer_is_streamed_from_a_file() -> None:
+    """An answer past `SPOOLED` bytes (100,000 samples: about 16 MB) is spooled to a file by
+    the solver process and streamed from it: the same JSON, and nothing left behind."""
+    from service.api.routes.solver import SPOOLED
+
+    with TestClient(create_app(Settings(workers=1, job_workers=0))) as http:
+        r = http.post("/v1/simulate?samples=100000", json=SCENARIO)
+        assert r.status_code == 200
+        assert int(r.headers["content-length"]) == len(r.content) > SPOOLED
+        res = SimulationResult.model_validate_json(r.content)
+        assert res.series is not None and len(res.series.time) == 100_000
+        assert os.listdir(http.app.state.spool) == []
 
 
 def test_a_store_that_goes_away_is_a_503_and_comes_back() -> None:

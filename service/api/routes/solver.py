@@ -19,15 +19,27 @@ from solver.models import MAX_SAMPLES, QUANTITIES, Scenario, SimulationResult
 router = APIRouter(tags=["solver"])
 
 
-def simulate_json(scenario: Scenario, samples: int, time_limit: float) -> bytes:
-    """`solver.simulate` with its result as JSON, made in the pool's process.
+#: Answers longer than this (bytes) are spooled to a file and streamed from it, so that slow
+#: readers of long series do not hold them in the server's memory.
+SPOOLED = 1 << 20
+
+
+def simulate_json(scenario: Scenario, samples: int, time_limit: float, folder: str) -> bytes | str:
+    """`solver.simulate` with its result as JSON, made in the pool's process: the bytes, or,
+    past `SPOOLED`, the path of a new file in `folder` that holds them.
 
     The result crosses back as bytes, not as a model to pickle and to serialise again in the
     event loop's process.
     """
     from solver import simulate
 
-    return simulate(scenario, samples=samples, time_limit=time_limit).model_dump_json().encode()
+    body = simulate(scenario, samples=samples, time_limit=time_limit).model_dump_json().encode()
+    if len(body) <= SPOOLED:
+        return body
+    fd, path = tempfile.mkstemp(suffix=".json", dir=folder)
+    with os.fdopen(fd, "wb") as out:
+        out.write(body)
+    return path
 
 
 def series_csv(scenario: Scenario, samples: int, time_limit: float, folder: str) -> str:
@@ -102,8 +114,16 @@ async def simulate_endpoint(
     most `DVATUNE_MAX_SERIES_VALUES`; longer ones from ``POST /v1/simulate/series``)."""
     _at_most(samples, scenario, cfg.max_series_values, "; longer series: POST /v1/simulate/series")
     within = cfg.max_simulate_time + cfg.sync_grace
-    body = await in_pool(request, within, simulate_json, scenario, samples, cfg.max_simulate_time)
-    return Response(body, media_type="application/json")
+    folder = request.app.state.spool
+    body = await in_pool(
+        request, within, simulate_json, scenario, samples, cfg.max_simulate_time, folder
+    )
+    if isinstance(body, bytes):
+        return Response(body, media_type="application/json")
+    size = os.path.getsize(body)
+    return StreamingResponse(
+        _streamed(body), media_type="application/json", headers={"Content-Length": str(size)}
+    )
 
 
 @router.post(
