@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from importlib.metadata import version
 from pathlib import Path
 
 import pytest
@@ -105,7 +106,7 @@ def test_help_and_version_load_no_solver(capsys) -> None:  # type: ignore[no-unt
 
     with pytest.raises(SystemExit):
         main(["--version"])
-    assert capsys.readouterr().out == "dvatune 0.2.0\n"
+    assert capsys.readouterr().out == f"dvatune {version('dvatune')}\n"
     assert heavy_modules_after("from service.cli import build_parser; build_parser()") == []
 
 
