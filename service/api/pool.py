@@ -127,8 +127,8 @@ class Overdue(HTTPException):
     def __init__(self, seconds: float) -> None:
         super().__init__(
             504,
-            f"the computation did not end within {seconds:g} s and was stopped; "
-            "submit it to POST /v1/jobs",
+            f"the computation did not end within {seconds:g} s (its time limit and the "
+            "service's grace, its wait for a solver process included) and was stopped",
         )
 
 
