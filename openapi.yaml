@@ -555,14 +555,42 @@ components:
         den_hartog:
           type: number
           title: Den Hartog
-          description: Den Hartog tuning with the optimum's absorber mass.
+          description: Den Hartog's tuning (undamped subsystem, harmonic force; damping
+            ratio against the subsystem's frequency).
+        warburton_h2:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Warburton H2
+          description: Warburton's H2 optimum (undamped subsystem, white-noise force;
+            damping ratio against the absorber's frequency).
+        nishihara_asami_hinf:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Nishihara Asami Hinf
+          description: Nishihara and Asami's exact H-infinity optimum (undamped subsystem,
+            harmonic force; damping ratio against the absorber's frequency).
+        damped_hinf:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Damped Hinf
+          description: The numerical H-infinity optimum of the subsystem as it is,
+            damped (harmonic force on it).
       additionalProperties: false
       type: object
       required:
       - no_absorber
       - den_hartog
       title: Baselines
-      description: Aggregated objective of the reference designs.
+      description: 'Aggregated objective of the reference designs: a mapping by name.
+        Each classical
+
+        tuning (`optim.baselines`) has the optimum''s absorber mass; the three added
+        in v1.1 are
+
+        absent from results stored before them.'
     Beam:
       properties:
         length:

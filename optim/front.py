@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from optim import verdict
-from optim.baselines import den_hartog
+from optim.baselines import TUNINGS
 from optim.evaluate import (
     Evaluator,
     Progress,
@@ -112,8 +112,15 @@ def _optimize(
             f"no design met max_absorber_stroke = {limit} m; least violating has a stroke of "
             f"{best.stroke:.6g} m. {message}"
         )
-    dh = den_hartog(problem.scenarios[0].subsystems[problem.subsystem], best.design[0])
-    bare, dh_val = evaluate_all(problem, [None, (dh.mass, dh.stiffness, dh.damping)])
+    sub = problem.scenarios[0].subsystems[problem.subsystem]
+    tuned = {name: tuning(sub, best.design[0]) for name, tuning in TUNINGS.items()}
+    bare, *classical = evaluate_all(
+        problem, [None, *((a.mass, a.stiffness, a.damping) for a in tuned.values())]
+    )
+    baselines = Baselines(
+        no_absorber=bare.objective,
+        **{name: v.objective for name, v in zip(tuned, classical, strict=True)},
+    )
     if (
         feasible
         and status is not Status.failed
@@ -145,7 +152,7 @@ def _optimize(
     return DesignResult(
         absorber=absorber(best.design),
         objective=best.objective,
-        baselines=Baselines(no_absorber=bare.objective, den_hartog=dh_val.objective),
+        baselines=baselines,
         reduction=1.0 - best.objective / bare.objective if bare.objective > 0 else 0.0,
         absorber_stroke=best.stroke,
         feasible=feasible,

@@ -115,10 +115,30 @@ class ScenarioValue(_Model):
 
 
 class Baselines(_Model):
-    """Aggregated objective of the reference designs."""
+    """Aggregated objective of the reference designs: a mapping by name. Each classical
+    tuning (`optim.baselines`) has the optimum's absorber mass; the three added in v1.1 are
+    absent from results stored before them."""
 
     no_absorber: float
-    den_hartog: float = Field(description="Den Hartog tuning with the optimum's absorber mass.")
+    den_hartog: float = Field(
+        description="Den Hartog's tuning (undamped subsystem, harmonic force; damping ratio "
+        "against the subsystem's frequency)."
+    )
+    warburton_h2: float | None = Field(
+        None,
+        description="Warburton's H2 optimum (undamped subsystem, white-noise force; damping "
+        "ratio against the absorber's frequency).",
+    )
+    nishihara_asami_hinf: float | None = Field(
+        None,
+        description="Nishihara and Asami's exact H-infinity optimum (undamped subsystem, "
+        "harmonic force; damping ratio against the absorber's frequency).",
+    )
+    damped_hinf: float | None = Field(
+        None,
+        description="The numerical H-infinity optimum of the subsystem as it is, damped "
+        "(harmonic force on it).",
+    )
 
 
 class ModelCheck(_Model):

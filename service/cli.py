@@ -148,6 +148,15 @@ def design_table(res: DesignResult, quantity: str) -> str:
         (f"peak {quantity.replace('_', ' ')}", f"{res.objective:.6g} {u}"),
         ("no absorber", f"{res.baselines.no_absorber:.6g} {u}"),
         ("Den Hartog (same mass)", f"{res.baselines.den_hartog:.6g} {u}"),
+        *(
+            (label, f"{value:.6g} {u}")
+            for label, value in (
+                ("Warburton H2 (same mass)", res.baselines.warburton_h2),
+                ("Nishihara-Asami H-inf", res.baselines.nishihara_asami_hinf),
+                ("H-inf, damped subsystem", res.baselines.damped_hinf),
+            )
+            if value is not None
+        ),
         ("reduction vs no absorber", f"{100 * res.reduction:.2f} %"),
         (
             "reduction vs Den Hartog",
