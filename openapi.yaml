@@ -864,6 +864,15 @@ components:
             $ref: '#/components/schemas/HistoryPoint'
           type: array
           title: History
+        detuning:
+          items:
+            $ref: '#/components/schemas/DetuningPoint'
+          type: array
+          title: Detuning
+          description: 'The objective with the absorber''s, then the subsystem''s
+            stiffness at 0.9, 0.95, 1.05 and 1.1 times its value: how sharp the optimum
+            is (empty in results stored before v1.1, or when the time limit left no
+            time for it).'
       additionalProperties: false
       type: object
       required:
@@ -883,6 +892,30 @@ components:
       - history
       title: DesignResult
       description: The tuned absorber and how good it is.
+    DetuningPoint:
+      properties:
+        variable:
+          type: string
+          enum:
+          - absorber_stiffness
+          - subsystem_stiffness
+          title: Variable
+        factor:
+          type: number
+          title: Factor
+          description: The stiffness's factor, -.
+        objective:
+          type: number
+          title: Objective
+          description: Aggregated objective, its unit.
+      additionalProperties: false
+      type: object
+      required:
+      - variable
+      - factor
+      - objective
+      title: DetuningPoint
+      description: The objective of the returned design with one stiffness scaled.
     FrontPoint:
       properties:
         absorber:

@@ -18,7 +18,15 @@ from optim.evaluate import (
 )
 from optim.methods import METHODS
 from optim.methods._base import Design, best_of, den_hartog_start, screened_starts
-from optim.problem import Baselines, DesignProblem, DesignResult, ModelCheck, Status
+from optim.problem import (
+    DETUNING_FACTORS,
+    Baselines,
+    DesignProblem,
+    DesignResult,
+    DetuningPoint,
+    ModelCheck,
+    Status,
+)
 from optim.twin import TwinUnavailableError, unsupported
 from solver.integrate import TimeLimitError, deadline
 from solver.models import LoadModel
@@ -133,6 +141,12 @@ def _optimize(
             status, message = Status.no_benefit, f"{why} {message}"
     try:
         with deadline(max(problem.time_limit - ev.elapsed, 0.0) + CHECK_GRACE):
+            detuned = detuning(problem, best.design)
+    except TimeLimitError:
+        detuned = []
+        message = _joined(message, "no detuning table: the time limit was spent")
+    try:
+        with deadline(max(problem.time_limit - ev.elapsed, 0.0) + CHECK_GRACE):
             check = model_check(problem, best)
     except TimeLimitError:
         check = None
@@ -166,7 +180,25 @@ def _optimize(
         wall_time=ev.elapsed,
         seed=problem.seed,
         history=ev.history,
+        detuning=detuned,
     )
+
+
+def detuning(problem: DesignProblem, design: tuple[float, float, float]) -> list[DetuningPoint]:
+    """The objective of `design` with the absorber's stiffness, then the subsystem's, scaled
+    by each of `DETUNING_FACTORS`."""
+    m, k, c = design
+    factors = DETUNING_FACTORS
+    out = [
+        DetuningPoint(variable="absorber_stiffness", factor=f, objective=v.objective)
+        for f, v in zip(
+            factors, evaluate_all(problem, [(m, k * f, c) for f in factors]), strict=True
+        )
+    ]
+    for f in factors:
+        value = evaluate(problem.with_subsystem_stiffness(f), design).objective
+        out.append(DetuningPoint(variable="subsystem_stiffness", factor=f, objective=value))
+    return out
 
 
 def model_check(problem: DesignProblem, best: Verified) -> ModelCheck | None:

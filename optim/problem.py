@@ -87,6 +87,17 @@ class DesignProblem(_Model):
                 )
         return j
 
+    def with_subsystem_stiffness(self, factor: float) -> DesignProblem:
+        """The same problem with the tuned subsystem's stiffness times `factor` in every
+        scenario."""
+        j = self.subsystem
+        scenarios = []
+        for s in self.scenarios:
+            subs = list(s.subsystems)
+            subs[j] = subs[j].model_copy(update={"stiffness": subs[j].stiffness * factor})
+            scenarios.append(s.model_copy(update={"subsystems": subs}))
+        return self.model_copy(update={"scenarios": scenarios})
+
     def under(self, load_model: LoadModel) -> DesignProblem:
         """The same problem with every scenario under `load_model`."""
         scenarios = [s.model_copy(update={"load_model": load_model}) for s in self.scenarios]
@@ -166,6 +177,18 @@ class HistoryPoint(_Model):
     objective: float
 
 
+#: The stiffness factors of `DesignResult.detuning`.
+DETUNING_FACTORS = (0.9, 0.95, 1.05, 1.1)
+
+
+class DetuningPoint(_Model):
+    """The objective of the returned design with one stiffness scaled."""
+
+    variable: Literal["absorber_stiffness", "subsystem_stiffness"]
+    factor: float = Field(description="The stiffness's factor, -.")
+    objective: float = Field(description="Aggregated objective, its unit.")
+
+
 class DesignResult(_Model):
     """The tuned absorber and how good it is."""
 
@@ -189,6 +212,12 @@ class DesignResult(_Model):
     wall_time: float = Field(description="s.")
     seed: int
     history: list[HistoryPoint]
+    detuning: list[DetuningPoint] = Field(
+        default_factory=list,
+        description="The objective with the absorber's, then the subsystem's stiffness at 0.9, "
+        "0.95, 1.05 and 1.1 times its value: how sharp the optimum is (empty in results "
+        "stored before v1.1, or when the time limit left no time for it).",
+    )
 
 
 def log_box(problem: DesignProblem) -> tuple[list[float], list[float], list[bool]]:

@@ -145,6 +145,8 @@ def figures(body: dict[str, Any], result: dict[str, Any], name: str) -> dict[str
         "histories": plots.png(plots.design(problem, res, name)),
         "convergence": plots.png(plots.convergence(res, f"{name}: convergence")),
     }
+    if res.detuning:
+        out["detuning"] = plots.png(plots.detuning(res, f"{name}: detuning"))
     if res.front:
         out["front"] = plots.png(plots.front(res, f"{name}: Pareto front"))
     return out

@@ -125,6 +125,7 @@ this directory to compare with.{% endif %}</p>
 _CAPTIONS = {
     "histories": "Response history: no absorber, Den Hartog (same mass), optimum",
     "convergence": "Best objective against evaluations",
+    "detuning": "Objective with the absorber's or the subsystem's stiffness off by 5 and 10 %",
     "front": "Pareto front: objective against absorber mass",
 }
 

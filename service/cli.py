@@ -137,6 +137,22 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _detuning_rows(res: DesignResult) -> list[tuple[str, str]]:
+    """One row per detuned stiffness: the objective at each factor, relative to the optimum."""
+    rows = []
+    for variable, label in (
+        ("absorber_stiffness", "absorber"),
+        ("subsystem_stiffness", "subsystem"),
+    ):
+        points = [p for p in res.detuning if p.variable == variable]
+        if points:
+            cells = "  ".join(
+                f"x{p.factor:g}: {100 * (p.objective / res.objective - 1):+.1f} %" for p in points
+            )
+            rows.append((f"{label} stiffness detuned", cells))
+    return rows
+
+
 def design_table(res: DesignResult, quantity: str) -> str:
     """A text summary of a design result whose objective is the peak of `quantity`."""
     ab = res.absorber
@@ -163,6 +179,7 @@ def design_table(res: DesignResult, quantity: str) -> str:
             f"{100 * (1 - res.objective / res.baselines.den_hartog):.2f} %",
         ),
         ("worst absorber stroke", f"{res.absorber_stroke:.6g} m"),
+        *_detuning_rows(res),
         ("feasible", str(res.feasible)),
         ("method / status", f"{res.method} / {res.status.value}"),
         ("evaluations, wall time", f"{res.evaluations}, {res.wall_time:.2f} s"),
@@ -242,6 +259,8 @@ def _main_job(args: argparse.Namespace) -> int:
         print(f"\nOptimised absorber: examples/{name}.json ({problem.objective}, {res.method})")
         print(design_table(res, problem.objective))
         plots.save(plots.design(problem, res, name), str(out / f"{name}.png"))
+        if res.detuning:
+            plots.save(plots.detuning(res, name), str(out / f"{name}_detuning.png"))
     print("\nThe crane cab (load 1.2 x the girder) tuned under each load model, each design")
     print(f"evaluated under every model ({crane.objective}):")
     print(load_models.cross_table(study, crane.objective))

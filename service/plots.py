@@ -113,6 +113,30 @@ def convergence(res: DesignResult, title: str) -> Figure:
     return fig
 
 
+def detuning(res: DesignResult, title: str) -> Figure:
+    """The objective against each stiffness's factor (`DesignResult.detuning`), the optimum's
+    own at 1: how sharp the optimum is."""
+    fig = Figure(figsize=(6, 3.5))
+    ax = fig.subplots()
+    for variable, label in (
+        ("absorber_stiffness", "absorber stiffness"),
+        ("subsystem_stiffness", "subsystem stiffness"),
+    ):
+        points = sorted(
+            [(p.factor, p.objective) for p in res.detuning if p.variable == variable]
+            + [(1.0, res.objective)]
+        )
+        ax.plot([f for f, _ in points], [v for _, v in points], "o-", label=label)
+    ax.axhline(res.baselines.den_hartog, color="C2", ls=":", label="Den Hartog")
+    ax.set_xlabel("stiffness factor (-)")
+    ax.set_ylabel("objective")
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    return fig
+
+
 def front(res: DesignResult, title: str) -> Figure:
     """The Pareto front: objective against absorber mass."""
     assert res.front is not None

@@ -11,9 +11,11 @@ import pytest
 from pydantic import ValidationError
 
 from optim import DesignProblem, Status, den_hartog, optimize
+from optim.baselines import TUNINGS
 from optim.evaluate import Evaluator, evaluate
 from optim.front import dh_start
 from optim.methods._ipopt import solve_from
+from optim.problem import DETUNING_FACTORS
 from optim.twin import Twin
 from service.fields import field_errors
 from tests.conftest import ROOT
@@ -52,6 +54,21 @@ def test_result_is_complete_and_verified(results: dict[str, object]) -> None:
     dh_value = evaluate(p, (dh.mass, dh.stiffness, dh.damping)).objective
     assert res.baselines.den_hartog == pytest.approx(dh_value, rel=1e-12)  # type: ignore[attr-defined]
     assert res.objective < res.baselines.den_hartog < res.baselines.no_absorber  # type: ignore[attr-defined]
+    for name, tuning in TUNINGS.items():  # every classical baseline, at the optimum's mass
+        a = tuning(p.scenarios[0].subsystems[0], 30.0)
+        value = evaluate(p, (a.mass, a.stiffness, a.damping)).objective
+        assert getattr(res.baselines, name) == pytest.approx(value, rel=1e-12)  # type: ignore[attr-defined]
+        assert res.objective < value
+    detuned = {(d.variable, d.factor): d.objective for d in res.detuning}  # type: ignore[attr-defined]
+    assert list(detuned) == [
+        (v, f) for v in ("absorber_stiffness", "subsystem_stiffness") for f in DETUNING_FACTORS
+    ]
+    for f in DETUNING_FACTORS:  # each the design re-evaluated with one stiffness scaled
+        k = evaluate(p, (ab.mass, ab.stiffness * f, ab.damping)).objective
+        assert detuned["absorber_stiffness", f] == pytest.approx(k, rel=1e-12)
+        s = evaluate(p.with_subsystem_stiffness(f), (ab.mass, ab.stiffness, ab.damping))
+        assert detuned["subsystem_stiffness", f] == pytest.approx(s.objective, rel=1e-12)
+        assert detuned["absorber_stiffness", f] > res.objective  # type: ignore[attr-defined]
     assert res.reduction == pytest.approx(1 - res.objective / res.baselines.no_absorber)  # type: ignore[attr-defined]
     assert res.status is Status.converged and res.feasible  # type: ignore[attr-defined]
     hist = [h.objective for h in res.history]  # type: ignore[attr-defined]

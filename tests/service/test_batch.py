@@ -94,7 +94,7 @@ def test_small_batch_end_to_end(tmp_path: Path) -> None:
         assert name in text
     assert "lower bound 30.0 exceeds upper bound 3.0" in text
     assert len(page.sections) == 3
-    assert len(page.images) == 4  # histories and convergence of each solved problem
+    assert len(page.images) == 6  # histories, convergence and detuning of each solved problem
     assert all(src.startswith("data:image/png;base64,iVBOR") for src in page.images)
 
     # the batch's jobs are the service's jobs: one history
@@ -323,5 +323,5 @@ def test_report_figures_include_the_pareto_front() -> None:
     result = catalogue.solve(body)
     assert result["front"]
     images = catalogue.figures(body, result, "front")
-    assert set(images) == {"histories", "convergence", "front"}
+    assert set(images) == {"histories", "convergence", "detuning", "front"}
     assert all(png.startswith(b"\x89PNG") for png in images.values())
