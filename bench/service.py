@@ -166,7 +166,10 @@ def main() -> None:
     port = free_port()
     url = f"http://127.0.0.1:{port}"
     with tempfile.TemporaryDirectory() as tmp:
-        server = start_server(port, Path(tmp) / "bench.db", workers=2, job_workers=2)
+        # 16 clients: room for them all in the solver pool's queue (8 by default, past which
+        # a call is refused with a 503 at once)
+        pending = {"DVATUNE_MAX_PENDING": str(CLIENTS)}
+        server = start_server(port, Path(tmp) / "bench.db", workers=2, job_workers=2, env=pending)
         try:
             time.sleep(STARTUP)
             gc.collect()
