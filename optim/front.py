@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from contextlib import AbstractContextManager
+
 import numpy as np
 
 from optim import verdict
@@ -38,8 +40,9 @@ MODEL_GAP = 0.05
 #: The whole call (search, then baselines and final verification) ends its time integrations
 #: within ``GRACE * time_limit + GRACE_SECONDS``; the search itself keeps ``time_limit``.
 GRACE, GRACE_SECONDS = 2.0, 10.0
-#: Seconds the full model's check may run past the problem's `time_limit` (it takes what the
-#: search left, and this); past them the result says it was not made.
+#: Seconds the detuning table and the full model's check may each run past the problem's
+#: `time_limit` (each takes what is left of it, and this); past them the result says which
+#: was not made.
 CHECK_GRACE = 1.0
 #: How many of the best designs of the seeded screen join Den Hartog's tuning as starts.
 SCREENED_STARTS = 2
@@ -140,13 +143,13 @@ def _optimize(
         else:
             status, message = Status.no_benefit, f"{why} {message}"
     try:
-        with deadline(max(problem.time_limit - ev.elapsed, 0.0) + CHECK_GRACE):
+        with _what_is_left(ev):
             detuned = detuning(problem, best.design)
     except TimeLimitError:
         detuned = []
         message = _joined(message, "no detuning table: the time limit was spent")
     try:
-        with deadline(max(problem.time_limit - ev.elapsed, 0.0) + CHECK_GRACE):
+        with _what_is_left(ev):
             check = model_check(problem, best)
     except TimeLimitError:
         check = None
@@ -211,6 +214,11 @@ def model_check(problem: DesignProblem, best: Verified) -> ModelCheck | None:
     objective, bare = with_design.objective, without.objective
     difference = objective / best.objective - 1.0 if best.objective > 0 else 0.0
     return ModelCheck(objective=objective, no_absorber=bare, difference=difference)
+
+
+def _what_is_left(ev: Evaluator) -> AbstractContextManager[None]:
+    """A `deadline` of what is left of the problem's `time_limit`, and `CHECK_GRACE`."""
+    return deadline(max(ev.problem.time_limit - ev.elapsed, 0.0) + CHECK_GRACE)
 
 
 def _joined(*parts: str) -> str:
