@@ -57,20 +57,26 @@ async def authorised(
     is `service.api.limits.BearerGate`'s, made before anything reads the body."""
 
 
-async def in_store(request: Request, fn: Callable[..., T], *args: Any, **kwargs: Any) -> T:
-    """`fn(*args, **kwargs)`, a job store call, on the app's store threads, within
-    `Settings.store_timeout` s: a store that accepts but never answers is a 503
-    (`StoreStalledError`), not a request that hangs. The abandoned thread is freed when the
-    database answers or the kernel drops the connection (`service.jobs.store`); the store's
-    connection pool bounds how many such threads there can be."""
-    loop = asyncio.get_running_loop()
-    threads: ThreadPoolExecutor = request.app.state.store_threads
-    call = loop.run_in_executor(threads, partial(fn, *args, **kwargs))
-    timeout = settings_of(request).store_timeout
+async def store_call(
+    threads: ThreadPoolExecutor, timeout: float, fn: Callable[..., T], *args: Any, **kwargs: Any
+) -> T:
+    """`fn(*args, **kwargs)`, a job store call, on the store's `threads`, within `timeout` s:
+    a store that accepts but never answers raises `StoreStalledError` (a TimeoutError; a 503
+    over HTTP), it does not hang its caller. The abandoned thread is freed when the database
+    answers or the kernel drops the connection (`service.jobs.store`); the store's connection
+    pool bounds how many such threads there can be."""
+    call = asyncio.get_running_loop().run_in_executor(threads, partial(fn, *args, **kwargs))
     try:
         return await asyncio.wait_for(call, timeout)
     except TimeoutError:
         raise StoreStalledError(f"no answer from the job store within {timeout} s") from None
+
+
+async def in_store(request: Request, fn: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+    """`store_call` on the app's store threads, within `Settings.store_timeout` s."""
+    threads: ThreadPoolExecutor = request.app.state.store_threads
+    timeout = settings_of(request).store_timeout
+    return await store_call(threads, timeout, fn, *args, **kwargs)
 
 
 async def in_pool(request: Request, within: float, fn: Callable[..., T], *args: Any) -> T:

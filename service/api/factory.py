@@ -13,7 +13,7 @@ from fastapi import APIRouter, Depends, FastAPI
 from fastapi_offline import FastAPIOffline
 
 from service.api import errors
-from service.api.deps import authorised
+from service.api.deps import authorised, store_call
 from service.api.docs import document
 from service.api.limits import BearerGate, BodyLimit
 from service.api.pool import SolverPool
@@ -46,10 +46,7 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
             if pool.revive():
                 errors.log.warning("replaced the solver pool: a solver process died idle")
             try:
-                recovered = asyncio.get_running_loop().run_in_executor(
-                    threads, store.recover, cfg.job_lease
-                )
-                await asyncio.wait_for(recovered, cfg.store_timeout)
+                await store_call(threads, cfg.store_timeout, store.recover, cfg.job_lease)
             except Exception:  # the store may be away or stalled: sweep again next time
                 errors.log.exception("recovering expired jobs failed")
 

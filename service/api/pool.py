@@ -225,8 +225,7 @@ class SolverPool:
         for attempt in range(2):
             pool = self._pool
             if left and left.done():  # gone while it waited: a process would be lost to it
-                self.stopped += 1
-                raise HTTPException(CLIENT_CLOSED, "the client closed the connection")
+                raise self._stopped(gone=True, within=within)
             try:
                 self._flags[slot] = 0
                 try:
@@ -268,10 +267,15 @@ class SolverPool:
         )
         if work in done:
             return work.result()
+        raise self._stopped(gone=bool(left and left in done), within=within)
+
+    def _stopped(self, *, gone: bool, within: float | None) -> HTTPException:
+        """Count a stopped call; the error it answers: 499 when its client has gone, else
+        `Overdue`."""
         self.stopped += 1
-        if left and left in done:
-            raise HTTPException(CLIENT_CLOSED, "the client closed the connection")
-        raise Overdue(within or 0.0)
+        if gone:
+            return HTTPException(CLIENT_CLOSED, "the client closed the connection")
+        return Overdue(within or 0.0)
 
     def _replace(self, broken: ProcessPool) -> None:
         """A fresh pool in place of `broken` (once, however many calls met it)."""

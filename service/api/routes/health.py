@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import asyncio
-
 from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse
 
+from service.api.deps import store_call
 from service.api.pool import SolverPool
 from service.api.schemas import Health
 from service.jobs.store import JobStore
@@ -38,8 +37,7 @@ async def health(request: Request) -> JSONResponse:
     workers: Workers = state.workers
     checks = {"store": "ok", "solver_pool": "ok", "job_workers": "ok"}
     try:
-        pinged = asyncio.get_running_loop().run_in_executor(state.store_threads, store.ping)
-        await asyncio.wait_for(pinged, STORE_TIMEOUT)
+        await store_call(state.store_threads, STORE_TIMEOUT, store.ping)
     except TimeoutError:
         checks["store"] = f"no answer within {STORE_TIMEOUT} s"
     except Exception as exc:  # any failure to reach it is the answer

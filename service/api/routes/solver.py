@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 import tempfile
 from collections.abc import Iterator
-from typing import Annotated
+from typing import Annotated, BinaryIO
 
 from fastapi import APIRouter, Query, Request, Response
 from fastapi.exceptions import RequestValidationError
@@ -36,10 +36,17 @@ def simulate_json(scenario: Scenario, samples: int, time_limit: float, folder: s
     body = simulate(scenario, samples=samples, time_limit=time_limit).model_dump_json().encode()
     if len(body) <= SPOOLED:
         return body
-    fd, path = tempfile.mkstemp(suffix=".json", dir=folder)
-    with os.fdopen(fd, "wb") as out:
+    path, out = _spooled(folder, ".json")
+    with out:
         out.write(body)
     return path
+
+
+def _spooled(folder: str, suffix: str) -> tuple[str, BinaryIO]:
+    """A new file in `folder` for an answer to stream (`_file_response`): its path and the
+    file, open for writing."""
+    fd, path = tempfile.mkstemp(suffix=suffix, dir=folder)
+    return path, os.fdopen(fd, "wb")
 
 
 def series_csv(scenario: Scenario, samples: int, time_limit: float, folder: str) -> str:
@@ -58,8 +65,8 @@ def series_csv(scenario: Scenario, samples: int, time_limit: float, folder: str)
             if values is not None:
                 names.append(f"subsystems[{j}].{quantity}")
                 columns.append(values)
-    fd, path = tempfile.mkstemp(suffix=".csv", dir=folder)
-    with os.fdopen(fd, "w") as out:
+    path, out = _spooled(folder, ".csv")
+    with out:
         np.savetxt(
             out,
             np.column_stack(columns),
@@ -71,12 +78,21 @@ def series_csv(scenario: Scenario, samples: int, time_limit: float, folder: str)
     return path
 
 
-def _streamed(path: str, chunk: int = 1 << 16) -> Iterator[bytes]:
-    """The file at `path`, a chunk at a time; removed at once (freed once read or dropped)."""
-    with open(path, "rb") as f:
-        os.unlink(path)
-        while data := f.read(chunk):
-            yield data
+def _file_response(path: str, media_type: str, **headers: str) -> StreamingResponse:
+    """The spooled file at `path` streamed, a chunk at a time, with its length; the file is
+    removed at once (its space freed once it is read or the client is gone)."""
+    f = open(path, "rb")  # closed by `chunks`, once streamed
+    size = os.fstat(f.fileno()).st_size
+    os.unlink(path)
+
+    def chunks(chunk: int = 1 << 16) -> Iterator[bytes]:
+        with f:
+            while data := f.read(chunk):
+                yield data
+
+    return StreamingResponse(
+        chunks(), media_type=media_type, headers={"Content-Length": str(size), **headers}
+    )
 
 
 def _at_most(samples: int, scenario: Scenario, cap: int, hint: str) -> None:
@@ -120,10 +136,7 @@ async def simulate_endpoint(
     )
     if isinstance(body, bytes):
         return Response(body, media_type="application/json")
-    size = os.path.getsize(body)
-    return StreamingResponse(
-        _streamed(body), media_type="application/json", headers={"Content-Length": str(size)}
-    )
+    return _file_response(body, "application/json")
 
 
 @router.post(
@@ -156,8 +169,5 @@ async def simulate_series_endpoint(
     path = await in_pool(
         request, within, series_csv, scenario, samples, cfg.max_simulate_time, folder
     )
-    return StreamingResponse(
-        _streamed(path),
-        media_type="text/csv",
-        headers={"Content-Disposition": 'attachment; filename="series.csv"'},
-    )
+    disposition = 'attachment; filename="series.csv"'
+    return _file_response(path, "text/csv", **{"Content-Disposition": disposition})
