@@ -9,6 +9,7 @@ import os
 import signal
 import time
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import httpx
@@ -142,6 +143,16 @@ def test_a_full_pool_refuses_at_once_with_retry_after() -> None:
     asyncio.run(scenario())
 
 
+@contextmanager
+def _pool(queue: int = 0) -> Iterator[SolverPool]:
+    """One solver process (and `queue` places to wait), shut down after the block."""
+    pool = SolverPool(workers=1, queue=queue)
+    try:
+        yield pool
+    finally:
+        pool.shutdown()
+
+
 def _mark_and_sleep(path: str, seconds: float) -> None:
     """Write this process's pid to `path`, then sleep (a call that is surely running)."""
     Path(path).write_text(str(os.getpid()))
@@ -182,12 +193,9 @@ def test_abandoned_and_overdue_calls_are_stopped_and_their_process_replaced(
         assert await pool.run(abs, -2) == 2
         assert pool.stopped == 2 and pool.pending == 0
 
-    pool = SolverPool(workers=1, queue=0)
     left = asyncio.Event()
-    try:
+    with _pool() as pool:
         asyncio.run(scenario())
-    finally:
-        pool.shutdown()
 
 
 def _mark_and_poll(path: str) -> None:
@@ -216,11 +224,8 @@ def test_a_call_that_polls_is_stopped_and_keeps_its_process(tmp_path: Path) -> N
         assert await pool.run(os.getpid) == int(mark.read_text())  # the same process
         assert pool.stopped == 1
 
-    pool = SolverPool(workers=1, queue=0)
-    try:
+    with _pool() as pool:
         asyncio.run(scenario())
-    finally:
-        pool.shutdown()
 
 
 def test_a_waiting_call_whose_client_goes_costs_no_process(tmp_path: Path) -> None:
@@ -243,11 +248,8 @@ def test_a_waiting_call_whose_client_goes_costs_no_process(tmp_path: Path) -> No
         assert await pool.run(os.getpid) == int(mark.read_text())  # the same process
         assert pool.stopped == 1 and pool.pending == 0
 
-    pool = SolverPool(workers=1, queue=1)
-    try:
+    with _pool(queue=1) as pool:
         asyncio.run(scenario())
-    finally:
-        pool.shutdown()
 
 
 def test_a_pool_that_gives_up_on_an_idle_death_is_revived() -> None:
@@ -262,11 +264,8 @@ def test_a_pool_that_gives_up_on_an_idle_death_is_revived() -> None:
         assert not pool.revive()  # once
         assert await pool.run(os.getpid) not in (child, os.getpid())
 
-    pool = SolverPool(workers=1, queue=0)
-    try:
+    with _pool() as pool:
         asyncio.run(scenario())
-    finally:
-        pool.shutdown()
 
 
 def test_the_work_of_a_client_that_gives_up_is_stopped(tmp_path: Path) -> None:
