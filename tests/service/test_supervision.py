@@ -168,6 +168,7 @@ def test_abandoned_and_overdue_calls_are_stopped_and_their_process_replaced(
     async def stopped(mark: Path, **how: object) -> int:
         call = asyncio.create_task(pool.run(_mark_and_sleep, str(mark), 600.0, **how))  # type: ignore[arg-type]
         while not mark.exists():  # running
+            assert not call.done(), "stopped before it ran: a busy machine needs a longer deadline"
             await asyncio.sleep(0.05)
         if "gone" not in how:
             with pytest.raises(Overdue) as overdue:
@@ -187,7 +188,7 @@ def test_abandoned_and_overdue_calls_are_stopped_and_their_process_replaced(
         _until(lambda: not alive(killed), "the abandoned call's process lives on")
         second = await pool.run(os.getpid)
         assert second != first
-        killed = await stopped(tmp_path / "b", within=1.0)
+        killed = await stopped(tmp_path / "b", within=5.0)
         assert killed == second
         _until(lambda: not alive(killed), "the overdue call's process lives on")
         assert await pool.run(abs, -2) == 2
@@ -233,9 +234,9 @@ def test_a_waiting_call_whose_client_goes_costs_no_process(tmp_path: Path) -> No
     a process, so no process is killed for it (pebble would have handed it to one)."""
 
     async def scenario() -> None:
-        mark = tmp_path / "running"
-        running = asyncio.create_task(pool.run(_mark_and_sleep, str(mark), 2.0))
-        while not mark.exists():
+        mark, done = tmp_path / "running", asyncio.Event()
+        running = asyncio.create_task(pool.run(_mark_and_poll, str(mark), gone=done.wait))
+        while not mark.exists():  # it holds the only process until `done`
             await asyncio.sleep(0.05)
         left = asyncio.Event()
         waiting = asyncio.create_task(pool.run(os.getpid, gone=left.wait))
@@ -244,9 +245,12 @@ def test_a_waiting_call_whose_client_goes_costs_no_process(tmp_path: Path) -> No
         with pytest.raises(HTTPException) as closed:
             await waiting
         assert closed.value.status_code == CLIENT_CLOSED
-        await running  # undisturbed
+        assert not running.done()  # undisturbed
+        done.set()  # then it stops by itself, keeping its process
+        with pytest.raises(HTTPException):
+            await running
         assert await pool.run(os.getpid) == int(mark.read_text())  # the same process
-        assert pool.stopped == 1 and pool.pending == 0
+        assert pool.stopped == 2 and pool.pending == 0
 
     with _pool(queue=1) as pool:
         asyncio.run(scenario())
