@@ -630,6 +630,39 @@ components:
           title: Damping Ratio
           description: Modal damping ratio zeta, -.
           default: 0.0
+        spans:
+          anyOf:
+          - items:
+              type: number
+              maximum: 1.0e+30
+              exclusiveMinimum: 0.0
+            type: array
+            maxItems: 10
+            minItems: 1
+          - type: 'null'
+          title: Spans
+          description: 'Span lengths from the left end, m, over pinned intermediate
+            supports; their sum is `length`. Default: one span.'
+        supports:
+          prefixItems:
+          - type: string
+            enum:
+            - pinned
+            - clamped
+            - free
+          - type: string
+            enum:
+            - pinned
+            - clamped
+            - free
+          type: array
+          maxItems: 2
+          minItems: 2
+          title: Supports
+          description: 'Left and right end: pinned, clamped or free.'
+          default:
+          - pinned
+          - pinned
       additionalProperties: false
       type: object
       required:
@@ -639,7 +672,10 @@ components:
       - cross_section_area
       - density
       title: Beam
-      description: Simply supported Euler-Bernoulli beam.
+      description: 'Uniform Euler-Bernoulli beam: one span or several continuous ones
+        over pinned
+
+        intermediate supports, each end pinned, clamped or free.'
     BeamResult:
       properties:
         natural_frequencies:
@@ -650,6 +686,14 @@ components:
           description: Unloaded natural frequencies, Hz.
         midspan_deflection:
           $ref: '#/components/schemas/Peak'
+          description: Deflection at `Beam.midspan` (the middle of the longest span),
+            m.
+        stations:
+          items:
+            $ref: '#/components/schemas/StationResult'
+          type: array
+          title: Stations
+          description: Peaks at the scenario's stations, in their order.
       additionalProperties: false
       type: object
       required:
@@ -1165,8 +1209,17 @@ components:
             $ref: '#/components/schemas/Subsystem'
           type: array
           maxItems: 16
-          minItems: 1
           title: Subsystems
+          description: Subsystems on the beam or riding on loads; may be empty (the
+            beam alone).
+        stations:
+          items:
+            type: number
+          type: array
+          maxItems: 64
+          title: Stations
+          description: Points along the beam, m, where its deflection and acceleration
+            peaks are reported.
         duration:
           anyOf:
           - type: number
@@ -1195,7 +1248,6 @@ components:
       required:
       - beam
       - loads
-      - subsystems
       title: Scenario
       description: 'One simulation: a beam, its loads and the subsystems on it.'
     ScenarioValue:
@@ -1228,12 +1280,17 @@ components:
             type: number
           type: array
           title: Midspan Deflection
-          description: u(l/2, t), m.
+          description: u at `Beam.midspan`, m.
         subsystems:
           items:
             $ref: '#/components/schemas/SubsystemSeries'
           type: array
           title: Subsystems
+        stations:
+          items:
+            $ref: '#/components/schemas/StationSeries'
+          type: array
+          title: Stations
       additionalProperties: false
       type: object
       required:
@@ -1294,6 +1351,47 @@ components:
       - wall_time
       title: SolverInfo
       description: Which path computed the result.
+    StationResult:
+      properties:
+        position:
+          type: number
+          title: Position
+          description: Where along the beam, m.
+        deflection:
+          $ref: '#/components/schemas/Peak'
+          description: Beam deflection u(x, t), m.
+        acceleration:
+          $ref: '#/components/schemas/Peak'
+          description: Beam acceleration u_tt(x, t), m/s^2.
+      additionalProperties: false
+      type: object
+      required:
+      - position
+      - deflection
+      - acceleration
+      title: StationResult
+      description: The beam's peaks at one station.
+    StationSeries:
+      properties:
+        deflection:
+          items:
+            type: number
+          type: array
+          title: Deflection
+          description: u(x, t), m.
+        acceleration:
+          items:
+            type: number
+          type: array
+          title: Acceleration
+          description: u_tt(x, t), m/s^2.
+      additionalProperties: false
+      type: object
+      required:
+      - deflection
+      - acceleration
+      title: StationSeries
+      description: Sampled histories of the beam at one station.
     Status:
       type: string
       enum:

@@ -77,6 +77,19 @@ class DesignProblem(_Model):
     )
     time_limit: Real = Field(60.0, gt=0.0, le=MAX_TIME_LIMIT, description="Wall-time budget, s.")
 
+    @field_validator("scenarios")
+    @classmethod
+    def _fast_enough(cls, scenarios: list[Scenario]) -> list[Scenario]:
+        for i, scn in enumerate(scenarios):
+            if scn.load_model == LoadModel.moving_mass and not scn.beam.simply_supported:
+                raise ValueError(
+                    f"scenarios[{i}].load_model: moving_mass on a beam other than one "
+                    "pinned-pinned span is simulated by time integration only, too slow to "
+                    "tune an absorber on; give linear_inertia or moving_force (the "
+                    "optimum is then checked under moving_mass)"
+                )
+        return scenarios
+
     @field_validator("subsystem")
     @classmethod
     def _subsystem_exists(cls, j: int, info: ValidationInfo) -> int:

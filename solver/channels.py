@@ -1,7 +1,8 @@
 """The layout of a simulation's output channels, the same on every path.
 
 Channel 0 is the midspan deflection (m); then each subsystem has `PER_SUBSYSTEM` channels in
-`solver.models.QUANTITIES` order. The closed form, the time integration and the result
+`solver.models.QUANTITIES` order; then each station of the scenario has `PER_STATION`
+channels in `STATION_QUANTITIES` order. The closed form, the time integration and the result
 builder read and write channels only through these functions.
 """
 
@@ -11,6 +12,10 @@ from solver.models import QUANTITIES
 
 #: Output channels per subsystem, in `solver.models.QUANTITIES` order.
 PER_SUBSYSTEM = len(QUANTITIES)
+#: What a station reports: the beam's deflection there (m) and its acceleration (m/s^2).
+STATION_QUANTITIES = ("deflection", "acceleration")
+#: Output channels per station.
+PER_STATION = len(STATION_QUANTITIES)
 #: The midspan deflection's channel.
 MIDSPAN = 0
 
@@ -25,6 +30,12 @@ def first(j: int) -> int:
     return 1 + PER_SUBSYSTEM * j
 
 
-def count(subsystems: int) -> int:
-    """Number of output channels of a scenario with `subsystems` subsystems."""
-    return first(subsystems)
+def station(subsystems: int, k: int, quantity: str) -> int:
+    """Index of station k's `quantity` in a scenario with `subsystems` subsystems."""
+    return first(subsystems) + PER_STATION * k + STATION_QUANTITIES.index(quantity)
+
+
+def count(subsystems: int, stations: int = 0) -> int:
+    """Number of output channels of a scenario with `subsystems` subsystems and `stations`
+    stations."""
+    return first(subsystems) + PER_STATION * stations

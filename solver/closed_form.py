@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+from numpy.typing import NDArray
 
 from solver.channels import PER_SUBSYSTEM
 from solver.errors import SolverError
@@ -25,9 +26,9 @@ from solver.system import (
     events,
     inertia_ratio,
     mode_shapes,
+    modes_of,
     on_beam,
     subsystem_matrices,
-    wavenumbers,
 )
 
 
@@ -85,23 +86,33 @@ def segments(scn: Scenario, mats: Sequence[SubsystemMatrices] | None = None) -> 
     return out
 
 
-def _beam_forcing(scn: Scenario, active: list[int], t0: float) -> ExpSum:
-    """Modal forcing on the beam state ``[q_1, q_1', q_2, ...]`` before division by 1 + R."""
+def _beam_forcing(scn: Scenario, active: list[int], t0: float, length: float) -> ExpSum:
+    """Modal forcing on the beam state ``[q_1, q_1', q_2, ...]`` before division by 1 + R, on
+    the segment from `t0` of `length` (s)."""
     n = scn.modes
-    kappa = wavenumbers(scn)
+    modes = modes_of(scn)
     scale = 2.0 * scn.gravity / scn.beam.total_mass
     s, a = [], []
     for i in active:
         ld = scn.loads[i]
-        omega = kappa * ld.speed
-        phase = omega * (t0 - ld.entry_time)
-        col = np.zeros((2 * n, n), complex)
-        col[2 * np.arange(n) + 1, np.arange(n)] = -1j * scale * ld.mass * np.exp(1j * phase)
-        s.append(1j * omega)
+        exps, coef, mode = modes.along(*_travel(scn, i, t0, length))
+        col = np.zeros((2 * n, exps.size), complex)
+        col[2 * mode + 1, np.arange(exps.size)] = scale * ld.mass * coef
+        s.append(exps)
         a.append(col)
     if not s:
         return ExpSum.zero(2 * n)
-    return ExpSum(np.concatenate(s), np.zeros(n * len(s), np.int64), np.concatenate(a, axis=1))
+    s_all = np.concatenate(s)
+    return ExpSum(s_all, np.zeros(s_all.size, np.int64), np.concatenate(a, axis=1)).merged()
+
+
+def _travel(scn: Scenario, i: int, t0: float, length: float) -> tuple[float, float, int]:
+    """Load i's position at `t0` (m), its speed (m/s) and the span it crosses on the segment
+    (found at the segment's middle, so that a start a rounding short of a support counts)."""
+    ld = scn.loads[i]
+    x0 = ld.speed * (t0 - ld.entry_time)
+    span = int(modes_of(scn).span(x0 + 0.5 * ld.speed * length))
+    return x0, ld.speed, span
 
 
 def _beam_eigen(omega: Real, zeta: float, ratio: float) -> Eigen:
@@ -157,6 +168,19 @@ def _subsystem_outputs(x: ExpSum, y: ExpSum, mats: SubsystemMatrices) -> ExpSum:
     )
 
 
+def _stations(scn: Scenario, state: ExpSum, pq: Real, pv: Real) -> list[ExpSum]:
+    """Each station's deflection and acceleration (`solver.channels.STATION_QUANTITIES`)
+    from a state whose modal displacements and velocities rows `pq` and `pv` select."""
+    if not scn.stations:
+        return []
+    phi = mode_shapes(scn, np.asarray(scn.stations, float)).T  # (S, n)
+    deflection = state.project(phi @ pq)
+    acceleration = state.project(phi @ pv).derivative()
+    both = concat(deflection, acceleration)
+    order = np.arange(2 * len(scn.stations)).reshape(2, -1).T.ravel()  # interleaved
+    return [both.project(np.eye(both.channels)[order])]
+
+
 def _base_input(y: ExpSum, mats: SubsystemMatrices) -> ExpSum:
     """Subsystem forcing ``b_y Y + b_v Y'`` on its state channels."""
     if not y.q.any():
@@ -165,15 +189,18 @@ def _base_input(y: ExpSum, mats: SubsystemMatrices) -> ExpSum:
     return yy.project(np.stack([mats.b_y, mats.b_v], axis=1))
 
 
-def _riding_base(q: ExpSum, omegas: Real, phases: Real) -> ExpSum:
-    """``Y = sum_m q_m(t) sin(omegas[m] t + phases[m])``: the beam under a moving point."""
-    m, k = np.nonzero(q.a)
-    coef = q.a[m, k]
-    up = -0.5j * np.exp(1j * phases[m])
-    s = np.concatenate([q.s[k] + 1j * omegas[m], q.s[k] - 1j * omegas[m]])
-    return ExpSum(
-        s, np.concatenate([q.q[k], q.q[k]]), np.concatenate([coef * up, coef * np.conj(up)])[None]
-    ).merged()
+def _riding_base(q: ExpSum, exps: Complex, coef: Complex, mode: NDArray[np.int64]) -> ExpSum:
+    """``Y = sum_m q_m(t) phi_m(x(t))`` under a moving point, with ``phi_m(x(t)) =
+    Re sum_r coef[r] exp(exps[r] t)`` over terms r of mode ``mode[r]`` (`Modes.along`):
+    ``Re u Re w = (Re(u w) + Re(u conj(w))) / 2``."""
+    rows = q.a[mode]  # (R, K): the modal coordinate of each shape term
+    s = np.concatenate([(q.s + exps[:, None]).ravel(), (q.s + np.conj(exps)[:, None]).ravel()])
+    a = np.concatenate(
+        [(0.5 * rows * coef[:, None]).ravel(), (0.5 * rows * np.conj(coef)[:, None]).ravel()]
+    )
+    p = np.concatenate([np.broadcast_to(q.q, rows.shape).ravel()] * 2)
+    keep = a != 0
+    return ExpSum(s[keep], p[keep], a[keep][None]).merged()
 
 
 def _beam(
@@ -183,20 +210,19 @@ def _beam(
     n = scn.modes
     ratio = inertia_ratio(scn, active)
     eig = _beam_eigen(beam_omegas(scn), scn.beam.damping_ratio, ratio)
-    forcing = _beam_forcing(scn, active, t0)
+    forcing = _beam_forcing(scn, active, t0, length)
     beam = respond(eig, ExpSum(forcing.s, forcing.q, forcing.a / (1.0 + ratio)), z_beam, length)
     return beam, beam.project(_q_rows(n, 2 * n))
 
 
-def _base(scn: Scenario, j: int, q: ExpSum, active: list[int], t0: float) -> ExpSum:
-    """Base motion Y (m) of subsystem j from the modal displacements q on one segment."""
+def _base(scn: Scenario, j: int, q: ExpSum, active: list[int], t0: float, length: float) -> ExpSum:
+    """Base motion Y (m) of subsystem j from the modal displacements q on the segment from
+    `t0` of `length` (s)."""
     sub = scn.subsystems[j]
     if sub.position is not None:
         return q.project(mode_shapes(scn, sub.position)[None, :])
     if sub.on_load in active:
-        ld = scn.loads[sub.on_load]
-        omega = wavenumbers(scn) * ld.speed
-        return _riding_base(q, omega, omega * (t0 - ld.entry_time))
+        return _riding_base(q, *modes_of(scn).along(*_travel(scn, sub.on_load, t0, length)))
     return ExpSum.zero(1)
 
 
@@ -212,7 +238,7 @@ def base_motions(scn: Scenario, j: int) -> list[tuple[float, float, ExpSum]]:
             continue
         active = on_beam(scn, 0.5 * (t0 + t1))
         beam, q = _beam(scn, active, float(t0), z_beam, float(t1 - t0))
-        out.append((float(t0), float(t1 - t0), _base(scn, j, q, active, float(t0))))
+        out.append((float(t0), float(t1 - t0), _base(scn, j, q, active, float(t0), float(t1 - t0))))
         z_beam = beam(np.array([t1 - t0]))[:, 0]
     return out
 
@@ -229,13 +255,15 @@ def cascade(
     """One-way segment from beam state `z_beam` and subsystem states `z_subs` at `t0` (s):
     the output channels over `length` (s), and the beam's and subsystems' states at its end."""
     beam, q = _beam(scn, active, t0, z_beam, length)
-    parts = [q.project(mode_shapes(scn, 0.5 * scn.beam.length)[None, :])]
+    parts = [q.project(mode_shapes(scn, scn.beam.midspan)[None, :])]
     new_subs = []
     for j, (mt, x0) in enumerate(zip(mats, z_subs, strict=True)):
-        y = _base(scn, j, q, active, t0)
+        y = _base(scn, j, q, active, t0, length)
         x = respond(mt.eigen, _base_input(y, mt), x0, length)
         parts.append(_subsystem_outputs(x, y, mt))
         new_subs.append(x(np.array([length]))[:, 0])
+    n = scn.modes
+    parts += _stations(scn, beam, _q_rows(n, 2 * n), _q_rows(n, 2 * n, 1))
     return concat(*parts), beam(np.array([length]))[:, 0], new_subs
 
 
@@ -252,7 +280,7 @@ def coupled(
     n = scn.modes
     ratio = inertia_ratio(scn, active)
     omega = beam_omegas(scn)
-    forcing = _beam_forcing(scn, active, t0)
+    forcing = _beam_forcing(scn, active, t0, length)
     total = 2 * n + sum(m.size for m in mats)
     F = np.zeros((total, total))
     i = np.arange(n)
@@ -283,12 +311,13 @@ def coupled(
     )
     z0 = np.concatenate([z_beam, *z_subs])
     state = respond(Eigen.of(F), u, z0, length)
-    parts = [state.project((mode_shapes(scn, 0.5 * scn.beam.length) @ pq)[None, :])]
+    parts = [state.project((mode_shapes(scn, scn.beam.midspan) @ pq)[None, :])]
     for sub, mt, o in zip(scn.subsystems, mats, offsets, strict=True):
         assert sub.position is not None
         x = state.project(np.eye(total)[o : o + mt.size])
         y = state.project((mode_shapes(scn, sub.position) @ pq)[None, :])
         parts.append(_subsystem_outputs(x, y, mt))
+    parts += _stations(scn, state, pq, pv)
     end = state(np.array([length]))[:, 0]
     subs = [end[o : o + mt.size] for o, mt in zip(offsets, mats, strict=True)]
     return concat(*parts), end[: 2 * n], subs

@@ -54,6 +54,7 @@ from solver.system import (
     beam_omegas,
     events,
     inertia_ratio,
+    modes_of,
     on_beam,
     subsystem_matrices,
     wavenumbers,
@@ -178,6 +179,12 @@ class Layout:
         return 2 * self.omega.size + SUB * self.sub_pos.size
 
 
+def covers(scn: Scenario) -> bool:
+    """Whether the collocation covers `scn`: modes ``sin(m pi x / l)`` (one pinned-pinned
+    span), whose harmonic recurrence its kernels evaluate."""
+    return modes_of(scn).sines
+
+
 def layout(scn: Scenario, mats: list[SubsystemMatrices]) -> Layout:
     """The kernels' view of `scn` with subsystem state matrices `mats`."""
     J = len(mats)
@@ -193,9 +200,12 @@ def layout(scn: Scenario, mats: list[SubsystemMatrices]) -> Layout:
         else:
             assert sub.on_load is not None
             ride[j] = sub.on_load
-    kappa = wavenumbers(scn)
-    # the kernels' mode shapes take harmonic wavenumbers (`_harmonics`)
-    assert np.allclose(kappa, kappa[0] * np.arange(1.0, kappa.size + 1.0), rtol=1e-13, atol=0.0)
+    if not covers(scn):
+        raise SolverError(
+            "`beam`: the collocation covers one pinned-pinned span; other supports and "
+            "spans take the closed form or the time integration"
+        )
+    kappa = wavenumbers(scn)  # harmonic: the kernels' mode shapes are `_harmonics`
     return Layout(
         omega=beam_omegas(scn),
         kappa=kappa,

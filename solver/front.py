@@ -8,6 +8,7 @@ from typing import Literal
 import numpy as np
 
 from solver import channels, closed_form, collocation
+from solver.channels import STATION_QUANTITIES
 from solver.collocation import collocate
 from solver.errors import SolverError
 from solver.expsum import DefectiveError, ExpSum, Real
@@ -21,6 +22,8 @@ from solver.models import (
     Series,
     SimulationResult,
     SolverInfo,
+    StationResult,
+    StationSeries,
     SubsystemPeaks,
     SubsystemResult,
     SubsystemSeries,
@@ -49,7 +52,8 @@ def simulate(
     method : {'auto', 'closed_form', 'collocation', 'time_integration'}
         "auto" takes the closed form whenever it applies (``moving_force`` and
         ``linear_inertia`` loads, unless a riding subsystem is coupled both ways), else the
-        collocation (`solver.collocation`: every model, moving mass included), which for
+        collocation (`solver.collocation`: every model, moving mass included, on one
+        pinned-pinned span without stations; else the time integration), which for
         one-way absorbers on a beam already collocated solves only the absorber's subsystem,
         exactly, on the kept base motion. "collocation" collocates the whole scenario.
         "time_integration" is scipy's explicit integrator, the independent check.
@@ -65,7 +69,10 @@ def simulate(
         raise SolverError(f"`samples` must be in [0, {MAX_SAMPLES}], got {samples}")
     auto = method == "auto"
     if auto:
-        method = "closed_form" if closed_form.applies(scenario) else "collocation"
+        if closed_form.applies(scenario):
+            method = "closed_form"
+        else:
+            method = _stepped(scenario)
     start = time.perf_counter()
     mats = [subsystem_matrices(s) for s in scenario.subsystems]
     t_series = np.linspace(0.0, scenario.window, samples) if samples else np.zeros(0)
@@ -75,7 +82,7 @@ def simulate(
         except DefectiveError:
             if not auto:
                 raise
-            return simulate(scenario, samples, method="collocation", time_limit=time_limit)
+            return simulate(scenario, samples, method=_stepped(scenario), time_limit=time_limit)
         values, times = peaks(segs)
         series = sample(segs, t_series) if samples else None
     elif method == "collocation":
@@ -90,6 +97,12 @@ def simulate(
         )
     wall = time.perf_counter() - start
     return _result(scenario, mats, method, values, times, t_series, series, wall)
+
+
+def _stepped(scn: Scenario) -> Literal["collocation", "time_integration"]:
+    """The path where the closed form does not apply: the collocation where it covers the
+    beam and no station is asked, else the time integration."""
+    return "collocation" if collocation.covers(scn) and not scn.stations else "time_integration"
 
 
 def base_motions(scenario: Scenario, subsystem: int) -> list[tuple[float, float, ExpSum]]:
@@ -131,13 +144,22 @@ def _result(
             if sub.absorber is None:
                 hist.pop("absorber_stroke")
             sub_series.append(SubsystemSeries(**hist))
+    J = len(scn.subsystems)
+
+    def peak(c: int) -> Peak:
+        return Peak(value=float(values[c]), time=float(times[c]))
+
+    at = [[channels.station(J, k, q) for q in STATION_QUANTITIES] for k in range(len(scn.stations))]
+    stations = [
+        StationResult(position=x, deflection=peak(d), acceleration=peak(a))
+        for x, (d, a) in zip(scn.stations, at, strict=True)
+    ]
     return SimulationResult(
         duration=scn.window,
         beam=BeamResult(
             natural_frequencies=(beam_omegas(scn) / (2 * np.pi)).tolist(),
-            midspan_deflection=Peak(
-                value=float(values[channels.MIDSPAN]), time=float(times[channels.MIDSPAN])
-            ),
+            midspan_deflection=peak(channels.MIDSPAN),
+            stations=stations,
         ),
         subsystems=subs,
         series=None
@@ -146,6 +168,10 @@ def _result(
             time=t_series.tolist(),
             midspan_deflection=series[channels.MIDSPAN].tolist(),
             subsystems=sub_series,
+            stations=[
+                StationSeries(deflection=series[d].tolist(), acceleration=series[a].tolist())
+                for d, a in at
+            ],
         ),
         solver=SolverInfo(method=method, modes=scn.modes, wall_time=wall),
     )

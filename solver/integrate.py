@@ -23,14 +23,14 @@ from solver import channels, tolerances
 from solver.errors import SolverError
 from solver.expsum import Real
 from solver.models import Coupling, LoadModel, Scenario
+from solver.modes import Modes
 from solver.system import (
     SubsystemMatrices,
-    beam_omegas,
     events,
     inertia_ratio,
+    modes_of,
     on_beam,
     subsystem_matrices,
-    wavenumbers,
 )
 from solver.tolerances import INTEGRATE_CANDIDATES, SAMPLES_PER_PERIOD
 
@@ -43,7 +43,7 @@ class _Model:
     scn: Scenario
     mats: list[SubsystemMatrices]
     omega: Real
-    kappa: Real
+    modes: Modes
     offsets: list[int]
     size: int
 
@@ -61,8 +61,7 @@ class _Model:
         """Base motion Y (m) and its rate Y' (m/s) of subsystem j; y of shape (size, T)."""
         n = self.scn.modes
         x, v, on = self.mount(j, t, active)
-        phi = np.sin(np.multiply.outer(self.kappa, x))
-        dphi = self.kappa[:, None] * np.cos(np.multiply.outer(self.kappa, x))
+        phi, dphi = self.modes.shapes(x), self.modes.slopes(x)
         q, qd = y[:n], y[n : 2 * n]
         yb = np.einsum("mt,mt->t", phi, q)
         yv = np.einsum("mt,mt->t", phi, qd) + v * np.einsum("mt,mt->t", dphi, q)
@@ -80,10 +79,9 @@ class _Model:
         for i in active:
             ld = scn.loads[i]
             x = ld.speed * (t - ld.entry_time)
-            phi = np.sin(self.kappa * x)
+            phi = self.modes.shapes(x)
             if scn.load_model == LoadModel.moving_mass:
-                dphi = self.kappa * np.cos(self.kappa * x)
-                ddphi = -(self.kappa**2) * phi
+                dphi, ddphi = self.modes.slopes(x), self.modes.curvatures(x)
                 conv = 2.0 * ld.speed * (dphi @ qd) + ld.speed**2 * (ddphi @ q)
                 force += gain * ld.mass * phi * (scn.gravity - conv)
                 extra = gain * ld.mass * np.outer(phi, phi)
@@ -102,7 +100,7 @@ class _Model:
                 pos, _, on = self.mount(j, tt, active)
                 if on[0]:
                     f = mt.force_x @ xs - mt.stiffness * yb[0] - mt.damping * yv[0]
-                    force += gain * f * np.sin(self.kappa * pos[0])
+                    force += gain * f * self.modes.shapes(pos[0])
         dy[:n] = qd
         if matrix is None:
             dy[n : 2 * n] = force / mass
@@ -113,7 +111,7 @@ class _Model:
     def outputs(self, t: Real, y: Real, active: list[int]) -> Real:
         """The output channels (`solver.channels`) at times t; y of shape (size, T)."""
         n = self.scn.modes
-        mid = np.sin(self.kappa * 0.5 * self.scn.beam.length) @ y[:n]
+        mid = self.modes.shapes(self.scn.beam.midspan) @ y[:n]
         rows = [mid[None, :]]
         for j, (mt, o) in enumerate(zip(self.mats, self.offsets, strict=True)):
             xs = y[o : o + mt.size]
@@ -121,6 +119,14 @@ class _Model:
             w = mt.outputs @ xs
             acc = (mt.A @ xs)[1] + mt.b_y[1] * yb + mt.b_v[1] * yv
             rows.append(np.stack([w[0], w[1], acc, w[0] - yb, w[2], yb]))
+        if self.scn.stations:
+            phi = self.modes.shapes(np.asarray(self.scn.stations, float)).T  # (S, n)
+            qdd = np.stack(
+                [self.rhs(float(ti), y[:, i], active)[n : 2 * n] for i, ti in enumerate(t)], axis=1
+            )
+            both = np.empty((2 * phi.shape[0], t.size))
+            both[0::2], both[1::2] = phi @ y[:n], phi @ qdd  # `channels.STATION_QUANTITIES`
+            rows.append(both)
         return np.vstack(rows)
 
 
@@ -130,7 +136,8 @@ def _model(scn: Scenario) -> _Model:
     for m in mats:
         offsets.append(off)
         off += m.size
-    return _Model(scn, mats, beam_omegas(scn), wavenumbers(scn), offsets, off)
+    modes = modes_of(scn)
+    return _Model(scn, mats, modes.omega, modes, offsets, off)
 
 
 @dataclass(frozen=True)
@@ -194,7 +201,7 @@ def integrate(
     t_ev = events(scn)
     end = end_time(time_limit)
     rhs = _bounded(md.rhs, end, scn) if end < math.inf or _STOP.get() else md.rhs
-    ch = channels.count(len(scn.subsystems))
+    ch = channels.count(len(scn.subsystems), len(scn.stations))
     values, times = np.zeros(ch), np.zeros(ch)
     t_series = np.linspace(0.0, scn.window, samples) if samples else np.zeros(0)
     series = np.zeros((ch, samples)) if samples else None

@@ -5,6 +5,7 @@ The same pydantic models validate Python calls and HTTP bodies. All quantities a
 
 from __future__ import annotations
 
+import math
 from enum import StrEnum
 from typing import Annotated, Literal, get_args
 
@@ -18,12 +19,16 @@ from pydantic import (
     model_validator,
 )
 
+from solver.modes import unstable
+
 #: Largest number of beam modes a scenario may ask for.
 MAX_MODES = 500
 #: Largest number of moving loads in one scenario.
 MAX_LOADS = 50
 #: Largest number of subsystems in one scenario.
 MAX_SUBSYSTEMS = 16
+#: Largest number of stations (beam points reported) in one scenario.
+MAX_STATIONS = 64
 #: Largest simulated window, s.
 MAX_DURATION = 3600.0
 #: Bound on ``modes * (loads + subsystems) * duration`` (mode-seconds), the work a scenario asks.
@@ -76,8 +81,17 @@ class Coupling(StrEnum):
     two_way = "two_way"
 
 
+Support = Literal["pinned", "clamped", "free"]
+#: Largest number of spans of a continuous beam.
+MAX_SPANS = 10
+#: Shortest span, as a share of the beam's length (shorter ones make the modes' conditions
+#: singular to rounding).
+MIN_SPAN_SHARE = 1e-3
+
+
 class Beam(_Model):
-    """Simply supported Euler-Bernoulli beam."""
+    """Uniform Euler-Bernoulli beam: one span or several continuous ones over pinned
+    intermediate supports, each end pinned, clamped or free."""
 
     length: Positive = Field(description="Span l, m.")
     youngs_modulus: Positive = Field(description="Young's modulus E, Pa.")
@@ -85,6 +99,73 @@ class Beam(_Model):
     cross_section_area: Positive = Field(description="Cross-section area A, m^2.")
     density: Positive = Field(description="Density rho, kg/m^3.")
     damping_ratio: Real = Field(0.0, ge=0.0, lt=1.0, description="Modal damping ratio zeta, -.")
+    spans: tuple[Positive, ...] | None = Field(
+        None,
+        min_length=1,
+        max_length=MAX_SPANS,
+        description="Span lengths from the left end, m, over pinned intermediate supports; "
+        "their sum is `length`. Default: one span.",
+    )
+    supports: tuple[Support, Support] = Field(
+        ("pinned", "pinned"), description="Left and right end: pinned, clamped or free."
+    )
+
+    @field_validator("spans")
+    @classmethod
+    def _sum(
+        cls, spans: tuple[float, ...] | None, info: ValidationInfo
+    ) -> tuple[float, ...] | None:
+        length = info.data.get("length")
+        if spans is not None and length is not None:
+            total = math.fsum(spans)
+            if abs(total - length) > 1e-9 * length:
+                raise ValueError(f"their sum {total:.12g} m differs from `length` {length:.12g} m")
+            short = min(spans)
+            if short < MIN_SPAN_SHARE * length:
+                raise ValueError(
+                    f"a span of {short:.6g} m is less than {MIN_SPAN_SHARE:g} of the length "
+                    f"{length:.6g} m: merge it into its neighbour or clamp that end"
+                )
+        return spans
+
+    @field_validator("supports", mode="before")
+    @classmethod
+    def _two(cls, supports: object) -> object:
+        if isinstance(supports, list | tuple) and len(supports) != 2:
+            raise ValueError(f"give 2 items, the left end and the right, got {len(supports)}")
+        return supports
+
+    @field_validator("supports")
+    @classmethod
+    def _stable(cls, supports: tuple[str, str], info: ValidationInfo) -> tuple[str, str]:
+        if "spans" not in info.data:
+            return supports
+        spans = info.data["spans"]
+        count = 1 if spans is None else len(spans)
+        if unstable(count, supports):
+            raise ValueError(
+                f"{list(supports)} over {count} span(s) leave the beam free to move as a "
+                "rigid body; clamp an end or support it at two points at least"
+            )
+        return supports
+
+    @property
+    def span_lengths(self) -> tuple[float, ...]:
+        """The spans, m (one span of `length` by default)."""
+        return (self.length,) if self.spans is None else tuple(self.spans)
+
+    @property
+    def simply_supported(self) -> bool:
+        """Whether the beam is one pinned-pinned span (modes ``sin(m pi x / l)``)."""
+        return len(self.span_lengths) == 1 and self.supports == ("pinned", "pinned")
+
+    @property
+    def midspan(self) -> float:
+        """Where ``midspan_deflection`` is taken, m: the middle of the longest span (the
+        first of equal ones); ``length / 2`` for one span."""
+        spans = self.span_lengths
+        k = max(range(len(spans)), key=lambda i: (spans[i], -i))
+        return math.fsum(spans[:k]) + 0.5 * spans[k]
 
     @property
     def mass_per_length(self) -> float:
@@ -141,7 +222,17 @@ class Scenario(_Model):
         "approximation) or moving_force.",
     )
     coupling: Coupling = Coupling.one_way
-    subsystems: list[Subsystem] = Field(min_length=1, max_length=MAX_SUBSYSTEMS)
+    subsystems: list[Subsystem] = Field(
+        default_factory=list,
+        max_length=MAX_SUBSYSTEMS,
+        description="Subsystems on the beam or riding on loads; may be empty (the beam alone).",
+    )
+    stations: list[Real] = Field(
+        default_factory=list,
+        max_length=MAX_STATIONS,
+        description="Points along the beam, m, where its deflection and acceleration peaks "
+        "are reported.",
+    )
     duration: Real | None = Field(
         None,
         gt=0.0,
@@ -170,6 +261,15 @@ class Scenario(_Model):
                     )
         return subs
 
+    @field_validator("stations")
+    @classmethod
+    def _on_beam(cls, stations: list[float], info: ValidationInfo) -> list[float]:
+        beam = info.data.get("beam")
+        for k, x in enumerate(stations):
+            if beam is not None and not 0.0 <= x <= beam.length:
+                raise ValueError(f"stations[{k}]: {x} m is outside the beam [0, {beam.length}] m")
+        return stations
+
     @field_validator("duration")
     @classmethod
     def _window(cls, duration: float | None, info: ValidationInfo) -> float | None:
@@ -187,7 +287,7 @@ class Scenario(_Model):
     @classmethod
     def _work(cls, modes: int, info: ValidationInfo) -> int:
         beam, loads, subs = (info.data.get(k) for k in ("beam", "loads", "subsystems"))
-        if beam is None or not loads or not subs or "duration" not in info.data:
+        if beam is None or not loads or subs is None or "duration" not in info.data:
             return modes
         end = info.data["duration"] or _last_exit(beam, loads)
         work = modes * (len(loads) + len(subs)) * end
@@ -260,11 +360,24 @@ class SubsystemResult(_Model):
     peaks: SubsystemPeaks
 
 
+class StationResult(_Model):
+    """The beam's peaks at one station."""
+
+    position: float = Field(description="Where along the beam, m.")
+    deflection: Peak = Field(description="Beam deflection u(x, t), m.")
+    acceleration: Peak = Field(description="Beam acceleration u_tt(x, t), m/s^2.")
+
+
 class BeamResult(_Model):
     """Results for the beam."""
 
     natural_frequencies: list[float] = Field(description="Unloaded natural frequencies, Hz.")
-    midspan_deflection: Peak
+    midspan_deflection: Peak = Field(
+        description="Deflection at `Beam.midspan` (the middle of the longest span), m."
+    )
+    stations: list[StationResult] = Field(
+        default_factory=list, description="Peaks at the scenario's stations, in their order."
+    )
 
 
 class SubsystemSeries(_Model):
@@ -278,12 +391,20 @@ class SubsystemSeries(_Model):
     beam_deflection: list[float]
 
 
+class StationSeries(_Model):
+    """Sampled histories of the beam at one station."""
+
+    deflection: list[float] = Field(description="u(x, t), m.")
+    acceleration: list[float] = Field(description="u_tt(x, t), m/s^2.")
+
+
 class Series(_Model):
     """Histories on `samples` evenly spaced times over the window."""
 
     time: list[float] = Field(description="Times, s.")
-    midspan_deflection: list[float] = Field(description="u(l/2, t), m.")
+    midspan_deflection: list[float] = Field(description="u at `Beam.midspan`, m.")
     subsystems: list[SubsystemSeries]
+    stations: list[StationSeries] = Field(default_factory=list)
 
 
 class SolverInfo(_Model):

@@ -11,36 +11,42 @@ from numpy.typing import NDArray
 from solver import dva
 from solver.expsum import DefectiveError, Eigen
 from solver.models import Absorber, LoadModel, Scenario, Subsystem
+from solver.modes import Modes, beam_modes
 
 Real = NDArray[np.float64]
 
 
+def modes_of(scn: Scenario) -> Modes:
+    """The beam's first ``scn.modes`` modes (`solver.modes`, cached)."""
+    b = scn.beam
+    ratio = b.youngs_modulus * b.second_moment_of_area / b.mass_per_length
+    return beam_modes(scn.modes, b.span_lengths, b.supports, ratio)
+
+
 def beam_omegas(scn: Scenario) -> Real:
     """Unloaded natural circular frequencies of the beam modes, rad/s, shape (modes,)."""
-    b = scn.beam
-    m = np.arange(1, scn.modes + 1)
-    return (m * np.pi / b.length) ** 2 * np.sqrt(
-        b.youngs_modulus * b.second_moment_of_area / b.mass_per_length
-    )
+    return modes_of(scn).omega
 
 
 def mode_shapes(scn: Scenario, x: float | Real) -> Real:
-    """``phi_m(x) = sin(m pi x / l)``, shape (modes,) or (modes, len(x))."""
-    m = np.arange(1, scn.modes + 1)
-    return np.sin(np.multiply.outer(m * np.pi / scn.beam.length, x))
+    """``phi_m(x)`` (`solver.modes`), shape (modes,) or (modes, len(x)); ``sin(m pi x / l)``
+    on one pinned-pinned span."""
+    return modes_of(scn).shapes(x)
 
 
 def wavenumbers(scn: Scenario) -> Real:
-    """``m pi / l`` of the beam modes, 1/m."""
-    return np.arange(1, scn.modes + 1, dtype=float) * (np.pi / scn.beam.length)
+    """``beta_m`` of the beam modes, 1/m (``m pi / l`` on one pinned-pinned span)."""
+    return modes_of(scn).beta
 
 
 def events(scn: Scenario) -> Real:
-    """Sorted times (s) in ``[0, window]`` where a load enters or leaves, with both ends."""
+    """Sorted times (s) in ``[0, window]`` where a load enters, crosses an intermediate
+    support or leaves, with both ends."""
     end = scn.window
     times = [0.0, end]
+    marks = [0.0, *modes_of(scn).breaks.tolist(), scn.beam.length]
     for ld in scn.loads:
-        times += [ld.entry_time, ld.entry_time + scn.beam.length / ld.speed]
+        times += [ld.entry_time + x / ld.speed for x in marks]
     return np.array(sorted({min(max(t, 0.0), end) for t in times}))  # (a handful: no np.unique)
 
 

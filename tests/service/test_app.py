@@ -61,6 +61,9 @@ def test_simulate_matches_the_library(client: TestClient) -> None:
         (lambda b: b["beam"].pop("length"), ["body", "beam", "length"]),
         (lambda b: b.update(colour="red"), ["body", "colour"]),
         (lambda b: b["subsystems"][0].update(position=99.0), ["body", "subsystems"]),
+        (lambda b: b["beam"].update(supports=["free", "free"]), ["body", "beam", "supports"]),
+        (lambda b: b["beam"].update(spans=[1.0, 2.0]), ["body", "beam", "spans"]),
+        (lambda b: b.update(stations=[-1.0]), ["body", "stations"]),
     ],
 )
 def test_invalid_scenario_is_a_422_naming_the_field(
@@ -71,6 +74,20 @@ def test_invalid_scenario_is_a_422_naming_the_field(
     problem = _problem(client.post("/v1/simulate", json=body), 422)
     assert loc in [e["loc"] for e in problem["errors"]]
     assert problem["instance"] == "/v1/simulate"
+
+
+def test_a_continuous_beam_with_stations_over_http(client: TestClient) -> None:
+    """v1.1: spans, supports and stations through the service, as the library computes them."""
+    body = json.loads(json.dumps(SCENARIO))
+    length = body["beam"]["length"]
+    body["beam"].update(spans=[0.4 * length, 0.6 * length], supports=["clamped", "pinned"])
+    body.update(stations=[0.2 * length, 0.7 * length], load_model="moving_force")
+    r = client.post("/v1/simulate", json=body, params={"samples": 5})
+    assert r.status_code == 200, r.text
+    got = SimulationResult.model_validate(r.json())
+    want = simulate(Scenario.model_validate(body), samples=5)
+    assert got.beam == want.beam and [s.position for s in got.beam.stations] == body["stations"]
+    assert got.series is not None and got.series.stations == want.series.stations  # type: ignore[union-attr]
 
 
 def test_bad_query_and_malformed_json(client: TestClient) -> None:

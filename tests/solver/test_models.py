@@ -18,7 +18,11 @@ CONTRACT = json.loads((ROOT / "examples" / "parametric_10m.json").read_text())
 
 def test_contract_round_trip() -> None:
     scn = Scenario.model_validate(CONTRACT)
-    assert scn.model_dump(mode="json") == CONTRACT
+    dumped = scn.model_dump(mode="json")
+    # v1.1 adds the beam's layout, with defaults that keep the v1 meaning
+    assert dumped["beam"].pop("supports") == ["pinned", "pinned"]
+    assert dumped["beam"].pop("spans") is None
+    assert dumped == CONTRACT
 
 
 def test_defaults() -> None:

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from solver import QUANTITIES, Scenario, simulate
+from solver import QUANTITIES, Scenario, SimulationResult, simulate
 
 SEEDS = range(8)
 
@@ -41,6 +41,30 @@ def random_subsystems(rng: np.random.Generator, length: float, loads: int) -> li
     return subs
 
 
+def random_beam(rng: np.random.Generator, length: float) -> dict[str, Any]:
+    """A steel beam of `length` (m), flexible or stiff, damped or not."""
+    return {
+        "length": length,
+        "youngs_modulus": 2.1e11,
+        "second_moment_of_area": rng.uniform(1e-7, 1e-5),
+        "cross_section_area": 2e-3,
+        "density": 7850.0,
+        "damping_ratio": float(rng.choice([0.0, 0.02])),
+    }
+
+
+def assert_same_peaks(fast: SimulationResult, ref: SimulationResult, floor: float) -> None:
+    """Every peak of `fast` within 1e-6 of `ref`'s, or within `floor` (absolute) of it."""
+    assert fast.beam.midspan_deflection.value == pytest.approx(
+        ref.beam.midspan_deflection.value, rel=1e-6, abs=floor
+    )
+    for a, b in zip(fast.subsystems, ref.subsystems, strict=True):
+        for q in QUANTITIES:
+            pa, pb = getattr(a.peaks, q), getattr(b.peaks, q)
+            if pb is not None:
+                assert pa.value == pytest.approx(pb.value, rel=1e-6, abs=floor), q
+
+
 def random_scenario(seed: int) -> Scenario:
     rng = np.random.default_rng(seed)
     length = rng.uniform(5, 30)
@@ -52,14 +76,7 @@ def random_scenario(seed: int) -> Scenario:
     last = max(ld["entry_time"] + length / ld["speed"] for ld in loads)
     return Scenario.model_validate(
         {
-            "beam": {
-                "length": length,
-                "youngs_modulus": 2.1e11,
-                "second_moment_of_area": rng.uniform(1e-7, 1e-5),
-                "cross_section_area": 2e-3,
-                "density": 7850.0,
-                "damping_ratio": float(rng.choice([0.0, 0.02])),
-            },
+            "beam": random_beam(rng, length),
             "loads": loads,
             "subsystems": subs,
             "load_model": str(rng.choice(["moving_force", "linear_inertia"])),
@@ -76,11 +93,4 @@ def test_random_scenario(seed: int) -> None:
     scn = random_scenario(seed)
     fast, ref = simulate(scn), simulate(scn, method="time_integration")
     assert fast.solver.method == "closed_form"
-    assert fast.beam.midspan_deflection.value == pytest.approx(
-        ref.beam.midspan_deflection.value, rel=1e-6, abs=1e-15
-    )
-    for a, b in zip(fast.subsystems, ref.subsystems, strict=True):
-        for q in QUANTITIES:
-            pa, pb = getattr(a.peaks, q), getattr(b.peaks, q)
-            if pb is not None:
-                assert pa.value == pytest.approx(pb.value, rel=1e-6, abs=1e-15), q
+    assert_same_peaks(fast, ref, 1e-15)

@@ -1,0 +1,56 @@
+"""Tuning on beams beyond one pinned-pinned span."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from pydantic import ValidationError
+
+from optim import DesignProblem, optimize, reference
+from tests.conftest import ROOT
+
+
+def runway(supports: list[str], spans: int, position: float, **update: object) -> DesignProblem:
+    """The crane cab on a runway of `spans` equal spans with the given end supports, under
+    linear inertia, its absorber mass fixed at 30 kg."""
+    body = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
+    for scn in body["scenarios"]:
+        length = scn["beam"]["length"]
+        scn["beam"].update(supports=supports, spans=[length / spans] * spans)
+        scn["subsystems"][0]["position"] = position
+        scn["load_model"] = "linear_inertia"
+    body["bounds"]["mass"] = [30.0, 30.0]
+    body.update(update)
+    return DesignProblem.model_validate(body)
+
+
+@pytest.mark.parametrize("method", ["ipopt", "auto"])
+def test_a_clamped_runway_reaches_the_dense_grid(method: str) -> None:
+    """On a clamped-pinned runway (general modes in the casadi twin's exponential sums) IPOPT
+    and auto end within 0.1 % of the dense-grid optimum of the same problem."""
+    problem = runway(["clamped", "pinned"], 1, 15.0, method=method)
+    best = reference.grid_optimum(problem)
+    res = optimize(problem)
+    assert res.status.value == "converged", res.message
+    assert res.objective == pytest.approx(best, rel=1e-3)
+    assert res.objective < 0.9 * res.baselines.no_absorber
+    assert "no moving-mass check" in res.message and res.model_check is None
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known: on the two-span runway the best basin is narrow (light damping) and the "
+    "128 TPE trials of auto miss it; auto ends 2.8 % above the grid (optuna alone: 0.2 %)",
+)
+def test_auto_on_a_two_span_runway_reaches_the_dense_grid() -> None:
+    problem = runway(["pinned", "pinned"], 2, 30.0)
+    best = 0.00037992975213415063  # reference.grid_optimum(problem), 14 s
+    assert optimize(problem).objective == pytest.approx(best, rel=1e-3)
+
+
+def test_moving_mass_on_a_continuous_beam_is_refused_naming_the_field() -> None:
+    with pytest.raises(ValidationError, match=r"scenarios\[0\]\.load_model: moving_mass"):
+        body = runway(["pinned", "pinned"], 2, 30.0).model_dump(mode="json")
+        body["scenarios"][0]["load_model"] = "moving_mass"
+        DesignProblem.model_validate(body)
