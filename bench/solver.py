@@ -52,6 +52,39 @@ def main() -> None:
     assert sub.absorber is not None
     light = sub.absorber.model_copy(update={"damping": 0.5})
     run(scn.with_absorber(0, light))
+    structures(scn)
+
+
+def structures(scn: Scenario) -> None:
+    """Beyond one pinned span: the closed form's time on a continuous beam and a clamped one,
+    against the single span measured in the same run (target: two spans with two absorbers
+    within 3 x)."""
+    length = scn.beam.length
+    sub = scn.subsystems[0]
+    second = sub.model_copy(update={"position": 0.75 * length})
+    cases = {
+        "one pinned span, 1 absorber": scn,
+        "one pinned span, 2 absorbers": scn.model_copy(update={"subsystems": [sub, second]}),
+        "two spans, 1 absorber": _beam(scn, spans=(length / 2, length / 2)),
+        "two spans, 2 absorbers": _beam(
+            scn.model_copy(update={"subsystems": [sub, second]}), spans=(length / 2, length / 2)
+        ),
+        "clamped-clamped, 1 absorber": _beam(scn, supports=("clamped", "clamped")),
+        "three spans, free ends, 1": _beam(scn, spans=(0.2 * length, 0.6 * length, 0.2 * length),
+                                           supports=("free", "free")),
+    }  # fmt: skip
+    print("\nstructures: simulate (closed form), median of 30, ratio to one pinned span")
+    base = None
+    for label, case in cases.items():
+        simulate(case)  # the modes are computed once per beam (cached)
+        t = median_time(lambda case=case: simulate(case), 30)
+        base = base or t
+        print(f"  {label:30s} {t * 1e3:8.3f} ms  {t / base:6.2f} x")
+    print("  (target: two spans with two absorbers within 3 x one pinned span's time)")
+
+
+def _beam(scn: Scenario, **update: object) -> Scenario:
+    return scn.model_copy(update={"beam": scn.beam.model_copy(update=update)})
 
 
 def run(scn: Scenario) -> None:

@@ -277,8 +277,36 @@ def _main_job(args: argparse.Namespace) -> int:
         if ratio is not None
         else f"linear inertia stays within {gap} of the full model on this cab up to 10 x"
     )
+    _structures(out)
     print(f"\nplots written to {out}/")
     return 0
+
+
+def _structures(out: Path) -> None:
+    """Beyond one pinned span: the cab on a two-span runway and a clamped portal, optimised,
+    with their mode shapes and deflection envelopes plotted."""
+    from optim import optimize
+    from service import plots
+
+    for name, what in STRUCTURES.items():
+        problem = _load_problem(str(EXAMPLES / f"{name}.json"))
+        res = optimize(problem)
+        print(f"\nOptimised absorber: examples/{name}.json, {what}")
+        print(f"({problem.objective}, {res.method})")
+        print(design_table(res, problem.objective))
+        plots.save(plots.design(problem, res, name), str(out / f"{name}.png"))
+        plots.save(plots.mode_shapes(problem.scenarios[0]), str(out / f"{name}_modes.png"))
+        title = f"{what}: peak deflection along the beam"
+        plots.save(
+            plots.deflection_envelope(problem, res, title), str(out / f"{name}_envelope.png")
+        )
+
+
+#: The demo's structures beyond one pinned span: example name, what it is.
+STRUCTURES = {
+    "runway_two_spans": "the crane cab on a runway of two 20 m spans",
+    "clamped_portal": "a spindle head on a clamped machine-tool portal",
+}
 
 
 def _batch(args: argparse.Namespace) -> int:

@@ -12,13 +12,16 @@ import io
 import textwrap
 from collections.abc import Mapping
 
+import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from optim import DesignProblem, DesignResult
 from optim.baselines import den_hartog
 from optim.evaluate import with_absorber
 from service.text import unit
-from solver import SimulationResult, simulate
+from solver import Coupling, Scenario, SimulationResult, simulate
+from solver.system import modes_of
 
 #: Series samples drawn in history plots.
 SAMPLES = 4000
@@ -128,13 +131,7 @@ def detuning(res: DesignResult, title: str) -> Figure:
         )
         ax.plot([f for f, _ in points], [v for _, v in points], "o-", label=label)
     ax.axhline(res.baselines.den_hartog, color="C2", ls=":", label="Den Hartog")
-    ax.set_xlabel("stiffness factor (-)")
-    ax.set_ylabel("objective")
-    ax.set_title(title)
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    return fig
+    return _finish(fig, ax, "stiffness factor (-)", "objective", title)
 
 
 def front(res: DesignResult, title: str) -> Figure:
@@ -147,5 +144,66 @@ def front(res: DesignResult, title: str) -> Figure:
     ax.set_ylabel("objective")
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def mode_shapes(scn: Scenario, count: int = 4) -> Figure:
+    """The first `count` mode shapes of the scenario's beam, with its supports marked."""
+    modes = modes_of(scn.model_copy(update={"modes": max(count, 1)}))
+    x = np.linspace(0.0, scn.beam.length, 801)
+    fig = Figure(figsize=(8, 4))
+    ax = fig.subplots()
+    for m, (shape, w) in enumerate(zip(modes.shapes(x)[:count], modes.omega, strict=False)):
+        ax.plot(x, shape, label=f"mode {m + 1}: {w / (2 * np.pi):.3g} Hz")
+    supports = [0.0, *modes.breaks.tolist(), scn.beam.length]
+    kinds = [scn.beam.supports[0], *["pinned"] * (len(supports) - 2), scn.beam.supports[1]]
+    for xs, kind in zip(supports, kinds, strict=True):
+        if kind != "free":
+            ax.plot([xs], [0.0], "k^" if kind == "pinned" else "ks", markersize=9)
+    ax.axhline(0.0, color="k", linewidth=0.5)
+    spans = " + ".join(f"{h:g}" for h in scn.beam.span_lengths)
+    title = f"Mode shapes: {spans} m, ends {scn.beam.supports[0]} / {scn.beam.supports[1]}"
+    ylabel = "mode shape (-, integral of phi^2 = l / 2)"
+    return _finish(fig, ax, "position along the beam (m)", ylabel, title)
+
+
+#: Stations of an envelope plot along the beam.
+ENVELOPE_STATIONS = 61
+
+
+def deflection_envelope(problem: DesignProblem, res: DesignResult, title: str) -> Figure:
+    """The peak deflection along the beam in scenario 0 (at `ENVELOPE_STATIONS` stations),
+    without absorber and with the optimum (one line under one-way coupling, where the beam
+    does not feel the subsystem), the subsystem's mount marked."""
+    j = problem.subsystem
+    scn = problem.scenarios[0]
+    x = np.linspace(0.0, scn.beam.length, ENVELOPE_STATIONS).tolist()
+    ab = res.absorber
+    fig = Figure(figsize=(8, 4))
+    ax = fig.subplots()
+    cases: list[tuple[str, tuple[float, float, float] | None]] = [
+        ("no absorber", None),
+        ("optimum", (ab.mass, ab.stiffness, ab.damping)),
+    ]
+    if scn.coupling == Coupling.one_way:
+        cases = [("the beam (one-way coupling: the same with or without the absorber)", None)]
+    for label, d in cases:
+        case = Scenario.model_validate({**with_absorber(scn, j, d).model_dump(), "stations": x})
+        r = simulate(case)
+        ax.plot(x, [1e3 * s.deflection.value for s in r.beam.stations], label=label)
+    mount = scn.subsystems[j].position
+    if mount is not None:
+        ax.axvline(mount, color="k", linestyle=":", label=f"subsystem {j} at {mount:g} m")
+    return _finish(fig, ax, "position along the beam (m)", "peak deflection (mm)", title)
+
+
+def _finish(fig: Figure, ax: Axes, xlabel: str, ylabel: str, title: str) -> Figure:
+    """Label, title, grid and legend on `ax`; `fig` laid out."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend()
     fig.tight_layout()
     return fig

@@ -172,6 +172,7 @@ class Layout:
     sub_load: Int  # (J,): the load it rides, or -1
     two_way: bool
     full_mass: bool  # moving_mass: inertia, Coriolis and centripetal terms of each load
+    stations: Real  # (S,): where the beam's deflection and acceleration are reported, m
 
     @property
     def size(self) -> int:
@@ -222,6 +223,7 @@ def layout(scn: Scenario, mats: list[SubsystemMatrices]) -> Layout:
         sub_load=ride,
         two_way=scn.coupling == Coupling.two_way,
         full_mass=scn.load_model == LoadModel.moving_mass,
+        stations=np.array(scn.stations, float),
     )
 
 
@@ -408,7 +410,7 @@ def _designed(
         values[at], times[at] = fine[0], when[0]
         rows += at
         coarse.append(rough[0])
-    scale = _floored(values, _units(len(scn.subsystems)))
+    scale = _floored(values, _units(scn))
     change = float((np.abs(values[rows] - np.concatenate(coarse)) / scale[rows]).max())
     richardson = _richardson(change, run.factor)
     unresolved = _bound(run, values, times, scale, np.array(rows))
@@ -700,7 +702,7 @@ def _pass(
     deadline: _Clock,
 ) -> _Run:
     """Collocate every segment that needs it, `counts` steps each; its peaks at the step ends."""
-    ch = channels.count(len(mats))
+    ch = channels.count(len(mats), len(scn.stations))
     values, times = np.zeros(ch), np.zeros(ch)
     pieces: list[tuple[float, float, ExpSum | tuple[Real, System]]] = []
     probes: list[Real] = []
@@ -773,7 +775,7 @@ def _change(a: _Run, b: _Run, scn: Scenario, factor: int) -> float:
     to its peak, with a floor of 1e-9 of the largest peak among the channels of the same unit
     (a channel that is zero up to rounding has no digits to converge).
     """
-    scale = _scale(b, _units(len(scn.subsystems)))
+    scale = _scale(b, _units(scn))
     worst = 0.0
     for ga, gb in zip(a.grids, b.grids, strict=True):
         fine = gb[:, ::factor]
@@ -802,12 +804,15 @@ def _floored(scale: Real, unit: Real | Int) -> Real:
     return np.maximum(np.maximum(scale, floor), 1e-300)
 
 
-def _units(subsystems: int) -> Int:
+def _units(scn: Scenario) -> Int:
     """Per output channel, its unit: 0 metre, 1 metre per second, 2 metre per second squared."""
-    out = np.zeros(channels.count(subsystems), np.int64)
-    for j in range(subsystems):
+    J, S = len(scn.subsystems), len(scn.stations)
+    out = np.zeros(channels.count(J, S), np.int64)
+    for j in range(J):
         out[channels.channel(j, "velocity")] = 1
         out[channels.channel(j, "acceleration")] = 2
+    for k in range(S):
+        out[channels.station(J, k, "acceleration")] = 2
     return out
 
 
@@ -872,7 +877,7 @@ def _stepped(scn: Scenario, active: Int) -> bool:
 
 def _unused(scn: Scenario) -> NDArray[np.bool_]:
     """Channels that stay zero: the absorber stroke of a subsystem without absorber."""
-    out = np.zeros(channels.count(len(scn.subsystems)), bool)
+    out = np.zeros(channels.count(len(scn.subsystems), len(scn.stations)), bool)
     for j, sub in enumerate(scn.subsystems):
         out[channels.channel(j, "absorber_stroke")] = sub.absorber is None
     return out
@@ -966,8 +971,12 @@ def _weights(sy: System) -> Real:
     the mode shape at its point (1 for a riding mount); a subsystem's acceleration through its
     base input's weights, its displacement, velocity and stroke filtered by the subsystem."""
     n, J = sy.omega.size, sy.sub_pos.size
-    weights = np.zeros((channels.count(J), n))
+    S = sy.station_phi.shape[0]
+    weights = np.zeros((channels.count(J, S), n))
     weights[channels.MIDSPAN] = np.abs(np.sin(sy.kappa * 0.5 * np.pi / sy.kappa[0]))
+    for k in range(S):  # a unit modal oscillation: phi at the station, omega^2 phi accelerated
+        weights[channels.station(J, k, "deflection")] = np.abs(sy.station_phi[k])
+        weights[channels.station(J, k, "acceleration")] = np.abs(sy.station_phi[k]) * sy.omega**2
     for j in range(J):
         shape = np.ones(n) if sy.riding[j] else np.abs(np.sin(sy.kappa * sy.sub_pos[j]))
         shape = shape if sy.mounted[j] else np.zeros(n)
@@ -1011,6 +1020,7 @@ class System(NamedTuple):
     riding: NDArray[np.bool_]  # (J,)
     mounted: NDArray[np.bool_]  # (J,) on the beam (riding: its load is on the beam)
     two_way: bool
+    station_phi: Real  # (S, n) the mode shapes at the stations
 
 
 class Gauss(NamedTuple):
@@ -1051,6 +1061,7 @@ def system(lay: Layout, active: Int, ratio: float) -> System:
         riding=riding,
         mounted=~riding | on,
         two_way=lay.two_way,
+        station_phi=np.sin(np.outer(lay.stations, lay.kappa)),
     )
 
 
@@ -1441,7 +1452,7 @@ def _integrate(
 def _output(y: Real, t: float, sy: System) -> Real:  # pragma: no cover - compiled
     """The output channels (`solver.channels`) of state y at time t (s)."""
     n, J = sy.omega.size, sy.sub_pos.size
-    out = np.empty(1 + PER_SUBSYSTEM * J)
+    out = np.empty(_channels(sy))
     mid = 0.0
     for m in range(0, n, 2):  # the mode shapes at midspan: sin((m + 1) pi / 2) = +-1, 0
         mid += (1.0 - (m % 4)) * y[2 * m]
@@ -1464,13 +1475,31 @@ def _output(y: Real, t: float, sy: System) -> Real:  # pragma: no cover - compil
         out[base + 3] = y[o] - Y
         out[base + 4] = y[o + 2] - y[o]
         out[base + 5] = Y
+    S = sy.station_phi.shape[0]
+    if S:
+        qdd = _modal_accelerations(y.reshape((1, y.size)), np.full(1, t), sy)[0]
+        base = 1 + PER_SUBSYSTEM * J  # `channels.STATION_QUANTITIES` order
+        for k in range(S):
+            u = 0.0
+            a = 0.0
+            for m in range(n):
+                u += sy.station_phi[k, m] * y[2 * m]
+                a += sy.station_phi[k, m] * qdd[m]
+            out[base + 2 * k] = u
+            out[base + 2 * k + 1] = a
     return out
+
+
+@numba.njit(cache=True)
+def _channels(sy: System) -> int:  # pragma: no cover - compiled
+    """Number of output channels (`solver.channels.count`)."""
+    return 1 + PER_SUBSYSTEM * sy.sub_pos.size + 2 * sy.station_phi.shape[0]
 
 
 @numba.njit(cache=True)
 def _outputs(states: Real, t: Real, sy: System) -> Real:  # pragma: no cover - compiled
     """Output channels at each step end, shape (channels, steps + 1)."""
-    out = np.empty((1 + PER_SUBSYSTEM * sy.sub_pos.size, t.size))
+    out = np.empty((_channels(sy), t.size))
     for i in range(t.size):
         out[:, i] = _output(states[i], t[i], sy)
     return out
@@ -1495,7 +1524,7 @@ def _dense(
     states: Real, t0: float, h: float, t: Real, sy: System, gs: Gauss
 ) -> Real:  # pragma: no cover - compiled
     """Output channels at times t (s), shape (channels, T)."""
-    out = np.empty((1 + PER_SUBSYSTEM * sy.sub_pos.size, t.size))
+    out = np.empty((_channels(sy), t.size))
     for i in range(t.size):
         out[:, i] = _value(states, t0, h, t[i], sy, gs)
     return out

@@ -53,7 +53,7 @@ def simulate(
         "auto" takes the closed form whenever it applies (``moving_force`` and
         ``linear_inertia`` loads, unless a riding subsystem is coupled both ways), else the
         collocation (`solver.collocation`: every model, moving mass included, on one
-        pinned-pinned span without stations; else the time integration), which for
+        pinned-pinned span; else the time integration), which for
         one-way absorbers on a beam already collocated solves only the absorber's subsystem,
         exactly, on the kept base motion. "collocation" collocates the whole scenario.
         "time_integration" is scipy's explicit integrator, the independent check.
@@ -101,8 +101,8 @@ def simulate(
 
 def _stepped(scn: Scenario) -> Literal["collocation", "time_integration"]:
     """The path where the closed form does not apply: the collocation where it covers the
-    beam and no station is asked, else the time integration."""
-    return "collocation" if collocation.covers(scn) and not scn.stations else "time_integration"
+    beam, else the time integration."""
+    return "collocation" if collocation.covers(scn) else "time_integration"
 
 
 def base_motions(scenario: Scenario, subsystem: int) -> list[tuple[float, float, ExpSum]]:

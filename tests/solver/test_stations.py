@@ -11,6 +11,7 @@ from pydantic import ValidationError
 from solver import Scenario, simulate
 from solver.channels import STATION_QUANTITIES, station
 from solver.integrate import integrate
+from tests.solver.moving_mass_cases import moving_mass_scenario
 from tests.solver.test_structures import random_structure
 
 
@@ -116,3 +117,20 @@ def test_bad_stations_name_the_field(stations: list[Any], words: str) -> None:
     first = err.value.errors()[0]
     assert first["loc"][0] == "stations"
     assert words in f"{first['loc']} {first['msg']}".replace("'", "") or words in first["msg"]
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_station_peaks_under_moving_mass_against_time_integration(seed: int) -> None:
+    """The collocation's stations (accelerations from the equations of motion at each step
+    end and refined peak) against a time integration at rtol 1e-12."""
+    base = moving_mass_scenario(seed)
+    length = base.beam.length
+    scn = _with_stations(base, [0.3 * length, 0.5 * length])
+    fast = simulate(scn)
+    assert fast.solver.method == "collocation"
+    ref = integrate(scn, rtol=1e-12, atol_scale=1e-14)
+    J = len(scn.subsystems)
+    for k, got in enumerate(fast.beam.stations):
+        for q in STATION_QUANTITIES:
+            value = getattr(got, q).value
+            assert value == pytest.approx(ref.values[station(J, k, q)], rel=1e-6), (k, q)
