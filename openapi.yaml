@@ -1230,12 +1230,24 @@ components:
           description: 'Simulated window from t = 0, s; default: until the last load
             has left.'
         modes:
-          type: integer
-          maximum: 500.0
-          minimum: 1.0
+          anyOf:
+          - type: integer
+            maximum: 500.0
+            minimum: 1.0
+          - type: string
+            const: auto
           title: Modes
-          description: Number of beam modes.
+          description: 'Number of beam modes, or "auto": doubled from 10 until no
+            reported peak changes by more than `modes_rtol`.'
           default: 20
+        modes_rtol:
+          type: number
+          exclusiveMaximum: 1.0
+          exclusiveMinimum: 0.0
+          title: Modes Rtol
+          description: 'With modes "auto": the largest relative change of a peak accepted,
+            -.'
+          default: 1.0e-06
         gravity:
           type: number
           maximum: 1.0e+30
@@ -1343,6 +1355,14 @@ components:
           type: number
           title: Wall Time
           description: Wall time of the simulation, s.
+        modes_change:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Modes Change
+          description: 'With modes "auto": the largest relative change of a peak at
+            the last doubling of the modes (within `modes_rtol` unless the cap of
+            modes was reached).'
       additionalProperties: false
       type: object
       required:

@@ -30,6 +30,7 @@ from optim.problem import (
     Status,
 )
 from optim.twin import TwinUnavailableError, unsupported
+from solver.front import resolve_modes
 from solver.integrate import TimeLimitError, deadline
 from solver.models import LoadModel
 
@@ -75,7 +76,15 @@ def optimize(
         the baselines fit in ``GRACE`` times the time limit.
     """
     with deadline(GRACE * problem.time_limit + GRACE_SECONDS):
-        return _optimize(problem, progress, study)
+        return _optimize(with_mode_counts(problem), progress, study)
+
+
+def with_mode_counts(problem: DesignProblem) -> DesignProblem:
+    """`problem` with every scenario's modes "auto" resolved to the count its peaks converge
+    at, as given (`solver.front.resolve_modes`): the optimisers then take a fixed count."""
+    if all(s.modes != "auto" for s in problem.scenarios):
+        return problem
+    return problem.model_copy(update={"scenarios": [resolve_modes(s) for s in problem.scenarios]})
 
 
 def _optimize(

@@ -72,7 +72,7 @@ def _name(problem: DesignProblem, f: float) -> str:
     named = [(fm, f"the beam's mode {m + 1}, unloaded") for m, fm in enumerate(modes)]
     named += [(fm, f"the beam's mode {m + 1}, loaded") for m, fm in enumerate(loaded)]
     for ld in scn.loads:
-        for m in range(1, min(scn.modes, 3) + 1):
+        for m in range(1, min(scn.mode_count, 3) + 1):
             named.append((m * ld.speed / (2.0 * scn.beam.length), f"the load's passage, order {m}"))
     fm, name = min(named, key=lambda c: abs(math.log(max(f, 1e-300) / c[0])))
     return name if abs(fm / max(f, 1e-300) - 1.0) <= 0.05 else f"nearest: {name}, {fm:.3g} Hz"

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from solver.models import unit_of
+
 
 def table(rows: Sequence[Sequence[str]]) -> str:
     """`rows` (the first one a header) as left-aligned columns two spaces apart."""
@@ -11,6 +13,5 @@ def table(rows: Sequence[Sequence[str]]) -> str:
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows)
 
 
-def unit(quantity: str) -> str:
-    """SI unit of a reported quantity."""
-    return {"velocity": "m/s", "acceleration": "m/s^2"}.get(quantity, "m")
+#: SI unit of a reported quantity.
+unit = unit_of

@@ -109,6 +109,9 @@ def batch_peaks(
     unknown = set(names) - set(QUANTITIES)
     if unknown:
         raise SolverError(f"`quantities`: unknown {sorted(unknown)}; choose from {QUANTITIES}")
+    from solver.front import resolve_modes  # (the front imports this module's neighbours)
+
+    scenario = resolve_modes(scenario)
     if scenario.coupling == Coupling.two_way:
         return _one_by_one(scenario, d, subsystem, names)
     if not closed_form.applies(scenario):

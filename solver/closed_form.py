@@ -66,8 +66,8 @@ def segments(scn: Scenario, mats: Sequence[SubsystemMatrices] | None = None) -> 
         raise SolverError("`scn`: the closed form does not cover moving_mass or two-way riding")
     if mats is None:
         mats = [subsystem_matrices(s) for s in scn.subsystems]
-    n = scn.modes
-    two_way = scn.coupling == Coupling.two_way
+    n = scn.mode_count
+    two_way = scn.coupling == Coupling.two_way and bool(scn.subsystems)
     sizes = [m.size for m in mats]
     z_beam = np.zeros(2 * n)
     z_subs = [np.zeros(k) for k in sizes]
@@ -89,7 +89,7 @@ def segments(scn: Scenario, mats: Sequence[SubsystemMatrices] | None = None) -> 
 def _beam_forcing(scn: Scenario, active: list[int], t0: float, length: float) -> ExpSum:
     """Modal forcing on the beam state ``[q_1, q_1', q_2, ...]`` before division by 1 + R, on
     the segment from `t0` of `length` (s)."""
-    n = scn.modes
+    n = scn.mode_count
     modes = modes_of(scn)
     scale = 2.0 * scn.gravity / scn.beam.total_mass
     s, a = [], []
@@ -207,7 +207,7 @@ def _beam(
     scn: Scenario, active: list[int], t0: float, z_beam: Real, length: float
 ) -> tuple[ExpSum, ExpSum]:
     """Uncoupled beam state ``[q_1, q_1', ...]`` and modal displacements q on one segment."""
-    n = scn.modes
+    n = scn.mode_count
     ratio = inertia_ratio(scn, active)
     eig = _beam_eigen(beam_omegas(scn), scn.beam.damping_ratio, ratio)
     forcing = _beam_forcing(scn, active, t0, length)
@@ -230,7 +230,7 @@ def base_motions(scn: Scenario, j: int) -> list[tuple[float, float, ExpSum]]:
     """``(start, length, Y)`` per segment for subsystem j under one-way coupling."""
     if not applies(scn) or scn.coupling == Coupling.two_way:
         raise SolverError("`scn`: base motions exist apart from the absorber only one-way")
-    z_beam = np.zeros(2 * scn.modes)
+    z_beam = np.zeros(2 * scn.mode_count)
     out = []
     t = events(scn)
     for t0, t1 in itertools.pairwise(t):
@@ -262,7 +262,7 @@ def cascade(
         x = respond(mt.eigen, _base_input(y, mt), x0, length)
         parts.append(_subsystem_outputs(x, y, mt))
         new_subs.append(x(np.array([length]))[:, 0])
-    n = scn.modes
+    n = scn.mode_count
     parts += _stations(scn, beam, _q_rows(n, 2 * n), _q_rows(n, 2 * n, 1))
     return concat(*parts), beam(np.array([length]))[:, 0], new_subs
 
@@ -277,7 +277,7 @@ def coupled(
     length: float,
 ) -> tuple[ExpSum, Real, list[Real]]:
     """Two-way segment with fixed subsystems, as `cascade`: beam and subsystems as one system."""
-    n = scn.modes
+    n = scn.mode_count
     ratio = inertia_ratio(scn, active)
     omega = beam_omegas(scn)
     forcing = _beam_forcing(scn, active, t0, length)

@@ -235,7 +235,7 @@ def step_length(scn: Scenario, mats: list[SubsystemMatrices]) -> float:
     omega = beam_omegas(scn)
     rates = [float(omega[0])]
     rates += [float(np.abs(np.linalg.eigvals(m.A)).max()) for m in mats]
-    rates += [ld.speed * scn.modes * np.pi / scn.beam.length for ld in scn.loads]
+    rates += [ld.speed * scn.mode_count * np.pi / scn.beam.length for ld in scn.loads]
     return COLLOCATION_STEP / max(rates)
 
 
@@ -717,6 +717,12 @@ def _pass(
             except DefectiveError:  # a (nearly) defective subsystem: no eigenbasis to use
                 seg = None
         if seg is None:
+            if n * lay.size > MAX_WORK:  # a free segment the closed form could not take
+                raise SolverError(
+                    f"`duration`: the collocation would take {n} steps of a {lay.size}-state "
+                    f"system where the closed form found no eigenbasis, more than {MAX_WORK:.0e}"
+                    " state-steps; shorten the window"
+                )
             h = (t1 - t0) / n
             sy = system(lay, active, inertia_ratio(scn, list(active)))
             states = _chunks(y, t0, h, n, sy, deadline, scn)
@@ -858,7 +864,7 @@ def _chunks(y: Real, t0: float, h: float, n: int, sy: System, clock: _Clock, scn
         check_stop()
         if time.perf_counter() > clock.end:
             raise TimeLimitError(
-                f"`modes`: the collocation of this scenario ({scn.load_model}, {scn.modes} "
+                f"`modes`: the collocation of this scenario ({scn.load_model}, {scn.mode_count} "
                 f"modes over {scn.window:.3g} s) takes longer than the "
                 f"{clock.end - clock.start:.3g} s allowed; use fewer modes or a shorter duration"
             )
@@ -887,7 +893,7 @@ def _free(
     scn: Scenario, mats: list[SubsystemMatrices], y: Real, t0: float, length: float
 ) -> tuple[ExpSum, Real]:
     """Closed-form outputs of a segment without loads on the beam from state y, and its end."""
-    n = scn.modes
+    n = scn.mode_count
     z_subs = [y[2 * n + SUB * j : 2 * n + SUB * j + mt.size] for j, mt in enumerate(mats)]
     step = closed_form.coupled if scn.coupling == Coupling.two_way else closed_form.cascade
     out, z_beam, z_end = step(scn, mats, [], t0, y[: 2 * n], z_subs, length)

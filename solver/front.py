@@ -12,8 +12,9 @@ from solver.channels import STATION_QUANTITIES
 from solver.collocation import collocate
 from solver.errors import SolverError
 from solver.expsum import DefectiveError, ExpSum, Real
-from solver.integrate import integrate
+from solver.integrate import end_time, integrate
 from solver.models import (
+    AUTO_MODES,
     MAX_SAMPLES,
     QUANTITIES,
     BeamResult,
@@ -27,6 +28,7 @@ from solver.models import (
     SubsystemPeaks,
     SubsystemResult,
     SubsystemSeries,
+    unit_of,
 )
 from solver.peaks import peaks, sample
 from solver.system import SubsystemMatrices, beam_omegas, rigid_base_modes, subsystem_matrices
@@ -67,6 +69,8 @@ def simulate(
     """
     if not 0 <= samples <= MAX_SAMPLES:
         raise SolverError(f"`samples` must be in [0, {MAX_SAMPLES}], got {samples}")
+    if scenario.modes == "auto":
+        return _converged(scenario, samples, method, time_limit)
     auto = method == "auto"
     if auto:
         if closed_form.applies(scenario):
@@ -97,6 +101,58 @@ def simulate(
         )
     wall = time.perf_counter() - start
     return _result(scenario, mats, method, values, times, t_series, series, wall)
+
+
+def resolve_modes(scenario: Scenario) -> Scenario:
+    """`scenario` with modes "auto" replaced by the count its peaks converge at (as
+    `simulate` finds it); an integer count is kept."""
+    if scenario.modes != "auto":
+        return scenario
+    return scenario.model_copy(update={"modes": simulate(scenario).solver.modes})
+
+
+def _converged(
+    scn: Scenario, samples: int, method: Method, time_limit: float | None
+) -> SimulationResult:
+    """Modes "auto": `AUTO_MODES`, doubled (up to `Scenario.mode_cap`) until no peak changes
+    by more than ``modes_rtol`` of itself (with a floor of 1e-9 of the largest peak of its
+    unit: a peak that is zero up to rounding has no digits to converge)."""
+    start = time.perf_counter()
+    end = end_time(time_limit)
+    n, cap = AUTO_MODES, scn.mode_cap
+    last = None
+    while True:
+        left = None if end == float("inf") else max(end - time.perf_counter(), 1e-3)
+        res = simulate(scn.model_copy(update={"modes": n}), samples, method=method, time_limit=left)
+        if last is not None:
+            change = _change(last, res)
+            if change <= scn.modes_rtol or n == cap:
+                info = res.solver.model_copy(
+                    update={"modes_change": change, "wall_time": time.perf_counter() - start}
+                )
+                return res.model_copy(update={"solver": info})
+        last, n = res, min(2 * n, cap)
+
+
+def _change(a: SimulationResult, b: SimulationResult) -> float:
+    """Largest relative change of a peak from `a` to `b` (see `_converged`)."""
+    va, ub = _peaks_of(a), _peaks_of(b)
+    old, new = np.array([v for v, _ in va]), np.array([v for v, _ in ub])
+    units = np.array([u for _, u in ub])
+    floor = np.array([1e-9 * new[units == u].max() for u in units])
+    return float((np.abs(new - old) / np.maximum(np.maximum(np.abs(new), floor), 1e-300)).max())
+
+
+def _peaks_of(r: SimulationResult) -> list[tuple[float, str]]:
+    """Every reported peak of `r` with its unit."""
+    out = [(r.beam.midspan_deflection.value, "m")]
+    for st in r.beam.stations:
+        out += [(st.deflection.value, "m"), (st.acceleration.value, unit_of("acceleration"))]
+    for sub in r.subsystems:
+        for name, peak in sub.peaks:
+            if peak is not None:
+                out.append((peak.value, unit_of(name)))
+    return out
 
 
 def _stepped(scn: Scenario) -> Literal["collocation", "time_integration"]:
@@ -173,5 +229,5 @@ def _result(
                 for d, a in at
             ],
         ),
-        solver=SolverInfo(method=method, modes=scn.modes, wall_time=wall),
+        solver=SolverInfo(method=method, modes=scn.mode_count, wall_time=wall),
     )

@@ -59,7 +59,7 @@ class _Model:
 
     def base(self, j: int, t: Real, y: Real, active: list[int]) -> tuple[Real, Real]:
         """Base motion Y (m) and its rate Y' (m/s) of subsystem j; y of shape (size, T)."""
-        n = self.scn.modes
+        n = self.scn.mode_count
         x, v, on = self.mount(j, t, active)
         phi, dphi = self.modes.shapes(x), self.modes.slopes(x)
         q, qd = y[:n], y[n : 2 * n]
@@ -69,7 +69,7 @@ class _Model:
 
     def rhs(self, t: float, y: Real, active: list[int]) -> Real:
         """State derivative at time t (s)."""
-        scn, n = self.scn, self.scn.modes
+        scn, n = self.scn, self.scn.mode_count
         q, qd = y[:n], y[n : 2 * n]
         zeta = scn.beam.damping_ratio
         gain = 2.0 / scn.beam.total_mass
@@ -110,7 +110,7 @@ class _Model:
 
     def outputs(self, t: Real, y: Real, active: list[int]) -> Real:
         """The output channels (`solver.channels`) at times t; y of shape (size, T)."""
-        n = self.scn.modes
+        n = self.scn.mode_count
         mid = self.modes.shapes(self.scn.beam.midspan) @ y[:n]
         rows = [mid[None, :]]
         for j, (mt, o) in enumerate(zip(self.mats, self.offsets, strict=True)):
@@ -132,7 +132,7 @@ class _Model:
 
 def _model(scn: Scenario) -> _Model:
     mats = [subsystem_matrices(s) for s in scn.subsystems]
-    offsets, off = [], 2 * scn.modes
+    offsets, off = [], 2 * scn.mode_count
     for m in mats:
         offsets.append(off)
         off += m.size
@@ -196,7 +196,7 @@ def integrate(
         / (48 * b.youngs_modulus * b.second_moment_of_area)
     )
     atol = np.full(md.size, atol_scale * static)
-    atol[scn.modes : 2 * scn.modes] *= md.omega[0]
+    atol[scn.mode_count : 2 * scn.mode_count] *= md.omega[0]
     y = np.zeros(md.size)
     t_ev = events(scn)
     end = end_time(time_limit)
@@ -316,7 +316,7 @@ def _bounded(
         if time.perf_counter() > end:
             raise TimeLimitError(
                 f"`modes`: the time integration of this scenario ({scn.load_model}, "
-                f"{scn.modes} modes over {scn.window:.3g} s) takes longer than the "
+                f"{scn.mode_count} modes over {scn.window:.3g} s) takes longer than the "
                 f"{allowed:.3g} s allowed; use fewer modes, a shorter duration or a load model "
                 "with a closed form"
             )

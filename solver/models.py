@@ -14,7 +14,9 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
+    ValidationError,
     ValidationInfo,
+    ValidatorFunctionWrapHandler,
     field_validator,
     model_validator,
 )
@@ -23,6 +25,8 @@ from solver.modes import unstable
 
 #: Largest number of beam modes a scenario may ask for.
 MAX_MODES = 500
+#: The first count of modes "auto" tries (then doubled).
+AUTO_MODES = 10
 #: Largest number of moving loads in one scenario.
 MAX_LOADS = 50
 #: Largest number of subsystems in one scenario.
@@ -239,7 +243,17 @@ class Scenario(_Model):
         le=MAX_DURATION,
         description="Simulated window from t = 0, s; default: until the last load has left.",
     )
-    modes: Integer = Field(20, ge=1, le=MAX_MODES, description="Number of beam modes.")
+    modes: Annotated[Integer, Field(ge=1, le=MAX_MODES)] | Literal["auto"] = Field(
+        20,
+        description='Number of beam modes, or "auto": doubled from 10 until no reported '
+        "peak changes by more than `modes_rtol`.",
+    )
+    modes_rtol: Real = Field(
+        1e-6,
+        gt=0.0,
+        lt=1.0,
+        description='With modes "auto": the largest relative change of a peak accepted, -.',
+    )
     gravity: Positive = Field(9.81, description="Gravitational acceleration g, m/s^2.")
 
     @field_validator("subsystems")
@@ -283,20 +297,46 @@ class Scenario(_Model):
                 )
         return duration
 
+    @field_validator("modes", mode="wrap")
+    @classmethod
+    def _count(cls, value: object, handler: ValidatorFunctionWrapHandler) -> int | str:
+        try:
+            count: int | str = handler(value)
+        except ValidationError:
+            raise ValueError(
+                f'give an integer from 1 to {MAX_MODES}, or "auto"; got {value!r}'
+            ) from None
+        return count
+
     @field_validator("modes")
     @classmethod
-    def _work(cls, modes: int, info: ValidationInfo) -> int:
+    def _work(cls, modes: int | str, info: ValidationInfo) -> int | str:
         beam, loads, subs = (info.data.get(k) for k in ("beam", "loads", "subsystems"))
         if beam is None or not loads or subs is None or "duration" not in info.data:
             return modes
         end = info.data["duration"] or _last_exit(beam, loads)
-        work = modes * (len(loads) + len(subs)) * end
+        count = AUTO_MODES if modes == "auto" else int(modes)
+        work = count * (len(loads) + len(subs)) * end
         if work > MAX_WORK:
             raise ValueError(
                 f"modes x (loads + subsystems) x duration = {work:.3g} mode-seconds exceeds "
                 f"{MAX_WORK:.3g}; use fewer modes or a shorter duration"
             )
         return modes
+
+    @property
+    def mode_count(self) -> int:
+        """The number of modes the solver takes; `solver.front.resolve_modes` turns "auto"
+        into a count first."""
+        if self.modes == "auto":
+            raise ValueError('`modes` "auto": resolve the count first (solver.resolve_modes)')
+        return self.modes
+
+    @property
+    def mode_cap(self) -> int:
+        """Most modes "auto" may take: `MAX_MODES`, and the work bound `MAX_WORK`."""
+        per_mode = (len(self.loads) + len(self.subsystems)) * self.window
+        return max(AUTO_MODES, min(MAX_MODES, int(MAX_WORK / per_mode)))
 
     def with_absorber(self, j: int, absorber: Absorber | None) -> Scenario:
         """This scenario with subsystem j's absorber replaced by `absorber` (None: none)."""
@@ -339,6 +379,12 @@ Quantity = Literal[
 ]
 QUANTITIES: tuple[str, ...] = get_args(Quantity)
 """Names of the reported subsystem quantities (m, m/s, m/s^2, m, m, m), in output order."""
+
+
+def unit_of(quantity: str) -> str:
+    """SI unit of a reported quantity (a subsystem's, or a station's deflection or
+    acceleration)."""
+    return {"velocity": "m/s", "acceleration": "m/s^2"}.get(quantity, "m")
 
 
 class SubsystemPeaks(_Model):
@@ -413,6 +459,11 @@ class SolverInfo(_Model):
     method: Literal["closed_form", "collocation", "time_integration"]
     modes: int
     wall_time: float = Field(description="Wall time of the simulation, s.")
+    modes_change: float | None = Field(
+        None,
+        description='With modes "auto": the largest relative change of a peak at the last '
+        "doubling of the modes (within `modes_rtol` unless the cap of modes was reached).",
+    )
 
 
 class SimulationResult(_Model):

@@ -17,10 +17,10 @@ Real = NDArray[np.float64]
 
 
 def modes_of(scn: Scenario) -> Modes:
-    """The beam's first ``scn.modes`` modes (`solver.modes`, cached)."""
+    """The beam's first ``scn.mode_count`` modes (`solver.modes`, cached)."""
     b = scn.beam
     ratio = b.youngs_modulus * b.second_moment_of_area / b.mass_per_length
-    return beam_modes(scn.modes, b.span_lengths, b.supports, ratio)
+    return beam_modes(scn.mode_count, b.span_lengths, b.supports, ratio)
 
 
 def beam_omegas(scn: Scenario) -> Real:

@@ -36,7 +36,7 @@ def test_main_job(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["demo", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "no absorber" in out and "paper absorber" in out
-    assert out.count("reduction vs no absorber") == 2
+    assert out.count("reduction vs no absorber") == 4  # paper, crane cab, runway, portal
     # the crane cab tuned under each load model, each design under every model
     table = out[out.index("tuned under \\ evaluated under") :].splitlines()
     assert [r.split()[0] for r in table[1:5]] == [
@@ -46,7 +46,19 @@ def test_main_job(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         "no",
     ]
     assert "linear inertia is within 5 % of the full model on this cab only below" in out
-    for name in ("paper_case", "parametric_problem", "crane_cab", "crane_cab_load_models"):
+    assert "examples/runway_two_spans.json" in out and "examples/clamped_portal.json" in out
+    structures = [
+        f"{s}{p}"
+        for s in ("runway_two_spans", "clamped_portal")
+        for p in ("", "_modes", "_envelope")
+    ]
+    for name in (
+        "paper_case",
+        "parametric_problem",
+        "crane_cab",
+        "crane_cab_load_models",
+        *structures,
+    ):
         assert (tmp_path / f"{name}.png").stat().st_size > 10_000
 
 

@@ -19,9 +19,12 @@ CONTRACT = json.loads((ROOT / "examples" / "parametric_10m.json").read_text())
 def test_contract_round_trip() -> None:
     scn = Scenario.model_validate(CONTRACT)
     dumped = scn.model_dump(mode="json")
-    # v1.1 adds the beam's layout, with defaults that keep the v1 meaning
+    # v1.1 adds the beam's layout, stations and the modes' tolerance, with defaults that
+    # keep the v1 meaning
     assert dumped["beam"].pop("supports") == ["pinned", "pinned"]
     assert dumped["beam"].pop("spans") is None
+    assert dumped.pop("stations") == []
+    assert dumped.pop("modes_rtol") == 1e-6
     assert dumped == CONTRACT
 
 
@@ -62,7 +65,7 @@ def test_the_default_load_model_is_the_full_one() -> None:
 def test_result_contract_names() -> None:
     res = simulate(Scenario.model_validate(CONTRACT), samples=3).model_dump(mode="json")
     assert set(res) == {"duration", "beam", "subsystems", "series", "solver"}
-    assert set(res["beam"]) == {"natural_frequencies", "midspan_deflection"}
+    assert set(res["beam"]) == {"natural_frequencies", "midspan_deflection", "stations"}
     sub = res["subsystems"][0]
     assert set(sub) == {"natural_frequencies", "damping_ratios", "peaks"}
     assert set(sub["peaks"]) == {
@@ -74,9 +77,9 @@ def test_result_contract_names() -> None:
         "beam_deflection",
     }
     assert set(sub["peaks"]["displacement"]) == {"value", "time"}
-    assert set(res["series"]) == {"time", "midspan_deflection", "subsystems"}
+    assert set(res["series"]) == {"time", "midspan_deflection", "subsystems", "stations"}
     assert len(res["series"]["time"]) == 3
-    assert set(res["solver"]) == {"method", "modes", "wall_time"}
+    assert set(res["solver"]) == {"method", "modes", "wall_time", "modes_change"}
 
 
 def test_no_absorber_has_no_stroke() -> None:
@@ -116,7 +119,6 @@ INVALID = [
     (("loads", 0, "speed"), 0.0, ("loads", 0, "speed"), "greater than 0"),
     (("loads", 0, "mass"), -5.0, ("loads", 0, "mass"), "greater than 0"),
     (("loads", 0, "entry_time"), -1.0, ("loads", 0, "entry_time"), "greater than or equal"),
-    (("subsystems",), [], ("subsystems",), "at least 1"),
     (("subsystems", 0, "position"), 25.0, ("subsystems",), r"subsystems\[0\].position"),
     (("subsystems", 0, "position"), _DELETE, ("subsystems", 0), "exactly one"),
     (("subsystems", 0, "on_load"), 0, ("subsystems", 0), "exactly one"),
@@ -124,14 +126,15 @@ INVALID = [
     (("subsystems", 0, "absorber", "mass"), 0.0, ("subsystems", 0, "absorber", "mass"), "greater"),
     (("load_model",), "rigid", ("load_model",), "moving_force"),
     (("coupling",), "both", ("coupling",), "one_way"),
-    (("modes",), 0, ("modes",), "greater than or equal to 1"),
-    (("modes",), 501, ("modes",), "less than or equal to 500"),
+    (("modes",), 0, ("modes",), "an integer from 1 to 500"),
+    (("modes",), 501, ("modes",), "an integer from 1 to 500"),
     (("modes",), 2.5, ("modes",), "integer"),
+    (("modes",), "many", ("modes",), "or \"auto\"; got 'many'"),
     (("duration",), 0.0, ("duration",), "greater than 0"),
     (("duration",), 1e5, ("duration",), "less than or equal"),
     (("gravity",), 0.0, ("gravity",), "greater than 0"),
     (("subsystems", 0, "on_load"), False, ("subsystems", 0, "on_load"), "valid integer"),
-    (("modes",), True, ("modes",), "valid integer"),
+    (("modes",), True, ("modes",), "got True"),
     (("beam", "length"), True, ("beam", "length"), "valid number"),  # numbers are numbers
     (("loads", 0, "mass"), "10000", ("loads", 0, "mass"), "valid number"),
     (("beam", "damping_ratio"), False, ("beam", "damping_ratio"), "valid number"),

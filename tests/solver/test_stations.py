@@ -10,6 +10,7 @@ from pydantic import ValidationError
 
 from solver import Scenario, simulate
 from solver.channels import STATION_QUANTITIES, station
+from solver.errors import SolverError
 from solver.integrate import integrate
 from tests.solver.moving_mass_cases import moving_mass_scenario
 from tests.solver.test_structures import random_structure
@@ -134,3 +135,20 @@ def test_station_peaks_under_moving_mass_against_time_integration(seed: int) -> 
         for q in STATION_QUANTITIES:
             value = getattr(got, q).value
             assert value == pytest.approx(ref.values[station(J, k, q)], rel=1e-6), (k, q)
+
+
+def test_the_beam_alone_at_extreme_magnitudes_is_refused_or_answered() -> None:
+    """Found by the fuzz: no subsystems, two-way, every input near 1e16-1e30. The moving
+    force is answered; the moving mass is a SolverError (a 422), not a crash."""
+    body: dict[str, Any] = {
+        "beam": {"cross_section_area": 5.0566617139281224e16,
+                 "youngs_modulus": 5.4009348166246256e29, "density": 3.737016012483885e16,
+                 "length": 3.656870170574747e16, "second_moment_of_area": 2.2959098411320024e29},
+        "loads": [{"entry_time": 3.1439510991925036e16, "mass": 2.6353103458677652e29,
+                   "speed": 9.711649318974552e29}],
+        "coupling": "two_way", "load_model": "moving_force",
+    }  # fmt: skip
+    res = simulate(Scenario.model_validate(body), samples=600)
+    assert res.series is not None and np.isfinite(res.series.midspan_deflection).all()
+    with pytest.raises(SolverError, match="`duration`"):
+        simulate(Scenario.model_validate({**body, "load_model": "moving_mass"}))

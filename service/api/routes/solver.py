@@ -52,7 +52,8 @@ def _spooled(folder: str, suffix: str) -> tuple[str, BinaryIO]:
 def series_csv(scenario: Scenario, samples: int, time_limit: float, folder: str) -> str:
     """`solver.simulate`'s histories written as CSV to a new file in `folder`, in the pool's
     process; its path. Columns: ``time`` (s), ``midspan_deflection`` (m), then per subsystem
-    ``subsystems[j].<quantity>`` (SI units, `solver.models.SubsystemSeries`)."""
+    ``subsystems[j].<quantity>`` (SI units, `solver.models.SubsystemSeries`), then per
+    station ``stations[k].deflection`` (m) and ``stations[k].acceleration`` (m/s^2)."""
     import numpy as np
 
     from solver import simulate
@@ -65,6 +66,10 @@ def series_csv(scenario: Scenario, samples: int, time_limit: float, folder: str)
             if values is not None:
                 names.append(f"subsystems[{j}].{quantity}")
                 columns.append(values)
+    for k, station in enumerate(series.stations):
+        for quantity, values in station:
+            names.append(f"stations[{k}].{quantity}")
+            columns.append(values)
     path, out = _spooled(folder, ".csv")
     with out:
         np.savetxt(
@@ -97,14 +102,15 @@ def _file_response(path: str, media_type: str, **headers: str) -> StreamingRespo
 
 def _at_most(samples: int, scenario: Scenario, cap: int, hint: str) -> None:
     """A 422 naming `samples` when the series would exceed `cap` values."""
-    per_sample = 2 + len(QUANTITIES) * len(scenario.subsystems)
+    per_sample = 2 + len(QUANTITIES) * len(scenario.subsystems) + 2 * len(scenario.stations)
     if samples * per_sample > cap:
         raise RequestValidationError(
             [
                 {
                     "loc": ("query", "samples"),
                     "msg": f"at most {cap // per_sample} samples for "
-                    f"{len(scenario.subsystems)} subsystem(s): the series are capped at "
+                    f"{len(scenario.subsystems)} subsystem(s) and {len(scenario.stations)} "
+                    f"station(s): the series are capped at "
                     f"{cap} values{hint}",
                     "type": "value_error",
                 }
