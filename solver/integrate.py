@@ -46,6 +46,7 @@ class _Model:
     modes: Modes
     offsets: list[int]
     size: int
+    fixed: list[Real | None]  # per subsystem, the mode shapes at its fixed mount
 
     def mount(self, j: int, t: Real, active: list[int]) -> tuple[Real, Real, Real]:
         """Mount position (m), its speed (m/s) and an on-beam mask, for subsystem j at times t."""
@@ -60,9 +61,12 @@ class _Model:
     def base(self, j: int, t: Real, y: Real, active: list[int]) -> tuple[Real, Real]:
         """Base motion Y (m) and its rate Y' (m/s) of subsystem j; y of shape (size, T)."""
         n = self.scn.mode_count
-        x, v, on = self.mount(j, t, active)
-        phi, dphi = self.modes.shapes(x), self.modes.slopes(x)
         q, qd = y[:n], y[n : 2 * n]
+        fixed = self.fixed[j]
+        if fixed is not None:  # its shapes, computed once
+            return fixed @ q, fixed @ qd
+        x, v, on = self.mount(j, t, active)
+        phi, dphi, _ = self.modes.jet(x)
         yb = np.einsum("mt,mt->t", phi, q)
         yv = np.einsum("mt,mt->t", phi, qd) + v * np.einsum("mt,mt->t", dphi, q)
         return np.where(on, yb, 0.0), np.where(on, yv, 0.0)
@@ -79,9 +83,8 @@ class _Model:
         for i in active:
             ld = scn.loads[i]
             x = ld.speed * (t - ld.entry_time)
-            phi = self.modes.shapes(x)
+            phi, dphi, ddphi = (d[:, 0] for d in self.modes.jet(np.array([x])))
             if scn.load_model == LoadModel.moving_mass:
-                dphi, ddphi = self.modes.slopes(x), self.modes.curvatures(x)
                 conv = 2.0 * ld.speed * (dphi @ qd) + ld.speed**2 * (ddphi @ q)
                 force += gain * ld.mass * phi * (scn.gravity - conv)
                 extra = gain * ld.mass * np.outer(phi, phi)
@@ -100,7 +103,8 @@ class _Model:
                 pos, _, on = self.mount(j, tt, active)
                 if on[0]:
                     f = mt.force_x @ xs - mt.stiffness * yb[0] - mt.damping * yv[0]
-                    force += gain * f * self.modes.shapes(pos[0])
+                    shape = self.fixed[j]
+                    force += gain * f * (self.modes.shapes(pos[0]) if shape is None else shape)
         dy[:n] = qd
         if matrix is None:
             dy[n : 2 * n] = force / mass
@@ -137,7 +141,8 @@ def _model(scn: Scenario) -> _Model:
         offsets.append(off)
         off += m.size
     modes = modes_of(scn)
-    return _Model(scn, mats, modes.omega, modes, offsets, off)
+    fixed = [None if s.position is None else modes.shapes(s.position) for s in scn.subsystems]
+    return _Model(scn, mats, modes.omega, modes, offsets, off, fixed)
 
 
 @dataclass(frozen=True)

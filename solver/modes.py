@@ -98,6 +98,30 @@ class Modes:
                 )
         return out[:, 0] if np.ndim(x) == 0 else out
 
+    def jet(self, x: Real) -> tuple[Real, Real, Real]:
+        """``phi_m``, ``phi_m'`` (1/m) and ``phi_m''`` (1/m^2) at points `x` (m, shape (T,)),
+        each (n, T): the trigonometric and exponential factors computed once for the three."""
+        xs = np.asarray(x, dtype=float)
+        b = self.beta[:, None]
+        if self.sines:
+            bx = np.multiply.outer(self.beta, xs)
+            s, c = np.sin(bx), np.cos(bx)
+            return s, b * c, -(b * b) * s
+        phi, dphi, ddphi = (np.empty((self.count, xs.size)) for _ in range(3))
+        p = self.span(xs)
+        for k in p[:1] if xs.size == 1 else np.unique(p):
+            at = p == k
+            u = np.multiply.outer(self.beta, xs[at] - self.edges[k])
+            c, s = np.cos(u), np.sin(u)
+            e1 = np.exp(-u)
+            e2 = np.exp(-np.multiply.outer(self.beta, self.edges[k + 1] - xs[at]))
+            A, B, C, D = (self.coef[k, :, i, None] for i in range(4))
+            ce, de = C * e1, D * e2
+            phi[:, at] = A * c + B * s + ce + de
+            dphi[:, at] = b * (B * c - A * s - ce + de)
+            ddphi[:, at] = b * b * (ce + de - A * c - B * s)
+        return phi, dphi, ddphi
+
     def shapes(self, x: float | Real) -> Real:
         """``phi_m(x)`` at `x` (m), shape (n,) for a scalar `x`, else (n, len(x))."""
         return self.derivative(x, 0)
