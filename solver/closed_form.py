@@ -103,7 +103,8 @@ def _beam_forcing(scn: Scenario, active: list[int], t0: float, length: float) ->
     if not s:
         return ExpSum.zero(2 * n)
     s_all = np.concatenate(s)
-    return ExpSum(s_all, np.zeros(s_all.size, np.int64), np.concatenate(a, axis=1)).merged()
+    out = ExpSum(s_all, np.zeros(s_all.size, np.int64), np.concatenate(a, axis=1))
+    return out if modes.sines else out.merged()  # (sines: one term per mode and load)
 
 
 def _travel(scn: Scenario, i: int, t0: float, length: float) -> tuple[float, float, int]:

@@ -124,6 +124,8 @@ class Modes:
 
     def shapes(self, x: float | Real) -> Real:
         """``phi_m(x)`` at `x` (m), shape (n,) for a scalar `x`, else (n, len(x))."""
+        if self.sines:  # (the v1 beam's path, kept as short as it was)
+            return np.sin(np.multiply.outer(self.beta, x))
         return self.derivative(x, 0)
 
     def slopes(self, x: float | Real) -> Real:

@@ -10,17 +10,29 @@ from numpy.typing import NDArray
 
 from solver import dva
 from solver.expsum import DefectiveError, Eigen
-from solver.models import Absorber, LoadModel, Scenario, Subsystem
+from solver.models import Absorber, Beam, LoadModel, Scenario, Subsystem
 from solver.modes import Modes, beam_modes
 
 Real = NDArray[np.float64]
 
 
+#: `modes_of`'s last answers by beam object and count, each with its beam (kept alive, so
+#: that its id is not reused while it is here): the solver asks several times a segment.
+_KNOWN: dict[tuple[int, int], tuple[Beam, Modes]] = {}
+
+
 def modes_of(scn: Scenario) -> Modes:
     """The beam's first ``scn.mode_count`` modes (`solver.modes`, cached)."""
-    b = scn.beam
+    b, n = scn.beam, scn.mode_count
+    hit = _KNOWN.get((id(b), n))
+    if hit is not None and hit[0] is b:
+        return hit[1]
     ratio = b.youngs_modulus * b.second_moment_of_area / b.mass_per_length
-    return beam_modes(scn.mode_count, b.span_lengths, b.supports, ratio)
+    modes = beam_modes(n, b.span_lengths, b.supports, ratio)
+    if len(_KNOWN) >= 64:
+        _KNOWN.clear()
+    _KNOWN[(id(b), n)] = (b, modes)
+    return modes
 
 
 def beam_omegas(scn: Scenario) -> Real:

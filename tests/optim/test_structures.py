@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 
 import pytest
@@ -25,12 +26,17 @@ def runway(supports: list[str], spans: int, position: float, **update: object) -
     return DesignProblem.model_validate(body)
 
 
+@functools.cache
+def _clamped_grid_optimum() -> float:
+    return reference.grid_optimum(runway(["clamped", "pinned"], 1, 15.0))
+
+
 @pytest.mark.parametrize("method", ["ipopt", "auto"])
 def test_a_clamped_runway_reaches_the_dense_grid(method: str) -> None:
     """On a clamped-pinned runway (general modes in the casadi twin's exponential sums) IPOPT
     and auto end within 0.1 % of the dense-grid optimum of the same problem."""
     problem = runway(["clamped", "pinned"], 1, 15.0, method=method)
-    best = reference.grid_optimum(problem)
+    best = _clamped_grid_optimum()
     res = optimize(problem)
     assert res.status.value == "converged", res.message
     assert res.objective == pytest.approx(best, rel=1e-3)

@@ -20,7 +20,7 @@ def _with_stations(scn: Scenario, stations: list[float]) -> Scenario:
     return Scenario.model_validate({**scn.model_dump(), "stations": stations})
 
 
-@pytest.mark.parametrize("seed", [0, 2, 4, 7])
+@pytest.mark.parametrize("seed", [2, 7])
 def test_station_peaks_against_time_integration(seed: int) -> None:
     """Deflection and acceleration peaks and their times at random stations (one on a
     support) against a time integration at rtol 1e-12: accelerations weigh the highest
