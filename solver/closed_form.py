@@ -1,9 +1,11 @@
 """The fast path: exact exponential-sum histories, segment by segment.
 
-Between events (a load entering or leaving) the beam modes and the subsystems form a linear
-time-invariant system driven by ``sin(m pi v t / l)`` forcing, so every history is an
-`ExpSum`. One-way coupling is solved as a cascade (beam, then each subsystem on its base
-motion); two-way coupling with fixed subsystems as one system of beam modes and subsystems.
+Between events (a load entering, crossing a support or leaving) the beam modes and the
+subsystems form a linear time-invariant system driven by the mode shapes under the loads,
+exponentials in time (`solver.modes.Modes.along`: ``sin(m pi v t / l)`` on one pinned span),
+so every history is an `ExpSum`. One-way coupling is solved as a cascade (beam, then each
+subsystem on its base motion); two-way coupling with fixed subsystems as one system of beam
+modes and subsystems.
 """
 
 from __future__ import annotations

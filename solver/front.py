@@ -12,7 +12,7 @@ from solver.channels import STATION_QUANTITIES
 from solver.collocation import collocate
 from solver.errors import SolverError
 from solver.expsum import DefectiveError, ExpSum, Real
-from solver.integrate import end_time, integrate
+from solver.integrate import TimeLimitError, end_time, integrate
 from solver.models import (
     AUTO_MODES,
     MAX_SAMPLES,
@@ -121,9 +121,24 @@ def _converged(
     end = end_time(time_limit)
     n, cap = AUTO_MODES, scn.mode_cap
     last = None
+    change = None
     while True:
         left = None if end == float("inf") else max(end - time.perf_counter(), 1e-3)
-        res = simulate(scn.model_copy(update={"modes": n}), samples, method=method, time_limit=left)
+        try:
+            res = simulate(
+                scn.model_copy(update={"modes": n}), samples, method=method, time_limit=left
+            )
+        except TimeLimitError:
+            raise
+        except SolverError:
+            if last is None:
+                raise
+            # more modes than the path can take (`solver.modes.MAX_REACH`, the work bounds):
+            # the count before, with its change (None: no doubling was possible)
+            info = last.solver.model_copy(
+                update={"modes_change": change, "wall_time": time.perf_counter() - start}
+            )
+            return last.model_copy(update={"solver": info})
         if last is not None:
             change = _change(last, res)
             if change <= scn.modes_rtol or n == cap:

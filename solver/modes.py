@@ -31,6 +31,9 @@ from solver.errors import SolverError
 Real = NDArray[np.float64]
 Complex = NDArray[np.complex128]
 
+#: Largest ``beta h`` (a mode's wavenumber times its span) the closed form takes: each span's
+#: growing exponential ``exp(beta v t)`` must stay a finite float over the span's crossing.
+MAX_REACH = 700.0
 #: Largest smallest-to-largest singular value ratio of the conditions at a root.
 _NULL = 1e-8
 #: Grid points per mean spacing of the wavenumbers ``pi / L`` when bracketing the roots.
@@ -148,6 +151,14 @@ class Modes:
             return 1j * self.beta * v, -1j * np.exp(1j * self.beta * x0), modes
         p = int(self.span(x0)) if span is None else span
         a, b = self.edges[p], self.edges[p + 1]
+        reach = float(self.beta[-1] * (b - a))
+        if reach > MAX_REACH:  # exp(beta v t) would overflow before its tiny factor rescues it
+            most = int(np.searchsorted(self.beta * (b - a), MAX_REACH))
+            raise SolverError(
+                f"`modes`: {self.count} modes on a span of {b - a:.6g} m reach beta h = "
+                f"{reach:.4g}, beyond the closed form's {MAX_REACH:g} on beams other than "
+                f"one pinned span; use at most {most} modes"
+            )
         A, B, C, D = self.coef[p].T
         s = np.concatenate([1j * self.beta * v, -self.beta * v, self.beta * v]).astype(complex)
         coef = np.concatenate(

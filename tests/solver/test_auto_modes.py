@@ -12,6 +12,7 @@ from optim import DesignProblem, optimize
 from optim.evaluate import evaluate
 from optim.front import with_mode_counts
 from solver import Scenario, simulate
+from solver.errors import SolverError
 from solver.front import resolve_modes
 from solver.models import AUTO_MODES
 from tests.conftest import ROOT
@@ -96,3 +97,14 @@ def test_bad_mode_counts_name_the_field(update: dict[str, Any], field: str) -> N
     with pytest.raises(ValidationError) as err:
         Scenario.model_validate(_cab(**update))
     assert all(e["loc"][0] == field for e in err.value.errors())
+
+
+def test_modes_beyond_what_the_closed_form_takes() -> None:
+    """A clamped span's highest mode's exp(beta v t) must stay finite: 300 modes on 40 m are
+    refused naming `modes` (with the count that fits); "auto" stops at the count before."""
+    body = _cab(load_model="moving_force", modes=300)
+    body["beam"]["supports"] = ["clamped", "clamped"]
+    with pytest.raises(SolverError, match=r"`modes`: 300 modes .* use at most"):
+        simulate(Scenario.model_validate(body))
+    res = simulate(Scenario.model_validate({**body, "modes": "auto", "modes_rtol": 1e-14}))
+    assert AUTO_MODES < res.solver.modes < 300
