@@ -21,7 +21,8 @@ from optim.problem import DesignProblem, DesignResult, Method
 from service import text
 from service.fields import describe
 from solver import __version__
-from solver.models import QUANTITIES, Scenario, SimulationResult
+from solver.channels import STATION_QUANTITIES
+from solver.models import QUANTITIES, Peak, Scenario, SimulationResult
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -97,19 +98,30 @@ def _load_problem(path: str, **update: object) -> DesignProblem:
 
 
 def peak_table(results: dict[str, SimulationResult]) -> str:
-    """A text table of subsystem 0's peaks, one column per labelled result."""
+    """A text table of subsystem 0's peaks (when there is one) and of each station's, one
+    column per labelled result."""
     labels = list(results)
+    first = next(iter(results.values()))
     rows = [["quantity", "unit", *labels]]
     rows.append(
         ["midspan_deflection", "m"]
         + [f"{r.beam.midspan_deflection.value:.6g}" for r in results.values()]
     )
-    for name in QUANTITIES:
-        row = [name, text.unit(name)]
-        for r in results.values():
-            pk = getattr(r.subsystems[0].peaks, name)
-            row.append("-" if pk is None else f"{pk.value:.6g} @ {pk.time:.3f} s")
-        rows.append(row)
+
+    def cell(pk: Peak | None) -> str:
+        return "-" if pk is None else f"{pk.value:.6g} @ {pk.time:.3f} s"
+
+    for name in QUANTITIES if first.subsystems else ():
+        rows.append(
+            [name, text.unit(name)]
+            + [cell(getattr(r.subsystems[0].peaks, name)) for r in results.values()]
+        )
+    for k, st in enumerate(first.beam.stations):
+        for name in STATION_QUANTITIES:
+            rows.append(
+                [f"stations[{k}] ({st.position:g} m) {name}", text.unit(name)]
+                + [cell(getattr(r.beam.stations[k], name)) for r in results.values()]
+            )
     rows.append(
         ["solver", ""]
         + [f"{r.solver.method}, {r.solver.wall_time * 1e3:.1f} ms" for r in results.values()]

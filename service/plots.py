@@ -42,18 +42,21 @@ def png(fig: Figure) -> bytes:
 def histories(results: Mapping[str, SimulationResult], title: str) -> Figure:
     """Subsystem 0's relative displacement X - Y (what an absorber changes), its displacement
     X and the midspan deflection, one line per labelled result."""
-    fig = Figure(figsize=(9, 8))
-    axes = fig.subplots(3, 1, sharex=True)
+    alone = not next(iter(results.values())).subsystems  # the beam alone: its midspan only
+    fig = Figure(figsize=(9, 3.5 if alone else 8))
+    axes = [fig.subplots()] if alone else list(fig.subplots(3, 1, sharex=True))
     for label, r in results.items():
         assert r.series is not None
-        sub = r.series.subsystems[0]
-        axes[0].plot(r.series.time, sub.relative_displacement, label=label)
-        axes[1].plot(r.series.time, sub.displacement, label=label)
-        axes[2].plot(r.series.time, r.series.midspan_deflection, label=label)
-    axes[0].set_ylabel("relative displacement X - Y (m)")
-    axes[1].set_ylabel("subsystem displacement X (m)")
-    axes[2].set_ylabel("midspan deflection (m)")
-    axes[2].set_xlabel("time (s)")
+        if not alone:
+            sub = r.series.subsystems[0]
+            axes[0].plot(r.series.time, sub.relative_displacement, label=label)
+            axes[1].plot(r.series.time, sub.displacement, label=label)
+        axes[-1].plot(r.series.time, r.series.midspan_deflection, label=label)
+    if not alone:
+        axes[0].set_ylabel("relative displacement X - Y (m)")
+        axes[1].set_ylabel("subsystem displacement X (m)")
+    axes[-1].set_ylabel("midspan deflection (m)")
+    axes[-1].set_xlabel("time (s)")
     for ax in axes:
         ax.invert_yaxis()  # deflections are positive downward
         ax.grid(True, alpha=0.3)

@@ -32,6 +32,21 @@ def test_simulate_plot(tmp_path: Path) -> None:
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_simulate_the_beam_alone_with_stations(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """No subsystem: the table shows the midspan and the stations, the plot the midspan."""
+    body = json.loads((ROOT / "examples" / "parametric_10m.json").read_text())
+    body.update(subsystems=[], stations=[2.5, 5.0])
+    body["beam"].update(supports=["clamped", "pinned"])
+    path, png = tmp_path / "beam.json", tmp_path / "beam.png"
+    path.write_text(json.dumps(body))
+    assert main(["simulate", str(path), "--plot", str(png)]) == 0
+    out = capsys.readouterr().out
+    assert "stations[1] (5 m) acceleration" in out and "relative_displacement" not in out
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
 def test_main_job(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["demo", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
