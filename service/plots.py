@@ -171,8 +171,9 @@ def mode_shapes(scn: Scenario, count: int = 4) -> Figure:
     return _finish(fig, ax, "position along the beam (m)", ylabel, title)
 
 
-#: Stations of an envelope plot along the beam.
-ENVELOPE_STATIONS = 61
+#: Stations of an envelope plot along the beam (each costs a peak search of the beam's
+#: acceleration there, whose highest modes need the finest sampling).
+ENVELOPE_STATIONS = 21
 
 
 def deflection_envelope(problem: DesignProblem, res: DesignResult, title: str) -> Figure:
@@ -194,7 +195,7 @@ def deflection_envelope(problem: DesignProblem, res: DesignResult, title: str) -
     for label, d in cases:
         case = Scenario.model_validate({**with_absorber(scn, j, d).model_dump(), "stations": x})
         r = simulate(case)
-        ax.plot(x, [1e3 * s.deflection.value for s in r.beam.stations], label=label)
+        ax.plot(x, [1e3 * s.deflection.value for s in r.beam.stations], "o-", label=label)
     mount = scn.subsystems[j].position
     if mount is not None:
         ax.axvline(mount, color="k", linestyle=":", label=f"subsystem {j} at {mount:g} m")
