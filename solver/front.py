@@ -135,25 +135,27 @@ def _converged(
                 raise
             # more modes than the path can take (`solver.modes.MAX_REACH`, the work bounds):
             # the count before, with its change (None: no doubling was possible)
-            info = last.solver.model_copy(
-                update={"modes_change": change, "wall_time": time.perf_counter() - start}
-            )
-            return last.model_copy(update={"solver": info})
+            return _stamped(last, change, start)
         if last is not None:
             change = _change(last, res)
             if change <= scn.modes_rtol or n == cap:
-                info = res.solver.model_copy(
-                    update={"modes_change": change, "wall_time": time.perf_counter() - start}
-                )
-                return res.model_copy(update={"solver": info})
+                return _stamped(res, change, start)
         last, n = res, min(2 * n, cap)
+
+
+def _stamped(res: SimulationResult, change: float | None, start: float) -> SimulationResult:
+    """`res` with the last doubling's `change` and the wall time since `start` (s)."""
+    info = res.solver.model_copy(
+        update={"modes_change": change, "wall_time": time.perf_counter() - start}
+    )
+    return res.model_copy(update={"solver": info})
 
 
 def _change(a: SimulationResult, b: SimulationResult) -> float:
     """Largest relative change of a peak from `a` to `b` (see `_converged`)."""
-    va, ub = _peaks_of(a), _peaks_of(b)
-    old, new = np.array([v for v, _ in va]), np.array([v for v, _ in ub])
-    units = np.array([u for _, u in ub])
+    old = np.array([v for v, _ in _peaks_of(a)])
+    pairs = _peaks_of(b)
+    new, units = np.array([v for v, _ in pairs]), np.array([u for _, u in pairs])
     floor = np.array([1e-9 * new[units == u].max() for u in units])
     return float((np.abs(new - old) / np.maximum(np.maximum(np.abs(new), floor), 1e-300)).max())
 
