@@ -1112,6 +1112,80 @@ components:
         its
 
         weight alone.'
+    ModalModel:
+      properties:
+        stations:
+          items:
+            type: number
+          type: array
+          maxItems: 2001
+          minItems: 2
+          title: Stations
+          description: Positions along the beam, m, increasing from 0 to `beam.length`.
+        frequencies:
+          items:
+            type: number
+            maximum: 1.0e+30
+            exclusiveMinimum: 0.0
+          type: array
+          maxItems: 500
+          minItems: 1
+          title: Frequencies
+          description: Natural frequencies, Hz, ascending.
+        modal_masses:
+          items:
+            type: number
+            maximum: 1.0e+30
+            exclusiveMinimum: 0.0
+          type: array
+          title: Modal Masses
+          description: Modal masses (integral of rho A phi^2 for the given shapes),
+            kg.
+        damping_ratios:
+          items:
+            type: number
+            exclusiveMaximum: 1.0
+            minimum: 0.0
+          type: array
+          title: Damping Ratios
+          description: Modal damping ratios, -.
+        shapes:
+          items:
+            items:
+              type: number
+              maximum: 1.0e+30
+              minimum: -1.0e+30
+            type: array
+          type: array
+          title: Shapes
+          description: Per mode, its deflection at each station, m per unit modal
+            coordinate.
+        slopes:
+          anyOf:
+          - items:
+              items:
+                type: number
+                maximum: 1.0e+30
+                minimum: -1.0e+30
+              type: array
+            type: array
+          - type: 'null'
+          title: Slopes
+          description: 'Per mode, its slope at each station, rad per unit modal coordinate;
+            default: the not-a-knot cubic spline''s through the shapes.'
+      additionalProperties: false
+      type: object
+      required:
+      - stations
+      - frequencies
+      - modal_masses
+      - damping_ratios
+      - shapes
+      title: ModalModel
+      description: 'Modes imported from a finite-element model: values (and optionally
+        slopes) at stations
+
+        along the load path; shapes between stations by cubic Hermite interpolation.'
     ModelCheck:
       properties:
         load_model:
@@ -1189,6 +1263,13 @@ components:
       properties:
         beam:
           $ref: '#/components/schemas/Beam'
+        modal_model:
+          anyOf:
+          - $ref: '#/components/schemas/ModalModel'
+          - type: 'null'
+          description: Imported modes replacing the beam's analytic ones (the beam
+            then gives the load path's `length`; its other fields are not used by
+            the modes).
         loads:
           items:
             $ref: '#/components/schemas/MovingLoad'

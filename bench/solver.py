@@ -20,6 +20,7 @@ from bench.scenarios import crane_bench
 from solver import QUANTITIES, Absorber, Scenario, simulate
 from solver.batch import batch_peaks
 from solver.integrate import integrate
+from solver.system import modal_model_of
 
 #: Designs of the batch checked against `simulate`, all six quantities.
 CHECKED = 2000
@@ -72,6 +73,9 @@ def structures(scn: Scenario) -> None:
         "clamped-clamped, 1 absorber": _beam(scn, supports=("clamped", "clamped")),
         "three spans, free ends, 1": _beam(scn, spans=(0.2 * length, 0.6 * length, 0.2 * length),
                                            supports=("free", "free")),
+        "imported, 100 elements, 1": scn.model_copy(
+            update={"modal_model": modal_model_of(scn, 101)}
+        ),
     }  # fmt: skip
     print("\nstructures: simulate (closed form), median of 30, ratio to one pinned span")
     base = None
@@ -80,7 +84,8 @@ def structures(scn: Scenario) -> None:
         t = median_time(lambda case=case: simulate(case), 30)
         base = base or t
         print(f"  {label:30s} {t * 1e3:8.3f} ms  {t / base:6.2f} x")
-    print("  (target: two spans with two absorbers within 3 x one pinned span's time)")
+    print("  (targets: two spans with two absorbers within 3 x one pinned span's time, an")
+    print("   imported model of 100 elements within 10 x: the same beam's modes exported)")
 
 
 def _beam(scn: Scenario, **update: object) -> Scenario:

@@ -218,7 +218,7 @@ def model_check(problem: DesignProblem, best: Verified) -> ModelCheck | None:
     None when they all use it already."""
     if all(s.load_model == LoadModel.moving_mass for s in problem.scenarios):
         return None
-    if not all(s.beam.simply_supported for s in problem.scenarios):
+    if not all(s.sine_modes for s in problem.scenarios):
         raise ValueError(
             "on beams other than one pinned-pinned span the full model runs by time "
             "integration only, too slow to check here"

@@ -81,7 +81,7 @@ class DesignProblem(_Model):
     @classmethod
     def _fast_enough(cls, scenarios: list[Scenario]) -> list[Scenario]:
         for i, scn in enumerate(scenarios):
-            if scn.load_model == LoadModel.moving_mass and not scn.beam.simply_supported:
+            if scn.load_model == LoadModel.moving_mass and not scn.sine_modes:
                 raise ValueError(
                     f"scenarios[{i}].load_model: moving_mass on a beam other than one "
                     "pinned-pinned span is simulated by time integration only, too slow to "

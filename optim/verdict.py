@@ -18,7 +18,7 @@ import numpy as np
 from optim.baselines import den_hartog
 from optim.problem import DesignProblem
 from solver.front import base_motions
-from solver.system import beam_omegas
+from solver.system import modes_of
 
 #: A design must lower the bare subsystem's objective by at least this fraction to count as
 #: a benefit (a tenth of a percent: less than a built absorber's tolerances change).
@@ -67,8 +67,10 @@ def _name(problem: DesignProblem, f: float) -> str:
     """What the frequency `f` (Hz) of the base motion is: the nearest of the beam's modes,
     unloaded or under the loads' smeared inertia, and the loads' forcing ``m v / (2 l)``."""
     scn = problem.scenarios[0]
-    modes = beam_omegas(scn) / (2.0 * math.pi)
-    loaded = modes / math.sqrt(1.0 + sum(ld.mass for ld in scn.loads) / scn.beam.total_mass)
+    beam = modes_of(scn)
+    modes = beam.omega / (2.0 * math.pi)
+    smeared = sum(ld.mass for ld in scn.loads) * beam.mean_square / beam.mass
+    loaded = modes / np.sqrt(1.0 + smeared)
     named = [(fm, f"the beam's mode {m + 1}, unloaded") for m, fm in enumerate(modes)]
     named += [(fm, f"the beam's mode {m + 1}, loaded") for m, fm in enumerate(loaded)]
     for ld in scn.loads:

@@ -24,7 +24,6 @@ from solver.expsum import Complex, Eigen, ExpSum, Real, concat, respond
 from solver.models import Coupling, LoadModel, Scenario
 from solver.system import (
     SubsystemMatrices,
-    beam_omegas,
     events,
     inertia_ratio,
     mode_shapes,
@@ -93,19 +92,19 @@ def _beam_forcing(scn: Scenario, active: list[int], t0: float, length: float) ->
     the segment from `t0` of `length` (s)."""
     n = scn.mode_count
     modes = modes_of(scn)
-    scale = 2.0 * scn.gravity / scn.beam.total_mass
-    s, a = [], []
+    scale = scn.gravity / modes.mass
+    s, q, a = [], [], []
     for i in active:
         ld = scn.loads[i]
-        exps, coef, mode = modes.along(*_travel(scn, i, t0, length))
+        exps, degree, coef, mode = modes.along(*_travel(scn, i, t0, length))
         col = np.zeros((2 * n, exps.size), complex)
-        col[2 * mode + 1, np.arange(exps.size)] = scale * ld.mass * coef
+        col[2 * mode + 1, np.arange(exps.size)] = scale[mode] * ld.mass * coef
         s.append(exps)
+        q.append(degree)
         a.append(col)
     if not s:
         return ExpSum.zero(2 * n)
-    s_all = np.concatenate(s)
-    out = ExpSum(s_all, np.zeros(s_all.size, np.int64), np.concatenate(a, axis=1))
+    out = ExpSum(np.concatenate(s), np.concatenate(q), np.concatenate(a, axis=1))
     return out if modes.sines else out.merged()  # (sines: one term per mode and load)
 
 
@@ -118,23 +117,25 @@ def _travel(scn: Scenario, i: int, t0: float, length: float) -> tuple[float, flo
     return x0, ld.speed, span
 
 
-def _beam_eigen(omega: Real, zeta: float, ratio: float) -> Eigen:
-    """Closed-form decomposition of uncoupled modes ``(1+R) q'' + 2 zeta w q' + w^2 q``."""
-    return Eigen(*_beam_eigen_parts(np.ascontiguousarray(omega, float), float(zeta), float(ratio)))
+def _beam_eigen(omega: Real, zeta: Real, ratio: Real) -> Eigen:
+    """Closed-form decomposition of uncoupled modes ``(1+R) q'' + 2 zeta w q' + w^2 q``
+    (per mode `omega` in rad/s, `zeta` and `ratio` R)."""
+    cont = np.ascontiguousarray
+    return Eigen(*_beam_eigen_parts(cont(omega, float), cont(zeta, float), cont(ratio, float)))
 
 
-@numba.njit("Tuple((c16[::1], c16[:, ::1], c16[:, ::1]))(f8[::1], f8, f8)", cache=True)
+@numba.njit("Tuple((c16[::1], c16[:, ::1], c16[:, ::1]))(f8[::1], f8[::1], f8[::1])", cache=True)
 def _beam_eigen_parts(
-    omega: Real, zeta: float, ratio: float
+    omega: Real, zeta: Real, ratio: Real
 ) -> tuple[Complex, Complex, Complex]:  # pragma: no cover - compiled; run by every segment
     """Poles, eigenvectors and their inverse, 2 x 2 blocks ``[q_m, q_m']`` per mode."""
     n = omega.size
     lam = np.empty(2 * n, np.complex128)
     V = np.zeros((2 * n, 2 * n), np.complex128)
     Vinv = np.zeros((2 * n, 2 * n), np.complex128)
-    root = np.sqrt(1.0 + ratio - zeta**2)
     for i in range(n):
-        lp = omega[i] * (-zeta + 1j * root) / (1.0 + ratio)
+        root = np.sqrt(1.0 + ratio[i] - zeta[i] ** 2)
+        lp = omega[i] * (-zeta[i] + 1j * root) / (1.0 + ratio[i])
         lm = np.conj(lp)
         lam[2 * i], lam[2 * i + 1] = lp, lm
         V[2 * i, 2 * i] = V[2 * i, 2 * i + 1] = 1.0
@@ -176,7 +177,7 @@ def _stations(scn: Scenario, state: ExpSum, pq: Real, pv: Real) -> list[ExpSum]:
     from a state whose modal displacements and velocities rows `pq` and `pv` select."""
     if not scn.stations:
         return []
-    phi = mode_shapes(scn, np.asarray(scn.stations, float)).T  # (S, n)
+    phi = modes_of(scn).at(tuple(scn.stations)).T  # (S, n)
     deflection = state.project(phi @ pq)
     acceleration = state.project(phi @ pv).derivative()
     both = concat(deflection, acceleration)
@@ -192,16 +193,18 @@ def _base_input(y: ExpSum, mats: SubsystemMatrices) -> ExpSum:
     return yy.project(np.stack([mats.b_y, mats.b_v], axis=1))
 
 
-def _riding_base(q: ExpSum, exps: Complex, coef: Complex, mode: NDArray[np.int64]) -> ExpSum:
+def _riding_base(
+    q: ExpSum, exps: Complex, degree: NDArray[np.int64], coef: Complex, mode: NDArray[np.int64]
+) -> ExpSum:
     """``Y = sum_m q_m(t) phi_m(x(t))`` under a moving point, with ``phi_m(x(t)) =
-    Re sum_r coef[r] exp(exps[r] t)`` over terms r of mode ``mode[r]`` (`Modes.along`):
-    ``Re u Re w = (Re(u w) + Re(u conj(w))) / 2``."""
+    Re sum_r coef[r] t**degree[r] exp(exps[r] t)`` over terms r of mode ``mode[r]``
+    (`ModeSet.along`): ``Re u Re w = (Re(u w) + Re(u conj(w))) / 2``."""
     rows = q.a[mode]  # (R, K): the modal coordinate of each shape term
     s = np.concatenate([(q.s + exps[:, None]).ravel(), (q.s + np.conj(exps)[:, None]).ravel()])
     a = np.concatenate(
         [(0.5 * rows * coef[:, None]).ravel(), (0.5 * rows * np.conj(coef)[:, None]).ravel()]
     )
-    p = np.concatenate([np.broadcast_to(q.q, rows.shape).ravel()] * 2)
+    p = np.concatenate([(q.q[None, :] + degree[:, None]).ravel()] * 2)
     keep = a != 0
     return ExpSum(s[keep], p[keep], a[keep][None]).merged()
 
@@ -212,9 +215,11 @@ def _beam(
     """Uncoupled beam state ``[q_1, q_1', ...]`` and modal displacements q on one segment."""
     n = scn.mode_count
     ratio = inertia_ratio(scn, active)
-    eig = _beam_eigen(beam_omegas(scn), scn.beam.damping_ratio, ratio)
+    modes = modes_of(scn)
+    eig = _beam_eigen(modes.omega, modes.zeta, ratio)
     forcing = _beam_forcing(scn, active, t0, length)
-    beam = respond(eig, ExpSum(forcing.s, forcing.q, forcing.a / (1.0 + ratio)), z_beam, length)
+    scaled = forcing.a / np.repeat(1.0 + ratio, 2)[:, None]
+    beam = respond(eig, ExpSum(forcing.s, forcing.q, scaled), z_beam, length)
     return beam, beam.project(_q_rows(n, 2 * n))
 
 
@@ -282,17 +287,18 @@ def coupled(
     """Two-way segment with fixed subsystems, as `cascade`: beam and subsystems as one system."""
     n = scn.mode_count
     ratio = inertia_ratio(scn, active)
-    omega = beam_omegas(scn)
+    modes = modes_of(scn)
+    omega = modes.omega
     forcing = _beam_forcing(scn, active, t0, length)
     total = 2 * n + sum(m.size for m in mats)
     F = np.zeros((total, total))
     i = np.arange(n)
     F[2 * i, 2 * i + 1] = 1.0
     F[2 * i + 1, 2 * i] = -(omega**2) / (1.0 + ratio)
-    F[2 * i + 1, 2 * i + 1] = -2.0 * scn.beam.damping_ratio * omega / (1.0 + ratio)
+    F[2 * i + 1, 2 * i + 1] = -2.0 * modes.zeta * omega / (1.0 + ratio)
     pq = _q_rows(n, total)
     pv = np.roll(pq, 1, axis=1)
-    gain = 2.0 / (scn.beam.total_mass * (1.0 + ratio))
+    gain = 1.0 / (modes.mass * (1.0 + ratio))
     offsets = []
     off = 2 * n
     for sub, mt in zip(scn.subsystems, mats, strict=True):
@@ -304,13 +310,18 @@ def coupled(
         F[rows] += np.outer(mt.b_y, y_row) + np.outer(mt.b_v, v_row)
         force = -mt.stiffness * y_row - mt.damping * v_row
         force[rows] += mt.force_x
-        F[2 * i + 1] += gain * np.outer(phi, force)
+        F[2 * i + 1] += np.outer(gain * phi, force)
         offsets.append(off)
         off += mt.size
     u = ExpSum(
         forcing.s,
         forcing.q,
-        np.vstack([forcing.a / (1.0 + ratio), np.zeros((total - 2 * n, forcing.s.size))]),
+        np.vstack(
+            [
+                forcing.a / np.repeat(1.0 + ratio, 2)[:, None],
+                np.zeros((total - 2 * n, forcing.s.size)),
+            ]
+        ),
     )
     z0 = np.concatenate([z_beam, *z_subs])
     state = respond(Eigen.of(F), u, z0, length)

@@ -724,7 +724,7 @@ def _pass(
                     " state-steps; shorten the window"
                 )
             h = (t1 - t0) / n
-            sy = system(lay, active, inertia_ratio(scn, list(active)))
+            sy = system(lay, active, float(inertia_ratio(scn, list(active))[0]))  # (sines: one R)
             states = _chunks(y, t0, h, n, sy, deadline, scn)
             if not np.isfinite(states[-1]).all():
                 raise SolverError(

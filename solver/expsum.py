@@ -242,6 +242,20 @@ def respond(eig: Eigen, u: ExpSum, z0: Real, length: float) -> ExpSum:
             keep = eig.lam.imag >= 0
             s = np.concatenate([u.s, eig.lam[keep]])
             return ExpSum(s, np.zeros(s.size, np.int64), a).merged()
+    else:  # powers of t in the input (an imported model's cubics), compiled
+        cont = np.ascontiguousarray
+        a = _powered_response(
+            cont(eig.V), cont(eig.Vinv), cont(eig.lam), cont(u.s), cont(u.q), cont(u.a),
+            cont(z0, float), float(length),
+        )  # fmt: skip
+        if a is not None:
+            keep = eig.lam.imag >= 0
+            top = np.repeat(u.q, u.q + 1)
+            first = np.repeat(np.cumsum(u.q + 1) - (u.q + 1), u.q + 1)
+            degree = top - (np.arange(top.size) - first)  # each input's degrees, highest first
+            s = np.concatenate([np.repeat(u.s, u.q + 1), eig.lam[keep]])
+            q = np.concatenate([degree, np.zeros(int(keep.sum()), np.int64)])
+            return ExpSum(s, q, a).merged()
     f = eig.Vinv @ u.a  # modal forcing, (J, K)
     delta = u.s[None, :] - eig.lam[:, None]
     small = np.abs(delta) * max(length, 1e-300) < RESONANCE
@@ -318,6 +332,49 @@ def _plain_response(
     for i in range(keep.size):
         j = keep[i]
         out[:, K + i] = V[:, j] * (h[j] * (2.0 if lam[j].imag > 0 else 1.0))
+    return out
+
+
+@numba.njit(
+    "optional(c16[:, ::1])(c16[:, ::1], c16[:, ::1], c16[::1], c16[::1], i8[::1], c16[:, ::1],"
+    " f8[::1], f8)",
+    cache=True,
+)
+def _powered_response(
+    V: Complex, Vinv: Complex, lam: Complex, s: Complex, q: Int, a: Complex, z0: Real, length: float
+) -> Complex | None:  # pragma: no cover - compiled; run by every segment of an imported model
+    """`respond`'s coefficients for inputs ``a t**q exp(s t)``: per input term its particular
+    response's degrees ``q..0`` (``c_{p-1} = -p c_p / (s - lam)``), then the homogeneous
+    terms as in `_plain_response`; None when an exponent meets a pole."""
+    f = Vinv @ a  # modal forcing, (J, K)
+    J, K = f.shape
+    width = 0
+    for k in range(K):
+        width += q[k] + 1
+    keep = np.flatnonzero(lam.imag >= 0)
+    out = np.empty((V.shape[0], width + keep.size), np.complex128)
+    wp0 = np.zeros(J, np.complex128)
+    ck = np.empty(J, np.complex128)
+    col = 0
+    for k in range(K):
+        for j in range(J):
+            ck[j] = 0.0
+            if f[j, k] != 0:
+                delta = s[k] - lam[j]
+                if abs(delta) * max(length, 1e-300) < RESONANCE:
+                    return None
+                ck[j] = f[j, k] / delta
+        for p in range(q[k], -1, -1):
+            if p < q[k]:
+                for j in range(J):
+                    ck[j] = -(p + 1) * ck[j] / (s[k] - lam[j])
+            out[:, col] = V @ ck
+            col += 1
+        wp0 += ck
+    h = Vinv @ (z0 - (V @ wp0).real).astype(np.complex128)
+    for i in range(keep.size):
+        j = keep[i]
+        out[:, width + i] = V[:, j] * (h[j] * (2.0 if lam[j].imag > 0 else 1.0))
     return out
 
 

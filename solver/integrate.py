@@ -23,7 +23,7 @@ from solver import channels, tolerances
 from solver.errors import SolverError
 from solver.expsum import Real
 from solver.models import Coupling, LoadModel, Scenario
-from solver.modes import Modes
+from solver.modes import ModeSet
 from solver.system import (
     SubsystemMatrices,
     events,
@@ -43,7 +43,7 @@ class _Model:
     scn: Scenario
     mats: list[SubsystemMatrices]
     omega: Real
-    modes: Modes
+    modes: ModeSet
     offsets: list[int]
     size: int
     fixed: list[Real | None]  # per subsystem, the mode shapes at its fixed mount
@@ -75,8 +75,8 @@ class _Model:
         """State derivative at time t (s)."""
         scn, n = self.scn, self.scn.mode_count
         q, qd = y[:n], y[n : 2 * n]
-        zeta = scn.beam.damping_ratio
-        gain = 2.0 / scn.beam.total_mass
+        zeta = self.modes.zeta
+        gain = 1.0 / self.modes.mass  # per mode, 1/kg
         force = -2.0 * zeta * self.omega * qd - self.omega**2 * q
         mass = np.ones(n)
         matrix = None
@@ -87,7 +87,7 @@ class _Model:
             if scn.load_model == LoadModel.moving_mass:
                 conv = 2.0 * ld.speed * (dphi @ qd) + ld.speed**2 * (ddphi @ q)
                 force += gain * ld.mass * phi * (scn.gravity - conv)
-                extra = gain * ld.mass * np.outer(phi, phi)
+                extra = ld.mass * np.outer(gain * phi, phi)
                 matrix = extra if matrix is None else matrix + extra
             else:
                 force += gain * ld.mass * scn.gravity * phi
@@ -193,13 +193,11 @@ def integrate(
             f"{w_top / (2 * np.pi):.3g} Hz over {scn.window:.3g} s), more than {MAX_STEPS:.0e}; "
             "use fewer modes, a shorter duration or a load model with a closed form"
         )
-    b = scn.beam
-    static = (
-        max(ld.mass for ld in scn.loads)
-        * scn.gravity
-        * b.length**3
-        / (48 * b.youngs_modulus * b.second_moment_of_area)
-    )
+    # the first mode's static modal coordinate under the heaviest load (m for the analytic
+    # shapes, where it is within 2 % of the midspan's m g l^3 / (48 E I))
+    phi_1 = np.abs(md.modes.shapes(np.linspace(0.0, scn.beam.length, 65))[0]).max()
+    weight = max(ld.mass for ld in scn.loads) * scn.gravity
+    static = weight * phi_1 / (md.modes.mass[0] * md.omega[0] ** 2)
     atol = np.full(md.size, atol_scale * static)
     atol[scn.mode_count : 2 * scn.mode_count] *= md.omega[0]
     y = np.zeros(md.size)

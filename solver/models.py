@@ -182,6 +182,105 @@ class Beam(_Model):
         return self.mass_per_length * self.length
 
 
+#: Most stations of an imported modal model.
+MAX_MODAL_STATIONS = 2001
+#: Bound on ``stations x loads`` of an imported modal model: each load's crossing of each
+#: element is one segment of the closed form.
+MAX_CROSSINGS = 20_000
+
+#: Shortest element of an imported modal model, as a share of the beam's length (a load
+#: crossing a shorter one makes the cubic's powers of time overflow).
+MIN_ELEMENT_SHARE = 1e-6
+#: A real number of either sign within the magnitude bounds.
+Bounded = Annotated[Real, Field(ge=-HUGE, le=HUGE)]
+
+
+class ModalModel(_Model):
+    """Modes imported from a finite-element model: values (and optionally slopes) at stations
+    along the load path; shapes between stations by cubic Hermite interpolation."""
+
+    stations: list[Real] = Field(
+        min_length=2,
+        max_length=MAX_MODAL_STATIONS,
+        description="Positions along the beam, m, increasing from 0 to `beam.length`.",
+    )
+    frequencies: list[Positive] = Field(
+        min_length=1, max_length=MAX_MODES, description="Natural frequencies, Hz, ascending."
+    )
+    modal_masses: list[Positive] = Field(
+        description="Modal masses (integral of rho A phi^2 for the given shapes), kg."
+    )
+    damping_ratios: list[Annotated[Real, Field(ge=0.0, lt=1.0)]] = Field(
+        description="Modal damping ratios, -."
+    )
+    shapes: list[list[Bounded]] = Field(
+        description="Per mode, its deflection at each station, m per unit modal coordinate."
+    )
+    slopes: list[list[Bounded]] | None = Field(
+        None,
+        description="Per mode, its slope at each station, rad per unit modal coordinate; "
+        "default: the not-a-knot cubic spline's through the shapes.",
+    )
+
+    @field_validator("stations")
+    @classmethod
+    def _increasing(cls, stations: list[float]) -> list[float]:
+        if stations[0] != 0.0:
+            raise ValueError(
+                f"the first station must be at 0 m (the beam's left end), got {stations[0]!r}"
+            )
+        shortest = MIN_ELEMENT_SHARE * stations[-1]
+        for k in range(1, len(stations)):
+            if not stations[k] - stations[k - 1] >= shortest:
+                raise ValueError(
+                    f"stations[{k}] = {stations[k]!r} m does not increase on stations[{k - 1}] "
+                    f"= {stations[k - 1]!r} m by {MIN_ELEMENT_SHARE:g} of the length at least"
+                )
+        return stations
+
+    @field_validator("frequencies")
+    @classmethod
+    def _ascending(cls, freqs: list[float]) -> list[float]:
+        for k in range(1, len(freqs)):
+            if freqs[k] < freqs[k - 1]:
+                raise ValueError(
+                    f"frequencies[{k}] = {freqs[k]!r} Hz is below frequencies[{k - 1}] = "
+                    f"{freqs[k - 1]!r} Hz; give the modes in ascending order"
+                )
+        return freqs
+
+    @field_validator("modal_masses", "damping_ratios")
+    @classmethod
+    def _per_mode(cls, values: list[float], info: ValidationInfo) -> list[float]:
+        freqs = info.data.get("frequencies")
+        if freqs is not None and len(values) != len(freqs):
+            raise ValueError(f"{len(values)} values; give one per mode ({len(freqs)} frequencies)")
+        return values
+
+    @field_validator("shapes", "slopes")
+    @classmethod
+    def _table(
+        cls, rows: list[list[float]] | None, info: ValidationInfo
+    ) -> list[list[float]] | None:
+        freqs, stations = info.data.get("frequencies"), info.data.get("stations")
+        if rows is None or freqs is None or stations is None:
+            return rows
+        name = info.field_name
+        if len(rows) != len(freqs):
+            raise ValueError(f"{len(rows)} rows; give one per mode ({len(freqs)} frequencies)")
+        for m, row in enumerate(rows):
+            if len(row) != len(stations):
+                raise ValueError(
+                    f"{name}[{m}] has {len(row)} values; give one per station ({len(stations)})"
+                )
+        return rows
+
+    @property
+    def count(self) -> int:
+        """Number of modes."""
+        return len(self.frequencies)
+
+
 class MovingLoad(_Model):
     """A load crossing the beam at constant speed, from x = 0 to x = l."""
 
@@ -219,6 +318,11 @@ class Scenario(_Model):
     """One simulation: a beam, its loads and the subsystems on it."""
 
     beam: Beam
+    modal_model: ModalModel | None = Field(
+        None,
+        description="Imported modes replacing the beam's analytic ones (the beam then gives "
+        "the load path's `length`; its other fields are not used by the modes).",
+    )
     loads: list[MovingLoad] = Field(min_length=1, max_length=MAX_LOADS)
     load_model: LoadModel = Field(
         LoadModel.moving_mass,
@@ -255,6 +359,36 @@ class Scenario(_Model):
         description='With modes "auto": the largest relative change of a peak accepted, -.',
     )
     gravity: Positive = Field(9.81, description="Gravitational acceleration g, m/s^2.")
+
+    @field_validator("modal_model")
+    @classmethod
+    def _replaces(cls, model: ModalModel | None, info: ValidationInfo) -> ModalModel | None:
+        beam = info.data.get("beam")
+        if model is None or beam is None:
+            return model
+        if beam.spans is not None or beam.supports != ("pinned", "pinned"):
+            raise ValueError(
+                "the modal model replaces the beam's analytic modes: leave out `beam.spans` "
+                "and `beam.supports` (the model's shapes hold its supports)"
+            )
+        end = model.stations[-1]
+        if abs(end - beam.length) > 1e-9 * beam.length:
+            raise ValueError(
+                f"the last station {end!r} m must be the beam's right end, `beam.length` = "
+                f"{beam.length!r} m (the load path)"
+            )
+        return model
+
+    @field_validator("loads")
+    @classmethod
+    def _crossings(cls, loads: list[MovingLoad], info: ValidationInfo) -> list[MovingLoad]:
+        model = info.data.get("modal_model")
+        if model is not None and len(model.stations) * len(loads) > MAX_CROSSINGS:
+            raise ValueError(
+                f"{len(loads)} loads over {len(model.stations)} stations of the modal model "
+                f"make more than {MAX_CROSSINGS} element crossings; use fewer stations or loads"
+            )
+        return loads
 
     @field_validator("subsystems")
     @classmethod
@@ -315,6 +449,9 @@ class Scenario(_Model):
         if beam is None or not loads or subs is None or "duration" not in info.data:
             return modes
         end = info.data["duration"] or _last_exit(beam, loads)
+        model = info.data.get("modal_model")
+        if model is not None and modes != "auto" and int(modes) > model.count:
+            raise ValueError(f"{modes} modes asked, but the modal model has {model.count}")
         count = AUTO_MODES if modes == "auto" else int(modes)
         work = count * (len(loads) + len(subs)) * end
         if work > MAX_WORK:
@@ -330,13 +467,22 @@ class Scenario(_Model):
         into a count first."""
         if self.modes == "auto":
             raise ValueError('`modes` "auto": resolve the count first (solver.resolve_modes)')
+        if self.modal_model is not None:  # (the default 20 may exceed a model's modes)
+            return min(self.modes, self.modal_model.count)
         return self.modes
 
     @property
     def mode_cap(self) -> int:
         """Most modes "auto" may take: `MAX_MODES`, and the work bound `MAX_WORK`."""
         per_mode = (len(self.loads) + len(self.subsystems)) * self.window
-        return max(AUTO_MODES, min(MAX_MODES, int(MAX_WORK / per_mode)))
+        cap = max(AUTO_MODES, min(MAX_MODES, int(MAX_WORK / per_mode)))
+        return cap if self.modal_model is None else min(cap, self.modal_model.count)
+
+    @property
+    def sine_modes(self) -> bool:
+        """Whether the modes are ``sin(m pi x / l)``: one pinned-pinned span, not imported
+        (the moving-mass collocation's case)."""
+        return self.modal_model is None and self.beam.simply_supported
 
     def with_absorber(self, j: int, absorber: Absorber | None) -> Scenario:
         """This scenario with subsystem j's absorber replaced by `absorber` (None: none)."""

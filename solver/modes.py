@@ -15,15 +15,22 @@ exactly those sines (`Modes.sines`).
 
 Under a load at constant speed ``v`` each term is an exponential in time, so the closed form
 stays exact (`Modes.along`).
+
+An imported modal model (`HermiteModes`, from a finite-element program) gives each mode's
+values and slopes at stations; between them a shape is the cubic Hermite interpolant, so under
+a load at constant speed it is a cubic polynomial in time on each element, and the closed form
+stays exact for the interpolated model (each station is an event).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.interpolate import CubicSpline
 from scipy.optimize import minimize_scalar
 
 from solver.errors import SolverError
@@ -41,28 +48,42 @@ _BRACKETS = 16
 
 
 @dataclass(frozen=True)
-class Modes:
-    """Natural frequencies and shapes of a beam's first modes.
+class ModeSet:
+    """Natural frequencies, modal masses and damping, and shapes of a beam's first modes.
 
     Parameters
     ----------
     omega : ndarray, shape (n,)
         Natural circular frequencies, rad/s, ascending.
-    beta : ndarray, shape (n,)
-        Wavenumbers, 1/m.
+    mass : ndarray, shape (n,)
+        Modal masses ``integral rho A phi^2 dx``, kg.
+    zeta : ndarray, shape (n,)
+        Modal damping ratios, -.
     edges : ndarray, shape (P + 1,)
-        Span ends from 0 to L, m.
-    coef : ndarray, shape (P, n, 4)
-        ``A, B, C, D`` of each mode on each span (see the module's docstring).
+        Ends of the pieces on which a shape has one expression, from 0 to L, m: the spans
+        (`Modes`) or the elements between stations (`HermiteModes`).
     sines : bool
         Whether the shapes are ``sin(m pi x / L)`` (one pinned-pinned span).
     """
 
     omega: Real
-    beta: Real
+    mass: Real
+    zeta: Real
     edges: Real
-    coef: Real
     sines: bool
+    _at: dict[float | tuple[float, ...], Real] = field(
+        default_factory=dict, kw_only=True, compare=False, repr=False
+    )
+
+    def at(self, x: float | tuple[float, ...]) -> Real:
+        """`shapes` at a fixed point or points (m), kept: the mounts, the midspan and the
+        stations are asked for on every segment."""
+        got = self._at.get(x)
+        if got is None:
+            got = self.shapes(x if isinstance(x, float) else np.array(x, dtype=float))
+            if len(self._at) < 256:
+                self._at[x] = got
+        return got
 
     @property
     def count(self) -> int:
@@ -71,12 +92,66 @@ class Modes:
 
     @property
     def breaks(self) -> Real:
-        """Intermediate supports, m: where a shape's expression changes."""
+        """Interior piece ends, m: where a shape's expression changes (a load crossing one is
+        an event of the closed form)."""
         return self.edges[1:-1]
 
     def span(self, x: float | Real) -> NDArray[np.int64]:
-        """Index of the span holding `x` (m); at a support, the span ahead of it."""
+        """Index of the piece holding `x` (m); at a piece end, the piece ahead of it."""
         return np.searchsorted(self.breaks, np.asarray(x, dtype=float), side="right")
+
+    def derivative(self, x: float | Real, order: int = 0) -> Real:
+        """``d^k phi_m / dx^k`` at `x` (m) for ``k = order`` (1/m^k): shape (n,) for a scalar
+        `x`, else (n, len(x))."""
+        raise NotImplementedError
+
+    def jet(self, x: Real) -> tuple[Real, Real, Real]:
+        """``phi_m``, ``phi_m'`` (1/m) and ``phi_m''`` (1/m^2) at points `x` (m, shape (T,)),
+        each (n, T)."""
+        xs = np.asarray(x, dtype=float)
+        return self.derivative(xs, 0), self.derivative(xs, 1), self.derivative(xs, 2)
+
+    def shapes(self, x: float | Real) -> Real:
+        """``phi_m(x)`` at `x` (m), shape (n,) for a scalar `x`, else (n, len(x))."""
+        return self.derivative(x, 0)
+
+    def slopes(self, x: float | Real) -> Real:
+        """``phi_m'(x)``, 1/m, shaped as `shapes`."""
+        return self.derivative(x, 1)
+
+    def curvatures(self, x: float | Real) -> Real:
+        """``phi_m''(x)``, 1/m^2, shaped as `shapes`."""
+        return self.derivative(x, 2)
+
+    @property
+    def mean_square(self) -> Real:
+        """``integral phi_m^2 dx / L`` per mode, -: over `mass`, the share of a load's mass
+        the linear-inertia model adds to each mode's."""
+        raise NotImplementedError
+
+    def along(
+        self, x0: float, v: float, span: int | None = None
+    ) -> tuple[Complex, NDArray[np.int64], Complex, NDArray[np.int64]]:
+        """``phi_m(x0 + v t)`` from `x0` (m) at speed `v` (m/s) on piece `span` (default: the
+        piece ahead of `x0`), as ``Re sum_k a[k] t**q[k] exp(s[k] t)``: exponents `s` (1/s),
+        degrees `q`, coefficients `a` and the mode of each term."""
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class Modes(ModeSet):
+    """The analytic modes of a uniform beam (see the module's docstring).
+
+    Parameters
+    ----------
+    beta : ndarray, shape (n,)
+        Wavenumbers, 1/m.
+    coef : ndarray, shape (P, n, 4)
+        ``A, B, C, D`` of each mode on each span.
+    """
+
+    beta: Real
+    coef: Real
 
     def derivative(self, x: float | Real, order: int = 0) -> Real:
         """``d^k phi_m / dx^k`` at `x` (m) for ``k = order`` (1/m^k): shape (n,) for a scalar
@@ -131,24 +206,21 @@ class Modes:
             return np.sin(np.multiply.outer(self.beta, x))
         return self.derivative(x, 0)
 
-    def slopes(self, x: float | Real) -> Real:
-        """``phi_m'(x)``, 1/m, shaped as `shapes`."""
-        return self.derivative(x, 1)
-
-    def curvatures(self, x: float | Real) -> Real:
-        """``phi_m''(x)``, 1/m^2, shaped as `shapes`."""
-        return self.derivative(x, 2)
+    @property
+    def mean_square(self) -> Real:
+        """One half for every mode (the shapes' scaling)."""
+        return np.full(self.count, 0.5)
 
     def along(
         self, x0: float, v: float, span: int | None = None
-    ) -> tuple[Complex, Complex, NDArray[np.int64]]:
-        """``phi_m(x0 + v t)`` from `x0` (m) at speed `v` (m/s) on `span` (default: the span
-        ahead of `x0`), as ``Re sum_k a[k] exp(s[k] t)``: exponents `s` (1/s), coefficients
-        `a` and the mode of each term; one term per mode for sines, three otherwise."""
+    ) -> tuple[Complex, NDArray[np.int64], Complex, NDArray[np.int64]]:
+        """`ModeSet.along`: exponentials only (degrees 0); one term per mode for sines, three
+        otherwise."""
         n = self.count
         modes = np.arange(n)
         if self.sines:
-            return 1j * self.beta * v, -1j * np.exp(1j * self.beta * x0), modes
+            zero = np.zeros(n, np.int64)
+            return 1j * self.beta * v, zero, -1j * np.exp(1j * self.beta * x0), modes
         p = int(self.span(x0)) if span is None else span
         a, b = self.edges[p], self.edges[p + 1]
         reach = float(self.beta[-1] * (b - a))
@@ -169,7 +241,137 @@ class Modes:
             ]
         ).astype(complex)
         keep = coef != 0
-        return s[keep], coef[keep], np.tile(modes, 3)[keep]
+        degree = np.zeros(int(keep.sum()), np.int64)
+        return s[keep], degree, coef[keep], np.tile(modes, 3)[keep]
+
+
+#: Gauss-Legendre rule exact for a squared cubic (degree 6) on each element.
+_GAUSS = np.polynomial.legendre.leggauss(4)
+
+
+@dataclass(frozen=True)
+class HermiteModes(ModeSet):
+    """An imported modal model: each shape given at stations (`edges`) with its slopes, the
+    cubic Hermite interpolant between them.
+
+    Parameters
+    ----------
+    poly : ndarray, shape (E, n, 4)
+        ``phi_m = sum_k poly[e, m, k] u**k`` on element e, ``u = (x - x_e) / h_e`` in [0, 1].
+    square : ndarray, shape (n,)
+        ``integral phi_m^2 dx / L``, exact for the cubics.
+    """
+
+    poly: Real
+    square: Real
+
+    def derivative(self, x: float | Real, order: int = 0) -> Real:
+        """`ModeSet.derivative` of the interpolant (its second derivative is piecewise linear,
+        its third piecewise constant)."""
+        xs = np.atleast_1d(np.asarray(x, dtype=float))
+        out = self._orders(xs, (order,))[0]
+        return out[:, 0] if np.ndim(x) == 0 else out
+
+    def jet(self, x: Real) -> tuple[Real, Real, Real]:
+        """`ModeSet.jet`: the element's powers of ``u`` computed once for the three."""
+        phi, dphi, ddphi = self._orders(np.asarray(x, dtype=float), (0, 1, 2))
+        return phi, dphi, ddphi
+
+    def _orders(self, xs: Real, orders: tuple[int, ...]) -> list[Real]:
+        """Derivatives of the given orders at points `xs` (T,), each (n, T)."""
+        if xs.size == 1:  # (the time integration's moving points, one at a time)
+            k = int(self.span(xs[0]))
+            h = self.edges[k + 1] - self.edges[k]
+            u = (float(xs[0]) - self.edges[k]) / h
+            w = np.array(
+                [[math.perm(p, o) * u ** (p - o) / h**o if p >= o else 0.0 for o in orders]
+                 for p in range(4)]
+            )  # fmt: skip
+            both = self.poly[k] @ w  # (n, orders)
+            return [both[:, i : i + 1] for i in range(len(orders))]
+        out = [np.empty((self.count, xs.size)) for _ in orders]
+        e = self.span(xs)
+        for k in e[:1] if xs.size == 1 else np.unique(e):
+            at = e == k
+            h = self.edges[k + 1] - self.edges[k]
+            u = (xs[at] - self.edges[k]) / h
+            powers = np.stack([np.ones_like(u), u, u * u, u * u * u])  # (4, T_k)
+            for i, order in enumerate(orders):
+                rows = np.zeros((4, powers.shape[1]))  # d^order/du^order of each power
+                for p in range(order, 4):
+                    rows[p] = math.perm(p, order) * powers[p - order]
+                out[i][:, at] = (self.poly[k] @ rows) / h**order
+        return out
+
+    @property
+    def mean_square(self) -> Real:
+        """``integral phi_m^2 dx / L`` per mode (`square`)."""
+        return self.square
+
+    def along(
+        self, x0: float, v: float, span: int | None = None
+    ) -> tuple[Complex, NDArray[np.int64], Complex, NDArray[np.int64]]:
+        """`ModeSet.along`: on one element a cubic in time, four terms per mode (``s = 0``,
+        degrees 0 to 3)."""
+        e = int(self.span(x0)) if span is None else span
+        h = self.edges[e + 1] - self.edges[e]
+        u0, rate = (x0 - self.edges[e]) / h, v / h
+        # (u0 + rate t)^k = sum_j binom(k, j) u0^(k - j) rate^j t^j
+        expand = np.zeros((4, 4))
+        for k in range(4):
+            for j in range(k + 1):
+                expand[j, k] = math.comb(k, j) * u0 ** (k - j) * rate**j
+        n = self.count
+        a = (self.poly[e] @ expand.T).ravel().astype(complex)  # (n, 4): mode by degree
+        degree = np.tile(np.arange(4, dtype=np.int64), n)
+        return np.zeros(a.size, complex), degree, a, np.repeat(np.arange(n), 4)
+
+
+def hermite_modes(
+    stations: Real,
+    frequencies: Real,
+    masses: Real,
+    damping_ratios: Real,
+    shapes: Real,
+    slopes: Real | None = None,
+) -> HermiteModes:
+    """An imported modal model as `HermiteModes`.
+
+    Parameters
+    ----------
+    stations : ndarray, shape (S,)
+        Increasing positions from 0 to the beam's length, m.
+    frequencies : ndarray, shape (n,)
+        Natural frequencies, Hz, ascending.
+    masses : ndarray, shape (n,)
+        Modal masses, kg (for the shapes' scaling).
+    damping_ratios : ndarray, shape (n,)
+        Modal damping ratios, -.
+    shapes : ndarray, shape (n, S)
+        Each mode's deflection at the stations, m per unit modal coordinate.
+    slopes : ndarray, shape (n, S), optional
+        Each mode's slope at the stations, rad per unit modal coordinate; by default those of
+        the not-a-knot cubic spline through the shapes (the interpolant is then that spline).
+    """
+    x = np.asarray(stations, dtype=float)
+    P = np.asarray(shapes, dtype=float).reshape(-1, x.size)
+    if slopes is None and x.size == 2:  # (a spline needs three points: a straight line)
+        D = np.repeat(np.diff(P) / np.diff(x), 2, axis=1)
+    elif slopes is None:
+        D = CubicSpline(x, P, axis=1).derivative()(x)
+    else:
+        D = np.asarray(slopes, dtype=float).reshape(P.shape)
+    h = np.diff(x)
+    p0, p1, d0, d1 = P[:, :-1], P[:, 1:], D[:, :-1] * h, D[:, 1:] * h
+    poly = np.stack([p0, d0, 3 * (p1 - p0) - 2 * d0 - d1, 2 * (p0 - p1) + d0 + d1], axis=-1)
+    poly = np.ascontiguousarray(poly.transpose(1, 0, 2))  # (E, n, 4)
+    nodes, weights = _GAUSS
+    u = 0.5 * (nodes + 1.0)
+    phi = poly @ (u[None, :] ** np.arange(4)[:, None])  # (E, n, G)
+    square = np.einsum("e,eng,g->n", 0.5 * h, phi**2, weights) / (x[-1] - x[0])
+    omega = 2.0 * np.pi * np.asarray(frequencies, dtype=float)
+    mass, zeta = np.asarray(masses, dtype=float), np.asarray(damping_ratios, dtype=float)
+    return HermiteModes(omega, mass, zeta, x, False, poly, square)
 
 
 def _ends(bh: Real) -> tuple[Real, Real]:
@@ -225,6 +427,8 @@ def beam_modes(
     spans: tuple[float, ...],
     supports: tuple[str, str],
     stiffness_per_mass: float,
+    mass_per_length: float = 1.0,
+    damping_ratio: float = 0.0,
 ) -> Modes:
     """The first `n` modes of a uniform beam (cached).
 
@@ -238,9 +442,16 @@ def beam_modes(
         Left and right end: "pinned", "clamped" or "free".
     stiffness_per_mass : float
         ``E I / (rho A)``, m^4/s^2.
+    mass_per_length : float
+        ``rho A``, kg/m: every modal mass is ``rho A L / 2``.
+    damping_ratio : float
+        Every mode's damping ratio, -.
     """
     ends = (str(supports[0]), str(supports[1]))
-    return _modes(int(n), tuple(float(h) for h in spans), ends, float(stiffness_per_mass))
+    modes = _modes(int(n), tuple(float(h) for h in spans), ends, float(stiffness_per_mass))
+    return replace(
+        modes, mass=modes.mass * mass_per_length, zeta=np.full(modes.count, damping_ratio)
+    )
 
 
 @lru_cache(maxsize=64)
@@ -254,7 +465,7 @@ def _modes(n: int, spans: tuple[float, ...], supports: tuple[str, str], ratio: f
         beta: Real = np.arange(1, n + 1, dtype=float) * (np.pi / length)
         coef = np.zeros((1, n, 4))
         coef[0, :, 1] = 1.0
-        return Modes(beta**2 * np.sqrt(ratio), beta, edges, coef, True)
+        return _analytic(beta**2 * np.sqrt(ratio), beta, edges, coef, True)
     beta = _wavenumbers(n, spans, supports)
     sv = np.linalg.svd(conditions(beta, spans, supports), compute_uv=False)
     worst = float((sv[:, -1] / sv[:, 0]).max())
@@ -264,7 +475,13 @@ def _modes(n: int, spans: tuple[float, ...], supports: tuple[str, str], ratio: f
             f"rounding (conditions {worst:.3g} from singular at a root)"
         )
     coef = _shapes(beta, spans, supports)
-    return Modes(beta**2 * np.sqrt(ratio), beta, edges, coef, False)
+    return _analytic(beta**2 * np.sqrt(ratio), beta, edges, coef, False)
+
+
+def _analytic(omega: Real, beta: Real, edges: Real, coef: Real, sines: bool) -> Modes:
+    """Analytic modes per unit mass per length and undamped (`beam_modes` scales them)."""
+    n = omega.size
+    return Modes(omega, np.full(n, 0.5 * edges[-1]), np.zeros(n), edges, sines, beta, coef)
 
 
 def _det(beta: Real, spans: tuple[float, ...], supports: tuple[str, str]) -> Real:

@@ -226,11 +226,17 @@ def _dense_refine(
     F, n_f = starts.size, grid.shape[0]
     powered = K > 0 and q.max() > 0
     xs = np.empty((C, F * n_f))
-    if powered:  # t**q exp(s t) does not shift by a factor: one sample at a time
+    if powered:  # t**q exp(s t) does not shift by a factor: each interval's basis, then a @ it
+        B = np.empty((K, n_f), np.complex128)
         for f in range(F):
-            for j in range(n_f):
-                for c in range(C):
-                    xs[c, f * n_f + j] = abs(_value(s, q, a, c, starts[f] + j * h_f))
+            for k in range(K):
+                shift = np.exp(s[k] * starts[f])
+                for j in range(n_f):
+                    B[k, j] = shift * grid[j, k] * (starts[f] + j * h_f) ** q[k]
+            X = a @ B
+            for c in range(C):
+                for j in range(n_f):
+                    xs[c, f * n_f + j] = abs(X[c, j].real)
     else:  # each interval's coefficients at its start, against exp(s j h_f)
         FT = np.empty((2 * K, n_f))
         FT[0::2], FT[1::2] = grid.real.T, -grid.imag.T

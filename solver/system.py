@@ -9,30 +9,59 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver import dva
+from solver.errors import SolverError
 from solver.expsum import DefectiveError, Eigen
-from solver.models import Absorber, Beam, LoadModel, Scenario, Subsystem
-from solver.modes import Modes, beam_modes
+from solver.models import Absorber, LoadModel, ModalModel, Scenario, Subsystem
+from solver.modes import Modes, ModeSet, beam_modes, hermite_modes
 
 Real = NDArray[np.float64]
 
 
-#: `modes_of`'s last answers by beam object and count, each with its beam (kept alive, so
-#: that its id is not reused while it is here): the solver asks several times a segment.
-_KNOWN: dict[tuple[int, int], tuple[Beam, Modes]] = {}
+#: `modes_of`'s last answers by beam (or modal model) object and count, each with its object
+#: (kept alive, so that its id is not reused while it is here): the solver asks several times a
+#: segment.
+_KNOWN: dict[tuple[int, int], tuple[object, ModeSet]] = {}
 
 
-def modes_of(scn: Scenario) -> Modes:
-    """The beam's first ``scn.mode_count`` modes (`solver.modes`, cached)."""
-    b, n = scn.beam, scn.mode_count
-    hit = _KNOWN.get((id(b), n))
-    if hit is not None and hit[0] is b:
+def modes_of(scn: Scenario) -> ModeSet:
+    """The first ``scn.mode_count`` modes: the beam's analytic ones, or the imported
+    `Scenario.modal_model`'s (`solver.modes`, cached)."""
+    owner: object = scn.beam if scn.modal_model is None else scn.modal_model
+    n = scn.mode_count
+    hit = _KNOWN.get((id(owner), n))
+    if hit is not None and hit[0] is owner:
         return hit[1]
-    ratio = b.youngs_modulus * b.second_moment_of_area / b.mass_per_length
-    modes = beam_modes(n, b.span_lengths, b.supports, ratio)
+    modes: ModeSet
+    if scn.modal_model is None:
+        b = scn.beam
+        ratio = b.youngs_modulus * b.second_moment_of_area / b.mass_per_length
+        modes = beam_modes(n, b.span_lengths, b.supports, ratio, b.mass_per_length, b.damping_ratio)
+    else:
+        mm = scn.modal_model
+        modes = hermite_modes(
+            np.array(mm.stations), np.array(mm.frequencies[:n]), np.array(mm.modal_masses[:n]),
+            np.array(mm.damping_ratios[:n]), np.array(mm.shapes[:n]),
+            None if mm.slopes is None else np.array(mm.slopes[:n]),
+        )  # fmt: skip
     if len(_KNOWN) >= 64:
         _KNOWN.clear()
-    _KNOWN[(id(b), n)] = (b, modes)
+    _KNOWN[(id(owner), n)] = (owner, modes)
     return modes
+
+
+def modal_model_of(scn: Scenario, stations: int) -> ModalModel:
+    """The scenario's analytic beam modes as an imported `ModalModel` at `stations` evenly
+    spaced points, with their slopes (what a finite-element program would export)."""
+    m = modes_of(scn)
+    x = np.linspace(0.0, scn.beam.length, stations)
+    return ModalModel(
+        stations=x.tolist(),
+        frequencies=(m.omega / (2.0 * np.pi)).tolist(),
+        modal_masses=m.mass.tolist(),
+        damping_ratios=m.zeta.tolist(),
+        shapes=m.shapes(x).tolist(),
+        slopes=m.slopes(x).tolist(),
+    )
 
 
 def beam_omegas(scn: Scenario) -> Real:
@@ -43,12 +72,17 @@ def beam_omegas(scn: Scenario) -> Real:
 def mode_shapes(scn: Scenario, x: float | Real) -> Real:
     """``phi_m(x)`` (`solver.modes`), shape (modes,) or (modes, len(x)); ``sin(m pi x / l)``
     on one pinned-pinned span."""
+    if isinstance(x, float):
+        return modes_of(scn).at(x)
     return modes_of(scn).shapes(x)
 
 
 def wavenumbers(scn: Scenario) -> Real:
-    """``beta_m`` of the beam modes, 1/m (``m pi / l`` on one pinned-pinned span)."""
-    return modes_of(scn).beta
+    """``beta_m`` of the analytic beam modes, 1/m (``m pi / l`` on one pinned-pinned span)."""
+    modes = modes_of(scn)
+    if not isinstance(modes, Modes):
+        raise SolverError("`modal_model`: imported modes have no wavenumbers")
+    return modes.beta
 
 
 def events(scn: Scenario) -> Real:
@@ -71,11 +105,14 @@ def on_beam(scn: Scenario, t: float) -> list[int]:
     ]
 
 
-def inertia_ratio(scn: Scenario, active: list[int]) -> float:
-    """``R`` of the linear-inertia model: mass of the loads on the beam over the beam's, -."""
-    if scn.load_model != LoadModel.linear_inertia:
-        return 0.0
-    return sum(scn.loads[i].mass for i in active) / scn.beam.total_mass
+def inertia_ratio(scn: Scenario, active: list[int]) -> Real:
+    """``R_m`` of the linear-inertia model per mode, -: the mass of the loads on the beam
+    smeared over it, ``sum M_i integral phi_m^2 dx / (L M_m)`` (the loads' mass over the
+    beam's for the analytic modes); zeros for the other load models."""
+    modes = modes_of(scn)
+    if scn.load_model != LoadModel.linear_inertia or not active:
+        return np.zeros(modes.count)
+    return sum(scn.loads[i].mass for i in active) * modes.mean_square / modes.mass
 
 
 @dataclass(frozen=True)

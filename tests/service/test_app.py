@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import re
 from collections.abc import Iterator
 from pathlib import Path
@@ -88,6 +89,42 @@ def test_a_continuous_beam_with_stations_over_http(client: TestClient) -> None:
     want = simulate(Scenario.model_validate(body), samples=5)
     assert got.beam == want.beam and [s.position for s in got.beam.stations] == body["stations"]
     assert got.series is not None and got.series.stations == want.series.stations  # type: ignore[union-attr]
+
+
+def _modal_body(stations: int) -> dict[str, Any]:
+    """The example scenario with its beam's sine modes given as an imported modal model."""
+    body = json.loads(json.dumps(SCENARIO))
+    scn = Scenario.model_validate(body)
+    x = [scn.beam.length * k / (stations - 1) for k in range(stations)]
+    res = simulate(scn.model_copy(update={"modes": 4}))
+    half = 0.5 * scn.beam.total_mass
+    body["modal_model"] = {
+        "stations": x,
+        "frequencies": res.beam.natural_frequencies,
+        "modal_masses": [half] * 4,
+        "damping_ratios": [scn.beam.damping_ratio] * 4,
+        "shapes": [
+            [math.sin((m + 1) * math.pi * xi / scn.beam.length) for xi in x] for m in range(4)
+        ],
+    }
+    body.update(modes=4, load_model="linear_inertia")
+    return body
+
+
+def test_an_imported_modal_model_over_http(client: TestClient) -> None:
+    """v1.1: a modal model through the service, as the library computes it; a table of the
+    wrong size is a 422 naming the field and the mode."""
+    body = _modal_body(41)
+    r = client.post("/v1/simulate", json=body)
+    assert r.status_code == 200, r.text
+    got = SimulationResult.model_validate(r.json())
+    want = simulate(Scenario.model_validate(body))
+    assert got.beam == want.beam and got.subsystems == want.subsystems
+    body["modal_model"]["shapes"][3] = body["modal_model"]["shapes"][3][:-1]
+    problem = _problem(client.post("/v1/simulate", json=body), 422)
+    err = problem["errors"][0]
+    assert err["loc"] == ["body", "modal_model", "shapes"]
+    assert "shapes[3] has 40 values; give one per station (41)" in err["msg"]
 
 
 def test_bad_query_and_malformed_json(client: TestClient) -> None:
