@@ -124,7 +124,9 @@ paths:
       description: 'A scenario''s histories as CSV (``time``, ``midspan_deflection``,
         then
 
-        ``subsystems[j].<quantity>``), streamed: the answer''s size does not weigh
+        ``subsystems[j].<quantity>``, ``stations[k].<quantity>`` and
+
+        ``beam_absorbers[i].stroke``), streamed: the answer''s size does not weigh
         on the server
 
         (at most `DVATUNE_MAX_STREAMED_VALUES` values).'
@@ -676,6 +678,73 @@ components:
         over pinned
 
         intermediate supports, each end pinned, clamped or free.'
+    BeamAbsorber:
+      properties:
+        position:
+          type: number
+          title: Position
+          description: Where along the beam, m.
+        mass:
+          type: number
+          maximum: 1.0e+30
+          exclusiveMinimum: 0.0
+          title: Mass
+          description: Absorber mass, kg.
+        stiffness:
+          type: number
+          maximum: 1.0e+30
+          exclusiveMinimum: 0.0
+          title: Stiffness
+          description: Absorber stiffness, N/m.
+        damping:
+          type: number
+          maximum: 1.0e+30
+          minimum: 0.0
+          title: Damping
+          description: Absorber damping, N s/m.
+      additionalProperties: false
+      type: object
+      required:
+      - position
+      - mass
+      - stiffness
+      - damping
+      title: BeamAbsorber
+      description: 'Tuned mass damper on the beam itself: a mass on a spring and damper
+        at `position`,
+
+        coupled both ways by nature (its force acts on the beam whatever `coupling`
+        says).'
+    BeamAbsorberResult:
+      properties:
+        position:
+          type: number
+          title: Position
+          description: Where along the beam, m.
+        stroke:
+          $ref: '#/components/schemas/Peak'
+          description: Its mass's displacement less the beam's under it, m.
+      additionalProperties: false
+      type: object
+      required:
+      - position
+      - stroke
+      title: BeamAbsorberResult
+      description: The peak stroke of one beam absorber.
+    BeamAbsorberSeries:
+      properties:
+        stroke:
+          items:
+            type: number
+          type: array
+          title: Stroke
+          description: m.
+      additionalProperties: false
+      type: object
+      required:
+      - stroke
+      title: BeamAbsorberSeries
+      description: Sampled stroke of one beam absorber.
     BeamResult:
       properties:
         natural_frequencies:
@@ -1301,6 +1370,14 @@ components:
           title: Stations
           description: Points along the beam, m, where its deflection and acceleration
             peaks are reported.
+        beam_absorbers:
+          items:
+            $ref: '#/components/schemas/BeamAbsorber'
+          type: array
+          maxItems: 16
+          title: Beam Absorbers
+          description: Tuned mass dampers on the beam; each reports its stroke (its
+            mass's displacement less the beam's under it).
         duration:
           anyOf:
           - type: number
@@ -1384,6 +1461,11 @@ components:
             $ref: '#/components/schemas/StationSeries'
           type: array
           title: Stations
+        beam_absorbers:
+          items:
+            $ref: '#/components/schemas/BeamAbsorberSeries'
+          type: array
+          title: Beam Absorbers
       additionalProperties: false
       type: object
       required:
@@ -1405,6 +1487,12 @@ components:
             $ref: '#/components/schemas/SubsystemResult'
           type: array
           title: Subsystems
+        beam_absorbers:
+          items:
+            $ref: '#/components/schemas/BeamAbsorberResult'
+          type: array
+          title: Beam Absorbers
+          description: Per beam absorber, its peak stroke.
         series:
           anyOf:
           - $ref: '#/components/schemas/Series'

@@ -218,10 +218,10 @@ def model_check(problem: DesignProblem, best: Verified) -> ModelCheck | None:
     None when they all use it already."""
     if all(s.load_model == LoadModel.moving_mass for s in problem.scenarios):
         return None
-    if not all(s.sine_modes for s in problem.scenarios):
+    if not all(s.collocated for s in problem.scenarios):
         raise ValueError(
-            "on beams other than one pinned-pinned span the full model runs by time "
-            "integration only, too slow to check here"
+            "on beams other than one pinned-pinned span, imported modes or beam absorbers "
+            "the full model runs by time integration only, too slow to check here"
         )
     # the bare subsystem first: its beam's pass, kept, then serves the design
     without, with_design = evaluate_all(problem.under(LoadModel.moving_mass), [None, best.design])

@@ -81,12 +81,12 @@ class DesignProblem(_Model):
     @classmethod
     def _fast_enough(cls, scenarios: list[Scenario]) -> list[Scenario]:
         for i, scn in enumerate(scenarios):
-            if scn.load_model == LoadModel.moving_mass and not scn.sine_modes:
+            if scn.load_model == LoadModel.moving_mass and not scn.collocated:
                 raise ValueError(
                     f"scenarios[{i}].load_model: moving_mass on a beam other than one "
-                    "pinned-pinned span is simulated by time integration only, too slow to "
-                    "tune an absorber on; give linear_inertia or moving_force (the "
-                    "optimum is then checked under moving_mass)"
+                    "pinned-pinned span, on imported modes or with beam absorbers is "
+                    "simulated by time integration only, too slow to tune an absorber on; "
+                    "give linear_inertia or moving_force"
                 )
         return scenarios
 

@@ -127,9 +127,10 @@ class Twin:
         self.agreement = 0.0 if exact else FITTED_AGREEMENT
         for i, segs in enumerate(self.bases):
             if any(y.q.any() for _, _, y in segs):
-                raise OptimError(
-                    f"scenarios[{i}]: the base motion is resonant (an undamped beam forced at "
-                    "its own frequency); the twin needs plain exponentials"
+                raise TwinUnavailableError(
+                    f"has a base motion with powers of time (an imported modal model's "
+                    f"cubics, or an undamped beam forced at its own frequency: scenarios[{i}]); "
+                    "the twin needs plain exponentials"
                 )
         self._exponents = [[concat(y, y.derivative()).s for _, _, y in segs] for segs in self.bases]
         self._cores: dict[tuple[int, tuple[str, ...]], ca.Function] = {}

@@ -98,8 +98,8 @@ def _load_problem(path: str, **update: object) -> DesignProblem:
 
 
 def peak_table(results: dict[str, SimulationResult]) -> str:
-    """A text table of subsystem 0's peaks (when there is one) and of each station's, one
-    column per labelled result."""
+    """A text table of subsystem 0's peaks (when there is one), each station's and each beam
+    absorber's stroke, one column per labelled result."""
     labels = list(results)
     first = next(iter(results.values()))
     rows = [["quantity", "unit", *labels]]
@@ -122,6 +122,11 @@ def peak_table(results: dict[str, SimulationResult]) -> str:
                 [f"stations[{k}] ({st.position:g} m) {name}", text.unit(name)]
                 + [cell(getattr(r.beam.stations[k], name)) for r in results.values()]
             )
+    for i, tmd in enumerate(first.beam_absorbers):
+        rows.append(
+            [f"beam_absorbers[{i}] ({tmd.position:g} m) stroke", "m"]
+            + [cell(r.beam_absorbers[i].stroke) for r in results.values()]
+        )
     rows.append(
         ["solver", ""]
         + [f"{r.solver.method}, {r.solver.wall_time * 1e3:.1f} ms" for r in results.values()]

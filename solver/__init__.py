@@ -36,6 +36,7 @@ __all__ = [
     "QUANTITIES",
     "Absorber",
     "Beam",
+    "BeamAbsorber",
     "Coupling",
     "LoadModel",
     "MovingLoad",

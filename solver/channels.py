@@ -2,8 +2,9 @@
 
 Channel 0 is the midspan deflection (m); then each subsystem has `PER_SUBSYSTEM` channels in
 `solver.models.QUANTITIES` order; then each station of the scenario has `PER_STATION`
-channels in `STATION_QUANTITIES` order. The closed form, the time integration and the result
-builder read and write channels only through these functions.
+channels in `STATION_QUANTITIES` order; then each beam absorber its stroke (m). The closed
+form, the time integration and the result builder read and write channels only through these
+functions.
 """
 
 from __future__ import annotations
@@ -35,7 +36,13 @@ def station(subsystems: int, k: int, quantity: str) -> int:
     return first(subsystems) + PER_STATION * k + STATION_QUANTITIES.index(quantity)
 
 
-def count(subsystems: int, stations: int = 0) -> int:
-    """Number of output channels of a scenario with `subsystems` subsystems and `stations`
-    stations."""
-    return first(subsystems) + PER_STATION * stations
+def beam_absorber(subsystems: int, stations: int, i: int) -> int:
+    """Index of beam absorber i's stroke in a scenario with `subsystems` subsystems and
+    `stations` stations."""
+    return first(subsystems) + PER_STATION * stations + i
+
+
+def count(subsystems: int, stations: int = 0, beam_absorbers: int = 0) -> int:
+    """Number of output channels of a scenario with `subsystems` subsystems, `stations`
+    stations and `beam_absorbers` beam absorbers."""
+    return first(subsystems) + PER_STATION * stations + beam_absorbers

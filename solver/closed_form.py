@@ -24,6 +24,7 @@ from solver.expsum import Complex, Eigen, ExpSum, Real, concat, respond
 from solver.models import Coupling, LoadModel, Scenario
 from solver.system import (
     SubsystemMatrices,
+    beam_absorber_matrices,
     events,
     inertia_ratio,
     mode_shapes,
@@ -67,11 +68,11 @@ def segments(scn: Scenario, mats: Sequence[SubsystemMatrices] | None = None) -> 
         raise SolverError("`scn`: the closed form does not cover moving_mass or two-way riding")
     if mats is None:
         mats = [subsystem_matrices(s) for s in scn.subsystems]
-    n = scn.mode_count
+    tmds = [beam_absorber_matrices(a) for a in scn.beam_absorbers]
     two_way = scn.coupling == Coupling.two_way and bool(scn.subsystems)
-    sizes = [m.size for m in mats]
-    z_beam = np.zeros(2 * n)
-    z_subs = [np.zeros(k) for k in sizes]
+    z_core = _core_state(scn, tmds)  # the beam modes and the beam absorbers
+    z_subs = [np.zeros(m.size) for m in mats]
+    step = coupled if two_way else cascade
     t = events(scn)
     out: list[Segment] = []
     for t0, t1 in itertools.pairwise(t):
@@ -79,10 +80,7 @@ def segments(scn: Scenario, mats: Sequence[SubsystemMatrices] | None = None) -> 
         if length <= 0.0:
             continue
         active = on_beam(scn, 0.5 * (t0 + t1))
-        if two_way:
-            outputs, z_beam, z_subs = coupled(scn, mats, active, float(t0), z_beam, z_subs, length)
-        else:
-            outputs, z_beam, z_subs = cascade(scn, mats, active, float(t0), z_beam, z_subs, length)
+        outputs, z_core, z_subs = step(scn, mats, tmds, active, float(t0), z_core, z_subs, length)
         out.append(Segment(float(t0), length, outputs))
     return out
 
@@ -210,17 +208,74 @@ def _riding_base(
 
 
 def _beam(
-    scn: Scenario, active: list[int], t0: float, z_beam: Real, length: float
-) -> tuple[ExpSum, ExpSum]:
-    """Uncoupled beam state ``[q_1, q_1', ...]`` and modal displacements q on one segment."""
+    scn: Scenario,
+    tmds: Sequence[SubsystemMatrices],
+    active: list[int],
+    t0: float,
+    z_core: Real,
+    length: float,
+) -> tuple[ExpSum, Real, Real]:
+    """State of the beam modes ``[q_1, q_1', ...]`` and the beam absorbers (matrices `tmds`)
+    on one segment from state `z_core`, and the rows selecting q and q' out of it."""
+    mounts = [(a.position, m) for a, m in zip(scn.beam_absorbers, tmds, strict=True)]
+    eig, u, pq, pv, _ = _system(scn, mounts, active, t0, length)
+    return respond(eig, u, z_core, length), pq, pv
+
+
+def _system(
+    scn: Scenario,
+    mounts: Sequence[tuple[float, SubsystemMatrices]],
+    active: list[int],
+    t0: float,
+    length: float,
+) -> tuple[Eigen, ExpSum, Real, Real, list[int]]:
+    """The beam modes and the mounts coupled to them (position m, state matrices) as one
+    system ``z' = F z + u`` on the segment from `t0` of `length` (s): F's decomposition, the
+    input u, the rows selecting q and q', and each mount's first state row. Without mounts
+    the modes are uncoupled and decomposed in closed form."""
     n = scn.mode_count
     ratio = inertia_ratio(scn, active)
     modes = modes_of(scn)
-    eig = _beam_eigen(modes.omega, modes.zeta, ratio)
     forcing = _beam_forcing(scn, active, t0, length)
     scaled = forcing.a / np.repeat(1.0 + ratio, 2)[:, None]
-    beam = respond(eig, ExpSum(forcing.s, forcing.q, scaled), z_beam, length)
-    return beam, beam.project(_q_rows(n, 2 * n))
+    total = 2 * n + sum(m.size for _, m in mounts)
+    pq, pv = _q_rows(n, total), _q_rows(n, total, 1)
+    if not mounts:
+        eig = _beam_eigen(modes.omega, modes.zeta, ratio)
+        return eig, ExpSum(forcing.s, forcing.q, scaled), pq, pv, []
+    F = np.zeros((total, total))
+    i = np.arange(n)
+    F[2 * i, 2 * i + 1] = 1.0
+    F[2 * i + 1, 2 * i] = -(modes.omega**2) / (1.0 + ratio)
+    F[2 * i + 1, 2 * i + 1] = -2.0 * modes.zeta * modes.omega / (1.0 + ratio)
+    gain = 1.0 / (modes.mass * (1.0 + ratio))
+    offsets = []
+    off = 2 * n
+    for position, mt in mounts:
+        phi = mode_shapes(scn, position)
+        y_row, v_row = phi @ pq, phi @ pv
+        rows = slice(off, off + mt.size)
+        F[rows, rows] += mt.A
+        F[rows] += np.outer(mt.b_y, y_row) + np.outer(mt.b_v, v_row)
+        force = -mt.stiffness * y_row - mt.damping * v_row
+        force[rows] += mt.force_x
+        F[2 * i + 1] += np.outer(gain * phi, force)
+        offsets.append(off)
+        off += mt.size
+    u = ExpSum(forcing.s, forcing.q, np.vstack([scaled, np.zeros((total - 2 * n, forcing.s.size))]))
+    return Eigen.of(F), u, pq, pv, offsets
+
+
+def _strokes(scn: Scenario, state: ExpSum, pq: Real, offsets: Sequence[int]) -> list[ExpSum]:
+    """Each beam absorber's stroke ``Z - Y`` (m) from a state holding its ``[Z, Z']`` at
+    `offsets` and the modal displacements at rows `pq`."""
+    if not scn.beam_absorbers:
+        return []
+    w = np.zeros((len(offsets), state.channels))
+    for k, (ab, o) in enumerate(zip(scn.beam_absorbers, offsets, strict=True)):
+        w[k, o] = 1.0
+        w[k] -= mode_shapes(scn, ab.position) @ pq
+    return [state.project(w)]
 
 
 def _base(scn: Scenario, j: int, q: ExpSum, active: list[int], t0: float, length: float) -> ExpSum:
@@ -234,35 +289,45 @@ def _base(scn: Scenario, j: int, q: ExpSum, active: list[int], t0: float, length
     return ExpSum.zero(1)
 
 
+def _core_state(scn: Scenario, tmds: Sequence[SubsystemMatrices]) -> Real:
+    """The initial state of the beam modes and beam absorbers: at rest."""
+    return np.zeros(2 * scn.mode_count + sum(m.size for m in tmds))
+
+
 def base_motions(scn: Scenario, j: int) -> list[tuple[float, float, ExpSum]]:
     """``(start, length, Y)`` per segment for subsystem j under one-way coupling."""
     if not applies(scn) or scn.coupling == Coupling.two_way:
         raise SolverError("`scn`: base motions exist apart from the absorber only one-way")
-    z_beam = np.zeros(2 * scn.mode_count)
+    tmds = [beam_absorber_matrices(a) for a in scn.beam_absorbers]
+    z_core = _core_state(scn, tmds)
     out = []
     t = events(scn)
     for t0, t1 in itertools.pairwise(t):
         if t1 <= t0:
             continue
         active = on_beam(scn, 0.5 * (t0 + t1))
-        beam, q = _beam(scn, active, float(t0), z_beam, float(t1 - t0))
+        state, pq, _ = _beam(scn, tmds, active, float(t0), z_core, float(t1 - t0))
+        q = state.project(pq)
         out.append((float(t0), float(t1 - t0), _base(scn, j, q, active, float(t0), float(t1 - t0))))
-        z_beam = beam(np.array([t1 - t0]))[:, 0]
+        z_core = state(np.array([t1 - t0]))[:, 0]
     return out
 
 
 def cascade(
     scn: Scenario,
     mats: Sequence[SubsystemMatrices],
+    tmds: Sequence[SubsystemMatrices],
     active: list[int],
     t0: float,
-    z_beam: Real,
+    z_core: Real,
     z_subs: list[Real],
     length: float,
 ) -> tuple[ExpSum, Real, list[Real]]:
-    """One-way segment from beam state `z_beam` and subsystem states `z_subs` at `t0` (s):
-    the output channels over `length` (s), and the beam's and subsystems' states at its end."""
-    beam, q = _beam(scn, active, t0, z_beam, length)
+    """One-way segment from the state `z_core` of the beam modes and beam absorbers (matrices
+    `tmds`) and the subsystem states `z_subs` at `t0` (s): the output channels over `length`
+    (s), and the core's and subsystems' states at its end."""
+    state, pq, pv = _beam(scn, tmds, active, t0, z_core, length)
+    q = state.project(pq)
     parts = [q.project(mode_shapes(scn, scn.beam.midspan)[None, :])]
     new_subs = []
     for j, (mt, x0) in enumerate(zip(mats, z_subs, strict=True)):
@@ -270,68 +335,40 @@ def cascade(
         x = respond(mt.eigen, _base_input(y, mt), x0, length)
         parts.append(_subsystem_outputs(x, y, mt))
         new_subs.append(x(np.array([length]))[:, 0])
-    n = scn.mode_count
-    parts += _stations(scn, beam, _q_rows(n, 2 * n), _q_rows(n, 2 * n, 1))
-    return concat(*parts), beam(np.array([length]))[:, 0], new_subs
+    parts += _stations(scn, state, pq, pv)
+    offsets = np.cumsum([2 * scn.mode_count] + [m.size for m in tmds])[:-1]
+    parts += _strokes(scn, state, pq, offsets.tolist())
+    return concat(*parts), state(np.array([length]))[:, 0], new_subs
 
 
 def coupled(
     scn: Scenario,
     mats: Sequence[SubsystemMatrices],
+    tmds: Sequence[SubsystemMatrices],
     active: list[int],
     t0: float,
-    z_beam: Real,
+    z_core: Real,
     z_subs: list[Real],
     length: float,
 ) -> tuple[ExpSum, Real, list[Real]]:
-    """Two-way segment with fixed subsystems, as `cascade`: beam and subsystems as one system."""
-    n = scn.mode_count
-    ratio = inertia_ratio(scn, active)
-    modes = modes_of(scn)
-    omega = modes.omega
-    forcing = _beam_forcing(scn, active, t0, length)
-    total = 2 * n + sum(m.size for m in mats)
-    F = np.zeros((total, total))
-    i = np.arange(n)
-    F[2 * i, 2 * i + 1] = 1.0
-    F[2 * i + 1, 2 * i] = -(omega**2) / (1.0 + ratio)
-    F[2 * i + 1, 2 * i + 1] = -2.0 * modes.zeta * omega / (1.0 + ratio)
-    pq = _q_rows(n, total)
-    pv = np.roll(pq, 1, axis=1)
-    gain = 1.0 / (modes.mass * (1.0 + ratio))
-    offsets = []
-    off = 2 * n
+    """Two-way segment with fixed subsystems, as `cascade`: beam, beam absorbers and
+    subsystems as one system."""
+    mounts = [(a.position, m) for a, m in zip(scn.beam_absorbers, tmds, strict=True)]
     for sub, mt in zip(scn.subsystems, mats, strict=True):
         assert sub.position is not None
-        phi = mode_shapes(scn, sub.position)
-        y_row, v_row = phi @ pq, phi @ pv
-        rows = slice(off, off + mt.size)
-        F[rows, rows] += mt.A
-        F[rows] += np.outer(mt.b_y, y_row) + np.outer(mt.b_v, v_row)
-        force = -mt.stiffness * y_row - mt.damping * v_row
-        force[rows] += mt.force_x
-        F[2 * i + 1] += np.outer(gain * phi, force)
-        offsets.append(off)
-        off += mt.size
-    u = ExpSum(
-        forcing.s,
-        forcing.q,
-        np.vstack(
-            [
-                forcing.a / np.repeat(1.0 + ratio, 2)[:, None],
-                np.zeros((total - 2 * n, forcing.s.size)),
-            ]
-        ),
-    )
-    z0 = np.concatenate([z_beam, *z_subs])
-    state = respond(Eigen.of(F), u, z0, length)
+        mounts.append((sub.position, mt))
+    eig, u, pq, pv, offsets = _system(scn, mounts, active, t0, length)
+    state = respond(eig, u, np.concatenate([z_core, *z_subs]), length)
     parts = [state.project((mode_shapes(scn, scn.beam.midspan) @ pq)[None, :])]
-    for sub, mt, o in zip(scn.subsystems, mats, offsets, strict=True):
+    B = len(tmds)
+    total = state.channels
+    for sub, mt, o in zip(scn.subsystems, mats, offsets[B:], strict=True):
         assert sub.position is not None
         x = state.project(np.eye(total)[o : o + mt.size])
         y = state.project((mode_shapes(scn, sub.position) @ pq)[None, :])
         parts.append(_subsystem_outputs(x, y, mt))
     parts += _stations(scn, state, pq, pv)
+    parts += _strokes(scn, state, pq, offsets[:B])
     end = state(np.array([length]))[:, 0]
-    subs = [end[o : o + mt.size] for o, mt in zip(offsets, mats, strict=True)]
-    return concat(*parts), end[: 2 * n], subs
+    subs = [end[o : o + mt.size] for o, mt in zip(offsets[B:], mats, strict=True)]
+    return concat(*parts), end[: z_core.size], subs

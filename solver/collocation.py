@@ -54,7 +54,6 @@ from solver.system import (
     beam_omegas,
     events,
     inertia_ratio,
-    modes_of,
     on_beam,
     subsystem_matrices,
     wavenumbers,
@@ -181,9 +180,10 @@ class Layout:
 
 
 def covers(scn: Scenario) -> bool:
-    """Whether the collocation covers `scn`: modes ``sin(m pi x / l)`` (one pinned-pinned
-    span), whose harmonic recurrence its kernels evaluate."""
-    return modes_of(scn).sines
+    """Whether the collocation covers `scn` (`Scenario.collocated`): modes ``sin(m pi x /
+    l)`` (one pinned-pinned span), whose harmonic recurrence its kernels evaluate, and no
+    beam absorbers."""
+    return scn.collocated
 
 
 def layout(scn: Scenario, mats: list[SubsystemMatrices]) -> Layout:
@@ -896,7 +896,9 @@ def _free(
     n = scn.mode_count
     z_subs = [y[2 * n + SUB * j : 2 * n + SUB * j + mt.size] for j, mt in enumerate(mats)]
     step = closed_form.coupled if scn.coupling == Coupling.two_way else closed_form.cascade
-    out, z_beam, z_end = step(scn, mats, [], t0, y[: 2 * n], z_subs, length)
+    out, z_beam, z_end = step(
+        scn, mats, [], [], t0, y[: 2 * n], z_subs, length
+    )  # (no beam absorbers)
     end = np.zeros_like(y)
     end[: 2 * n] = z_beam
     for j, (mt, z) in enumerate(zip(mats, z_end, strict=True)):

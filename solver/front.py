@@ -17,6 +17,8 @@ from solver.models import (
     AUTO_MODES,
     MAX_SAMPLES,
     QUANTITIES,
+    BeamAbsorberResult,
+    BeamAbsorberSeries,
     BeamResult,
     Peak,
     Scenario,
@@ -169,6 +171,7 @@ def _peaks_of(r: SimulationResult) -> list[tuple[float, str]]:
         for name, peak in sub.peaks:
             if peak is not None:
                 out.append((peak.value, unit_of(name)))
+    out += [(ab.stroke.value, "m") for ab in r.beam_absorbers]
     return out
 
 
@@ -227,6 +230,9 @@ def _result(
         StationResult(position=x, deflection=peak(d), acceleration=peak(a))
         for x, (d, a) in zip(scn.stations, at, strict=True)
     ]
+    strokes = [
+        channels.beam_absorber(J, len(scn.stations), i) for i in range(len(scn.beam_absorbers))
+    ]
     return SimulationResult(
         duration=scn.window,
         beam=BeamResult(
@@ -235,6 +241,10 @@ def _result(
             stations=stations,
         ),
         subsystems=subs,
+        beam_absorbers=[
+            BeamAbsorberResult(position=ab.position, stroke=peak(c))
+            for ab, c in zip(scn.beam_absorbers, strokes, strict=True)
+        ],
         series=None
         if series is None
         else Series(
@@ -245,6 +255,7 @@ def _result(
                 StationSeries(deflection=series[d].tolist(), acceleration=series[a].tolist())
                 for d, a in at
             ],
+            beam_absorbers=[BeamAbsorberSeries(stroke=series[c].tolist()) for c in strokes],
         ),
         solver=SolverInfo(method=method, modes=scn.mode_count, wall_time=wall),
     )

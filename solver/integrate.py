@@ -26,6 +26,7 @@ from solver.models import Coupling, LoadModel, Scenario
 from solver.modes import ModeSet
 from solver.system import (
     SubsystemMatrices,
+    beam_absorber_matrices,
     events,
     inertia_ratio,
     modes_of,
@@ -34,6 +35,8 @@ from solver.system import (
 )
 from solver.tolerances import INTEGRATE_CANDIDATES, SAMPLES_PER_PERIOD
 
+#: Contenders per channel and segment the time integration refines (`fold_samples`).
+REFERENCE_CANDIDATES = 64
 #: Largest number of explicit steps a time integration may need (its time bound).
 MAX_STEPS = 5_000_000
 
@@ -46,20 +49,24 @@ class _Model:
     modes: ModeSet
     offsets: list[int]
     size: int
-    fixed: list[Real | None]  # per subsystem, the mode shapes at its fixed mount
+    fixed: list[Real | None]  # per mount, the mode shapes at its fixed position
+    #: (mounts: the subsystems, then the beam absorbers, which act on the beam whatever the
+    #: coupling)
 
     def mount(self, j: int, t: Real, active: list[int]) -> tuple[Real, Real, Real]:
-        """Mount position (m), its speed (m/s) and an on-beam mask, for subsystem j at times t."""
+        """Mount position (m), its speed (m/s) and an on-beam mask, for mount j at times t."""
+        J = len(self.scn.subsystems)
+        pos = self.scn.beam_absorbers[j - J].position if j >= J else self.scn.subsystems[j].position
+        if pos is not None:
+            return np.full(t.shape, pos), np.zeros(t.shape), np.ones(t.shape, bool)
         sub = self.scn.subsystems[j]
-        if sub.position is not None:
-            return np.full(t.shape, sub.position), np.zeros(t.shape), np.ones(t.shape, bool)
         assert sub.on_load is not None
         ld = self.scn.loads[sub.on_load]
         x = ld.speed * (t - ld.entry_time)
         return x, np.full(t.shape, ld.speed), np.full(t.shape, sub.on_load in active)
 
     def base(self, j: int, t: Real, y: Real, active: list[int]) -> tuple[Real, Real]:
-        """Base motion Y (m) and its rate Y' (m/s) of subsystem j; y of shape (size, T)."""
+        """Base motion Y (m) and its rate Y' (m/s) of mount j; y of shape (size, T)."""
         n = self.scn.mode_count
         q, qd = y[:n], y[n : 2 * n]
         fixed = self.fixed[j]
@@ -99,7 +106,7 @@ class _Model:
             xs = y[o : o + mt.size]
             yb, yv = self.base(j, tt, y[:, None], active)
             dy[o : o + mt.size] = mt.A @ xs + mt.b_y * yb[0] + mt.b_v * yv[0]
-            if scn.coupling == Coupling.two_way:
+            if scn.coupling == Coupling.two_way or j >= len(scn.subsystems):
                 pos, _, on = self.mount(j, tt, active)
                 if on[0]:
                     f = mt.force_x @ xs - mt.stiffness * yb[0] - mt.damping * yv[0]
@@ -117,7 +124,8 @@ class _Model:
         n = self.scn.mode_count
         mid = self.modes.shapes(self.scn.beam.midspan) @ y[:n]
         rows = [mid[None, :]]
-        for j, (mt, o) in enumerate(zip(self.mats, self.offsets, strict=True)):
+        J = len(self.scn.subsystems)
+        for j, (mt, o) in enumerate(zip(self.mats[:J], self.offsets, strict=False)):
             xs = y[o : o + mt.size]
             yb, yv = self.base(j, t, y, active)
             w = mt.outputs @ xs
@@ -131,17 +139,21 @@ class _Model:
             both = np.empty((2 * phi.shape[0], t.size))
             both[0::2], both[1::2] = phi @ y[:n], phi @ qdd  # `channels.STATION_QUANTITIES`
             rows.append(both)
+        for j in range(J, len(self.mats)):  # each beam absorber's stroke
+            rows.append((y[self.offsets[j]] - self.base(j, t, y, active)[0])[None, :])
         return np.vstack(rows)
 
 
 def _model(scn: Scenario) -> _Model:
     mats = [subsystem_matrices(s) for s in scn.subsystems]
+    mats += [beam_absorber_matrices(a) for a in scn.beam_absorbers]
     offsets, off = [], 2 * scn.mode_count
     for m in mats:
         offsets.append(off)
         off += m.size
     modes = modes_of(scn)
     fixed = [None if s.position is None else modes.shapes(s.position) for s in scn.subsystems]
+    fixed += [modes.shapes(a.position) for a in scn.beam_absorbers]
     return _Model(scn, mats, modes.omega, modes, offsets, off, fixed)
 
 
@@ -204,7 +216,7 @@ def integrate(
     t_ev = events(scn)
     end = end_time(time_limit)
     rhs = _bounded(md.rhs, end, scn) if end < math.inf or _STOP.get() else md.rhs
-    ch = channels.count(len(scn.subsystems), len(scn.stations))
+    ch = channels.count(len(scn.subsystems), len(scn.stations), len(scn.beam_absorbers))
     values, times = np.zeros(ch), np.zeros(ch)
     t_series = np.linspace(0.0, scn.window, samples) if samples else np.zeros(0)
     series = np.zeros((ch, samples)) if samples else None
@@ -352,7 +364,9 @@ def _update(
         )
         return -float(r.fun), float(r.x)
 
-    fold_samples(values, times, x, t, margin, bounded if refine else None)
+    # the reference path refines every contender (a beating, undamped free vibration has
+    # dozens of lobes within the margin), up to `REFERENCE_CANDIDATES`
+    fold_samples(values, times, x, t, margin, bounded if refine else None, REFERENCE_CANDIDATES)
 
 
 def fold_samples(
@@ -362,13 +376,14 @@ def fold_samples(
     t: Real,
     margin: float,
     refine: Callable[[int, float, float], tuple[float, float]] | None,
+    most: int = INTEGRATE_CANDIDATES,
 ) -> None:
     """Fold sampled |outputs| `x` (channels, T) at times `t` into the peaks `values`, `times`.
 
     Every local maximum within `margin` of its channel's best sample may hold the peak: the
-    `INTEGRATE_CANDIDATES` highest are refined by ``refine(channel, lo, hi) -> (value, time)``
-    on their neighbours' bracket (None: the samples stand). A channel whose best sample cannot
-    reach its peak so far even by the margin is skipped.
+    `most` highest are refined by ``refine(channel, lo, hi) -> (value, time)`` on their
+    neighbours' bracket (None: the samples stand). A channel whose best sample cannot reach
+    its peak so far even by the margin is skipped.
     """
     padded = np.pad(x, ((0, 0), (1, 1)), constant_values=-1.0)
     local = (padded[:, 1:-1] >= padded[:, :-2]) & (padded[:, 1:-1] >= padded[:, 2:])
@@ -377,7 +392,7 @@ def fold_samples(
         if top == 0.0 or top < values[c] * margin:
             continue
         idx = np.flatnonzero(local[c] & (x[c] >= margin * top))
-        for i in idx[np.argsort(x[c, idx])[::-1][:INTEGRATE_CANDIDATES]]:
+        for i in idx[np.argsort(x[c, idx])[::-1][:most]]:
             v, tv = x[c, i], t[i]
             lo, hi = t[max(i - 1, 0)], t[min(i + 1, t.size - 1)]
             if refine is not None and v > 0 and hi > lo:

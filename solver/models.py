@@ -297,6 +297,16 @@ class Absorber(_Model):
     damping: NonNegative = Field(description="Absorber damping CA, N s/m.")
 
 
+class BeamAbsorber(_Model):
+    """Tuned mass damper on the beam itself: a mass on a spring and damper at `position`,
+    coupled both ways by nature (its force acts on the beam whatever `coupling` says)."""
+
+    position: Real = Field(description="Where along the beam, m.")
+    mass: Positive = Field(description="Absorber mass, kg.")
+    stiffness: Positive = Field(description="Absorber stiffness, N/m.")
+    damping: NonNegative = Field(description="Absorber damping, N s/m.")
+
+
 class Subsystem(_Model):
     """Mass-spring-damper mounted on the beam at `position` or riding on load `on_load`."""
 
@@ -340,6 +350,12 @@ class Scenario(_Model):
         max_length=MAX_STATIONS,
         description="Points along the beam, m, where its deflection and acceleration peaks "
         "are reported.",
+    )
+    beam_absorbers: list[BeamAbsorber] = Field(
+        default_factory=list,
+        max_length=MAX_SUBSYSTEMS,
+        description="Tuned mass dampers on the beam; each reports its stroke (its mass's "
+        "displacement less the beam's under it).",
     )
     duration: Real | None = Field(
         None,
@@ -418,6 +434,18 @@ class Scenario(_Model):
                 raise ValueError(f"stations[{k}]: {x} m is outside the beam [0, {beam.length}] m")
         return stations
 
+    @field_validator("beam_absorbers")
+    @classmethod
+    def _on_the_beam(cls, tmds: list[BeamAbsorber], info: ValidationInfo) -> list[BeamAbsorber]:
+        beam = info.data.get("beam")
+        for i, ab in enumerate(tmds):
+            if beam is not None and not 0.0 <= ab.position <= beam.length:
+                raise ValueError(
+                    f"beam_absorbers[{i}].position: {ab.position} m is outside the beam "
+                    f"[0, {beam.length}] m"
+                )
+        return tmds
+
     @field_validator("duration")
     @classmethod
     def _window(cls, duration: float | None, info: ValidationInfo) -> float | None:
@@ -445,15 +473,19 @@ class Scenario(_Model):
     @field_validator("modes")
     @classmethod
     def _work(cls, modes: int | str, info: ValidationInfo) -> int | str:
-        beam, loads, subs = (info.data.get(k) for k in ("beam", "loads", "subsystems"))
-        if beam is None or not loads or subs is None or "duration" not in info.data:
+        beam, loads, subs, tmds = (
+            info.data.get(k) for k in ("beam", "loads", "subsystems", "beam_absorbers")
+        )
+        if beam is None or not loads or subs is None or tmds is None:
+            return modes
+        if "duration" not in info.data:
             return modes
         end = info.data["duration"] or _last_exit(beam, loads)
         model = info.data.get("modal_model")
         if model is not None and modes != "auto" and int(modes) > model.count:
             raise ValueError(f"{modes} modes asked, but the modal model has {model.count}")
         count = AUTO_MODES if modes == "auto" else int(modes)
-        work = count * (len(loads) + len(subs)) * end
+        work = count * (len(loads) + len(subs) + len(tmds)) * end
         if work > MAX_WORK:
             raise ValueError(
                 f"modes x (loads + subsystems) x duration = {work:.3g} mode-seconds exceeds "
@@ -474,15 +506,16 @@ class Scenario(_Model):
     @property
     def mode_cap(self) -> int:
         """Most modes "auto" may take: `MAX_MODES`, and the work bound `MAX_WORK`."""
-        per_mode = (len(self.loads) + len(self.subsystems)) * self.window
+        per_mode = (len(self.loads) + len(self.subsystems) + len(self.beam_absorbers)) * self.window
         cap = max(AUTO_MODES, min(MAX_MODES, int(MAX_WORK / per_mode)))
         return cap if self.modal_model is None else min(cap, self.modal_model.count)
 
     @property
-    def sine_modes(self) -> bool:
-        """Whether the modes are ``sin(m pi x / l)``: one pinned-pinned span, not imported
-        (the moving-mass collocation's case)."""
-        return self.modal_model is None and self.beam.simply_supported
+    def collocated(self) -> bool:
+        """Whether the moving-mass collocation covers the scenario: modes ``sin(m pi x / l)``
+        (one pinned-pinned span, not imported) and no beam absorbers (else moving_mass runs
+        on the time integration)."""
+        return self.modal_model is None and self.beam.simply_supported and not self.beam_absorbers
 
     def with_absorber(self, j: int, absorber: Absorber | None) -> Scenario:
         """This scenario with subsystem j's absorber replaced by `absorber` (None: none)."""
@@ -560,6 +593,13 @@ class StationResult(_Model):
     acceleration: Peak = Field(description="Beam acceleration u_tt(x, t), m/s^2.")
 
 
+class BeamAbsorberResult(_Model):
+    """The peak stroke of one beam absorber."""
+
+    position: float = Field(description="Where along the beam, m.")
+    stroke: Peak = Field(description="Its mass's displacement less the beam's under it, m.")
+
+
 class BeamResult(_Model):
     """Results for the beam."""
 
@@ -590,6 +630,12 @@ class StationSeries(_Model):
     acceleration: list[float] = Field(description="u_tt(x, t), m/s^2.")
 
 
+class BeamAbsorberSeries(_Model):
+    """Sampled stroke of one beam absorber."""
+
+    stroke: list[float] = Field(description="m.")
+
+
 class Series(_Model):
     """Histories on `samples` evenly spaced times over the window."""
 
@@ -597,6 +643,7 @@ class Series(_Model):
     midspan_deflection: list[float] = Field(description="u at `Beam.midspan`, m.")
     subsystems: list[SubsystemSeries]
     stations: list[StationSeries] = Field(default_factory=list)
+    beam_absorbers: list[BeamAbsorberSeries] = Field(default_factory=list)
 
 
 class SolverInfo(_Model):
@@ -618,5 +665,8 @@ class SimulationResult(_Model):
     duration: float = Field(description="Simulated window, s.")
     beam: BeamResult
     subsystems: list[SubsystemResult]
+    beam_absorbers: list[BeamAbsorberResult] = Field(
+        default_factory=list, description="Per beam absorber, its peak stroke."
+    )
     series: Series | None = None
     solver: SolverInfo

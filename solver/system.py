@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 from solver import dva
 from solver.errors import SolverError
 from solver.expsum import DefectiveError, Eigen
-from solver.models import Absorber, LoadModel, ModalModel, Scenario, Subsystem
+from solver.models import Absorber, BeamAbsorber, LoadModel, ModalModel, Scenario, Subsystem
 from solver.modes import Modes, ModeSet, beam_modes, hermite_modes
 
 Real = NDArray[np.float64]
@@ -158,8 +158,18 @@ class SubsystemMatrices:
 
 def subsystem_matrices(sub: Subsystem, absorber: Absorber | None = None) -> SubsystemMatrices:
     """State matrices of a subsystem with `absorber` (default: its own)."""
-    ab = sub.absorber if absorber is None else absorber
-    m1, k1, c1 = sub.mass, sub.stiffness, sub.damping
+    return _matrices(
+        sub.mass, sub.stiffness, sub.damping, sub.absorber if absorber is None else absorber
+    )
+
+
+def beam_absorber_matrices(tmd: BeamAbsorber) -> SubsystemMatrices:
+    """State matrices of a beam absorber: its mass ``[Z, Z']`` on its spring and damper,
+    as a subsystem without absorber (its stroke is ``Z - Y``)."""
+    return _matrices(tmd.mass, tmd.stiffness, tmd.damping, None)
+
+
+def _matrices(m1: float, k1: float, c1: float, ab: Absorber | None) -> SubsystemMatrices:
     wy, wv = dva.base_input(m1, k1, c1)
     if ab is None:
         A: Real = np.array(dva.state_rows(m1, k1, c1), float)

@@ -12,6 +12,7 @@ from __future__ import annotations
 from service.jobs.workers import settle
 from solver import Scenario, simulate
 from solver.collocation import forget_beams
+from solver.system import modal_model_of
 
 #: A 10 m steel beam crossed by a trolley at 5 m/s, one subsystem with an absorber.
 SCENARIO = {
@@ -38,11 +39,17 @@ SCENARIO = {
 
 
 def warm() -> None:
-    """Simulate `SCENARIO` under each load model, with series."""
+    """Simulate `SCENARIO` under each load model, with series, and on its modes imported (the
+    closed form's kernels for powers of time)."""
     for model in ("linear_inertia", "moving_mass"):
         scn = Scenario.model_validate({**SCENARIO, "load_model": model})
         simulate(scn, samples=16)
         simulate(scn.with_absorber(0, None))
+    simulate(
+        scn.model_copy(
+            update={"load_model": "linear_inertia", "modal_model": modal_model_of(scn, 5)}
+        )
+    )
     forget_beams()
 
 

@@ -111,20 +111,49 @@ def _modal_body(stations: int) -> dict[str, Any]:
     return body
 
 
-def test_an_imported_modal_model_over_http(client: TestClient) -> None:
+def test_an_imported_modal_model_over_http() -> None:
     """v1.1: a modal model through the service, as the library computes it; a table of the
-    wrong size is a 422 naming the field and the mode."""
+    wrong size is a 422 naming the field and the mode. (The time limit leaves room for the
+    solver process to compile its kernels for powers of time, on a fresh install and a busy
+    machine.)"""
     body = _modal_body(41)
-    r = client.post("/v1/simulate", json=body)
-    assert r.status_code == 200, r.text
+    bad = json.loads(json.dumps(body))
+    bad["modal_model"]["shapes"][3].pop()
+    cfg = Settings(workers=1, job_workers=0, max_body_bytes=200_000, max_simulate_time=300.0)
+    with TestClient(create_app(cfg)) as client:
+        r = client.post("/v1/simulate", json=body)
+        assert r.status_code == 200, r.text
+        problem = _problem(client.post("/v1/simulate", json=bad), 422)
     got = SimulationResult.model_validate(r.json())
     want = simulate(Scenario.model_validate(body))
     assert got.beam == want.beam and got.subsystems == want.subsystems
-    body["modal_model"]["shapes"][3] = body["modal_model"]["shapes"][3][:-1]
-    problem = _problem(client.post("/v1/simulate", json=body), 422)
     err = problem["errors"][0]
     assert err["loc"] == ["body", "modal_model", "shapes"]
     assert "shapes[3] has 40 values; give one per station (41)" in err["msg"]
+
+
+def test_beam_absorbers_over_http_and_in_the_csv(client: TestClient) -> None:
+    """v1.1: tuned mass dampers on the beam: their strokes in the body, as the library
+    computes them, and a CSV column each; one off the beam is a 422 naming the field."""
+    body = json.loads(json.dumps(SCENARIO))
+    length = body["beam"]["length"]
+    tmd = {"position": 0.5 * length, "mass": 20.0, "stiffness": 4e4, "damping": 80.0}
+    body.update(beam_absorbers=[tmd], load_model="linear_inertia")
+    r = client.post("/v1/simulate", json=body)
+    assert r.status_code == 200, r.text
+    got = SimulationResult.model_validate(r.json())
+    want = simulate(Scenario.model_validate(body), samples=5)
+    assert got.beam_absorbers == want.beam_absorbers and got.subsystems == want.subsystems
+    csv = client.post("/v1/simulate/series", json=body, params={"samples": 5})
+    assert csv.status_code == 200, csv.text
+    header, *rows = csv.text.splitlines()
+    assert header.split(",")[-1] == "beam_absorbers[0].stroke"
+    assert want.series is not None
+    column = [float(row.split(",")[-1]) for row in rows]
+    assert column == want.series.beam_absorbers[0].stroke
+    body["beam_absorbers"][0]["position"] = 2 * length
+    problem = _problem(client.post("/v1/simulate", json=body), 422)
+    assert ["body", "beam_absorbers"] in [e["loc"] for e in problem["errors"]]
 
 
 def test_bad_query_and_malformed_json(client: TestClient) -> None:

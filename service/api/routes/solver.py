@@ -53,7 +53,8 @@ def series_csv(scenario: Scenario, samples: int, time_limit: float, folder: str)
     """`solver.simulate`'s histories written as CSV to a new file in `folder`, in the pool's
     process; its path. Columns: ``time`` (s), ``midspan_deflection`` (m), then per subsystem
     ``subsystems[j].<quantity>`` (SI units, `solver.models.SubsystemSeries`), then per
-    station ``stations[k].deflection`` (m) and ``stations[k].acceleration`` (m/s^2)."""
+    station ``stations[k].deflection`` (m) and ``stations[k].acceleration`` (m/s^2), then per
+    beam absorber ``beam_absorbers[i].stroke`` (m)."""
     import numpy as np
 
     from solver import simulate
@@ -70,6 +71,9 @@ def series_csv(scenario: Scenario, samples: int, time_limit: float, folder: str)
         for quantity, values in station:
             names.append(f"stations[{k}].{quantity}")
             columns.append(values)
+    for i, tmd in enumerate(series.beam_absorbers):
+        names.append(f"beam_absorbers[{i}].stroke")
+        columns.append(tmd.stroke)
     path, out = _spooled(folder, ".csv")
     with out:
         np.savetxt(
@@ -102,15 +106,21 @@ def _file_response(path: str, media_type: str, **headers: str) -> StreamingRespo
 
 def _at_most(samples: int, scenario: Scenario, cap: int, hint: str) -> None:
     """A 422 naming `samples` when the series would exceed `cap` values."""
-    per_sample = 2 + len(QUANTITIES) * len(scenario.subsystems) + 2 * len(scenario.stations)
+    per_sample = (
+        2
+        + len(QUANTITIES) * len(scenario.subsystems)
+        + 2 * len(scenario.stations)
+        + len(scenario.beam_absorbers)
+    )
     if samples * per_sample > cap:
         raise RequestValidationError(
             [
                 {
                     "loc": ("query", "samples"),
                     "msg": f"at most {cap // per_sample} samples for "
-                    f"{len(scenario.subsystems)} subsystem(s) and {len(scenario.stations)} "
-                    f"station(s): the series are capped at "
+                    f"{len(scenario.subsystems)} subsystem(s), {len(scenario.stations)} "
+                    f"station(s) and {len(scenario.beam_absorbers)} beam absorber(s): the "
+                    "series are capped at "
                     f"{cap} values{hint}",
                     "type": "value_error",
                 }
@@ -167,7 +177,8 @@ async def simulate_series_endpoint(
     ],
 ) -> StreamingResponse:
     """A scenario's histories as CSV (``time``, ``midspan_deflection``, then
-    ``subsystems[j].<quantity>``), streamed: the answer's size does not weigh on the server
+    ``subsystems[j].<quantity>``, ``stations[k].<quantity>`` and
+    ``beam_absorbers[i].stroke``), streamed: the answer's size does not weigh on the server
     (at most `DVATUNE_MAX_STREAMED_VALUES` values)."""
     _at_most(samples, scenario, cfg.max_streamed_values, "")
     within = cfg.max_simulate_time + cfg.sync_grace
