@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 from optim.errors import OptimError
 from optim.problem import DesignProblem, log_box
 from solver import closed_form, dva
+from solver._batch_particular import _derivative_coupling, _pairs
 from solver.errors import SolverError
 from solver.expsum import ExpSum, concat
 from solver.front import base_motions
@@ -125,14 +126,11 @@ class Twin:
         #: relative agreement with the verified peak the twin can promise: near exact on a
         #: closed form; with a fitted base motion its error (`FITTED_AGREEMENT`)
         self.agreement = 0.0 if exact else FITTED_AGREEMENT
-        for i, segs in enumerate(self.bases):
-            if any(y.q.any() for _, _, y in segs):
-                raise TwinUnavailableError(
-                    f"has a base motion with powers of time (an imported modal model's "
-                    f"cubics, or an undamped beam forced at its own frequency: scenarios[{i}]); "
-                    "the twin needs plain exponentials"
-                )
-        self._exponents = [[concat(y, y.derivative()).s for _, _, y in segs] for segs in self.bases]
+        #: per scenario and segment, the particular response's basis ``t**p exp(s t)``: each
+        #: term of the base motion and its derivative with its degrees 0..q (`_basis`)
+        self._basis = [
+            [_basis(concat(y, y.derivative())) for _, _, y in segs] for segs in self.bases
+        ]
         self._cores: dict[tuple[int, tuple[str, ...]], ca.Function] = {}
         self._ladders: dict[int, ca.Function] = {}
         lo, hi, _ = log_box(problem)
@@ -228,7 +226,7 @@ class Twin:
         for i, slots in enumerate(layout):
             n_seg = len(slots)
             for seg, size in enumerate(slots):
-                width = 2 * self._exponents[i][seg].size
+                width = 2 * self._basis[i][seg][0].size
                 basis = ca.reshape(p[at : at + size * width], size, width)
                 at += size * width
                 masks = ca.reshape(p[at : at + size * (LEVELS + 1)], LEVELS + 1, size)
@@ -275,9 +273,9 @@ class Twin:
                         f"{ticks.size} samples"
                     )
                 t = smp.local(seg)
-                s = self._exponents[i][seg]
+                s, power = self._basis[i][seg]
                 e = np.zeros((size, s.size), complex)
-                e[: t.size] = np.exp(np.multiply.outer(t, s))
+                e[: t.size] = np.exp(np.multiply.outer(t, s)) * np.power.outer(t, power)
                 masks = np.zeros((LEVELS + 1, size))
                 masks[:, : t.size] = (ticks[None, :] >> np.arange(LEVELS + 1)[:, None]) & 1
                 base = np.zeros(size)
@@ -291,7 +289,7 @@ class Twin:
 
     def _parameter_count(self, layout: Layout) -> int:
         return sum(
-            size * (2 * self._exponents[i][seg].size + LEVELS + 3)
+            size * (2 * self._basis[i][seg][0].size + LEVELS + 3)
             for i, slots in enumerate(layout)
             for seg, size in enumerate(slots)
         )
@@ -343,16 +341,20 @@ class Twin:
         coefs: list[list[ca.SX]] = [[] for _ in channels]
         states = []
         tops: dict[float, ca.SX] = {}  # expm(A length) - I per length (fitted windows share)
-        for _, length, y in self.bases[i]:
+        for seg, (_, length, y) in enumerate(self.bases[i]):
             both = concat(y, y.derivative())
-            s = both.s
             g = (k1 * both.a[0] + c1 * both.a[1]) / m1  # forcing of the X'' equation, m/s^2
-            hx, hxa = _transfer(s, m1, k1, c1, ma, ka, cadamp)
-            px = _cmul(hx, g)  # particular X coefficients
-            pxa = _cmul(hxa, g)
-            pv, pva = _cmul(px, s), _cmul(pxa, s)
-            pacc = _cmul(pv, s)
-            state_p0 = ca.vertcat(ca.sum1(px[0]), ca.sum1(pv[0]), ca.sum1(pxa[0]), ca.sum1(pva[0]))
+            s, power = self._basis[i][seg]
+            parent, _ = _pairs(both)
+            # the input t**q exp(s t) gives sum_j binom(q, j) H^(j)(s) t**(q - j) exp(s t)
+            order = both.q[parent] - power  # j, on the basis
+            jets = _transfer_jets(both.s, int(order.max(initial=0)), m1, k1, c1, ma, ka, cadamp)
+            px, pxa = _on_basis(jets, order, parent, both.q[parent], g)
+            up = _derivative_coupling(power, parent)
+            pv, pva = _rate(px, s, up), _rate(pxa, s, up)
+            pacc = _rate(pv, s, up)
+            at0 = ca.DM((power == 0).astype(float))  # the terms without a power, at t = 0
+            state_p0 = ca.vertcat(*[ca.dot(at0, c[0]) for c in (px, pv, pxa, pva)])
             r = x0 - state_p0
             states.append(r)
             key = float(f"{length:.12g}")  # equal up to rounding: 1e-12 of a window's time
@@ -368,7 +370,7 @@ class Twin:
                     "absorber_stroke": (pxa[0] - px[0], pxa[1] - px[1]),
                 }[name]
                 coefs[k].append(ca.vertcat(c[0], c[1]))
-            eL = np.exp(s * length)
+            eL = np.exp(s * length) * length**power
             end_p = ca.vertcat(
                 *[
                     ca.dot(ca.DM(eL.real), c[0]) - ca.dot(ca.DM(eL.imag), c[1])
@@ -447,18 +449,77 @@ def _channel(name: str, x: ca.MX, a_row: ca.MX) -> ca.MX:
     return (x[2, :] - x[0, :]).T
 
 
-def _transfer(
+def _basis(both: ExpSum) -> tuple[NDArray[np.complex128], NDArray[np.int64]]:
+    """Exponents and degrees of the particular response's basis for the input `both`: each
+    of its terms ``t**q exp(s t)`` with the degrees ``0..q`` (`_pairs` order)."""
+    parent, degree = _pairs(both)
+    return both.s[parent], degree
+
+
+def _transfer_jets(
     s: NDArray[np.complex128],
+    top: int,
     m1: float,
     k1: float,
     c1: float,
     ma: ca.SX,
     ka: ca.SX,
     cadamp: ca.SX,
+) -> list[tuple[tuple[ca.SX, ca.SX], tuple[ca.SX, ca.SX]]]:
+    """`solver.dva.transfer` and its derivatives in s up to order `top`: per order j, ``(H_X^(j),
+    H_XA^(j))`` as (re, im) pairs at the exponents `s`. A transfer function is holomorphic,
+    so ``d/ds`` is the derivative along Re s."""
+    if top == 0:  # (`solver.dva.transfer` at the exponents, a column each)
+        hx, hxa = dva.transfer(dva.Pair(ca.DM(s.real), ca.DM(s.imag)), m1, k1, c1, ma, ka, cadamp)
+        return [((hx.re, hx.im), (hxa.re, hxa.im))]
+    sr, si = ca.SX.sym("sr", s.size), ca.SX.sym("si", s.size)
+    hx, hxa = dva.transfer(dva.Pair(sr, si), m1, k1, c1, ma, ka, cadamp)
+    level = [hx.re, hx.im, hxa.re, hxa.im]
+    ones = ca.DM.ones(s.size)
+    levels = [level]
+    for _ in range(top):  # each H_i depends on s_i alone: the Jacobian is diagonal
+        level = [ca.jtimes(e, sr, ones) for e in level]
+        levels.append(level)
+    flat = ca.substitute(
+        [e for lv in levels for e in lv], [sr, si], [ca.SX(ca.DM(s.real)), ca.SX(ca.DM(s.imag))]
+    )
+    return [
+        ((flat[4 * j], flat[4 * j + 1]), (flat[4 * j + 2], flat[4 * j + 3])) for j in range(top + 1)
+    ]
+
+
+def _on_basis(
+    jets: list[tuple[tuple[ca.SX, ca.SX], tuple[ca.SX, ca.SX]]],
+    order: NDArray[np.int64],
+    parent: NDArray[np.int64],
+    degree: NDArray[np.int64],
+    g: NDArray[np.complex128],
 ) -> tuple[tuple[ca.SX, ca.SX], tuple[ca.SX, ca.SX]]:
-    """`solver.dva.transfer` at the exponents `s` (a column each), as (re, im) pairs."""
-    hx, hxa = dva.transfer(dva.Pair(ca.DM(s.real), ca.DM(s.imag)), m1, k1, c1, ma, ka, cadamp)
-    return (hx.re, hx.im), (hxa.re, hxa.im)
+    """The particular X and XA coefficients on the basis: ``binom(q, j) H^(j)(s) g`` of the
+    input term `parent` (of degree q = `degree`) at order ``j = order``."""
+    if not order.any():  # plain exponentials: the basis is the input's terms
+        hx, hxa = jets[0]
+        return _cmul(hx, g), _cmul(hxa, g)
+    out: list[list[ca.SX]] = [[], [], [], []]
+    for j, k, q in zip(order.tolist(), parent.tolist(), degree.tolist(), strict=True):
+        w = math.comb(q, j) * complex(g[k])
+        for slot, h in enumerate(jets[j]):
+            out[2 * slot].append(h[0][k] * w.real - h[1][k] * w.imag)
+            out[2 * slot + 1].append(h[0][k] * w.imag + h[1][k] * w.real)
+    x_re, x_im, xa_re, xa_im = (ca.vertcat(*c) for c in out)
+    return (x_re, x_im), (xa_re, xa_im)
+
+
+def _rate(c: tuple[ca.SX, ca.SX], s: NDArray[np.complex128], up: Real) -> tuple[ca.SX, ca.SX]:
+    """Coefficients of the time derivative on the same basis: ``s c_b`` plus ``(p + 1)
+    c_(b + 1)`` from the next degree of the same term (`up`)."""
+    out = _cmul(c, s)
+    if not up.any():
+        return out
+    n = s.size
+    shift = np.zeros((n, n))
+    shift[np.arange(n - 1), np.arange(1, n)] = up[:-1]
+    return (out[0] + ca.mtimes(ca.DM(shift), c[0]), out[1] + ca.mtimes(ca.DM(shift), c[1]))
 
 
 def _cmul(

@@ -12,6 +12,7 @@ from optim.evaluate import with_absorber
 from optim.twin import CHANNELS, LEVELS, Twin
 from solver import closed_form
 from solver.peaks import sample
+from solver.system import modal_model_of
 from tests.optim.problems import crane_cab
 
 #: Output channel of `solver.closed_form.Segment` for each twin channel.
@@ -173,3 +174,33 @@ def test_moving_mass_twin_gradients_match_finite_differences(
 ) -> None:
     _, _, fun, _ = moving_mass
     _assert_jacobian(fun, lambda z: [np.array(v).ravel() for v in fun(z)], 1e-6, 1e-5)
+
+
+@pytest.mark.parametrize("riding", [False, True])
+def test_values_match_numpy_on_an_imported_model(riding: bool) -> None:
+    """An imported modal model's base motion holds powers of time (a cubic per element;
+    riding, times the beam's poles): the twin's particular response takes the transfer
+    function's derivatives, ``binom(q, j) H^(j)(s)``, and meets the closed form."""
+    p = crane_cab()
+    scn = p.scenarios[0].model_copy(update={"load_model": "linear_inertia", "modes": 6})
+    scn = scn.model_copy(update={"modal_model": modal_model_of(scn, 13)})
+    if riding:
+        sub = scn.subsystems[0].model_copy(update={"position": None, "on_load": 0})
+        scn = scn.model_copy(update={"subsystems": [sub]})
+    p = p.model_copy(update={"scenarios": [scn]})
+    tw = Twin(p)
+    smp = [tw.grid(0, extra=[3.3, 11.7])]
+    got = [np.array(v).ravel() for v in tw.function(list(CHANNELS), smp)(np.log(DESIGN))]
+    times = smp[0].global_times()
+    ref = _numpy(p, DESIGN, times)
+    # where the riding cab steps off the beam its acceleration jumps (the damper sees Y' drop
+    # to 0): a sample there belongs to either side, so the comparison leaves it out
+    ends = np.array([start + length for start, length, _ in tw.bases[0]])
+    keep = np.abs(times[:, None] - ends[None, :]).min(axis=1) > 2 * tw.quantum[0]
+    keep |= not riding
+    for name, g in zip(CHANNELS, got, strict=True):
+        r = ref[INDEX[name]]
+        np.testing.assert_allclose(
+            g[keep], r[keep], rtol=0, atol=1e-9 * np.abs(r).max(), err_msg=name
+        )
+    assert keep.sum() >= times.size - 2 * len(ends)  # (a sample either side of each end)
