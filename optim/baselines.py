@@ -118,15 +118,21 @@ def damped_hinf(subsystem: Subsystem, mass: float) -> Absorber:
             return math.inf
         return force_response_peak(subsystem, _absorber(subsystem, mass, p[0], p[1]))
 
+    # (the peak is flat to first order along the optimum's ridge of two equal peaks: a
+    # relative tolerance of 1e-11 on it, not 1e-13 absolute, ends the search in a few hundred
+    # steps instead of crawling along the ridge for thousands, 14 s on a light absorber)
+    scale = peak(np.array([ratio0, zeta0]))
     found = minimize(
         peak,
         np.array([ratio0, zeta0]),
         method="Nelder-Mead",
-        options={"xatol": 1e-10, "fatol": 1e-13, "maxiter": 2000},
+        options={"xatol": 1e-9, "fatol": 1e-11 * scale, "maxiter": MAX_STEPS},
     )
     return _absorber(subsystem, mass, float(found.x[0]), float(found.x[1]))
 
 
+#: Most Nelder-Mead iterations of `damped_hinf`.
+MAX_STEPS = 400
 #: Every classical tuning by name: `DesignResult.baselines` evaluates each at the optimum's
 #: absorber mass.
 TUNINGS = {
