@@ -32,6 +32,10 @@ from tests.service.pages import parse
 from tests.service.procs import session
 from tests.service.test_store import POSTGRES
 
+#: The PostgreSQL-backed tests share one database: under pytest-xdist they run on one
+#: worker (`--dist loadgroup`), one at a time.
+pytestmark = pytest.mark.xdist_group("postgresql")
+
 CAB = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
 
 

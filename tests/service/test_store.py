@@ -21,6 +21,10 @@ from service.jobs.store import (
     reuse_key,
 )
 
+#: The PostgreSQL-backed tests share one database: under pytest-xdist they run on one
+#: worker (`--dist loadgroup`), one at a time.
+pytestmark = pytest.mark.xdist_group("postgresql")
+
 POSTGRES = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
 BODY = {"scenarios": [], "method": "optuna", "seed": 1}
 

@@ -26,6 +26,10 @@ from tests.conftest import ROOT
 from tests.service.procs import alive, children
 from tests.service.servers import free_port, start_server
 
+#: The PostgreSQL-backed tests share one database: under pytest-xdist they run on one
+#: worker (`--dist loadgroup`), one at a time.
+pytestmark = pytest.mark.xdist_group("postgresql")
+
 SCENARIO = json.loads((ROOT / "examples" / "parametric_10m.json").read_text())
 PROBLEM = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
 
