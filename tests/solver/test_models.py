@@ -103,7 +103,15 @@ def _with(path: tuple[Any, ...], value: Any) -> dict[str, Any]:
     return body
 
 
-_DELETE = object()
+class _Delete:
+    """Marks a field to leave out (a stable repr: pytest-xdist's workers must collect the
+    same test ids)."""
+
+    def __repr__(self) -> str:
+        return "DELETE"
+
+
+_DELETE = _Delete()
 
 INVALID = [
     (("beam", "length"), 0.0, ("beam", "length"), "greater than 0"),
