@@ -1,14 +1,28 @@
-"""Shared fixtures and scenario builders."""
+"""Shared fixtures and scenario builders.
+
+The tests run on two processes (pytest-xdist) on a machine of two cores: each process, and
+every server it starts, keeps BLAS and OpenMP to one thread, as the service's solver
+processes do (two processes each spinning two BLAS threads on two cores ran the suite four
+times slower).
+"""
 
 from __future__ import annotations
 
 import json
-from pathlib import Path
-from typing import Any
+import os
 
-import pytest
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # (before numpy starts its pools, and for subprocesses)
 
-from solver import Scenario
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+import pytest  # noqa: E402
+from threadpoolctl import threadpool_limits  # noqa: E402
+
+from solver import Scenario  # noqa: E402
+
+threadpool_limits(1)  # (numpy may be loaded already by a plugin)
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = Path(__file__).resolve().parent / "data"
