@@ -182,6 +182,9 @@ class Beam(_Model):
         return self.mass_per_length * self.length
 
 
+#: Shortest crossing of the beam by a load, as a share of the time it leaves (a double's
+#: resolution of times is 2e-16 of them; events closer than this are not resolved).
+TIME_RESOLUTION = 1e-9
 #: Most stations of an imported modal model.
 MAX_MODAL_STATIONS = 2001
 #: Bound on ``stations x loads`` of an imported modal model: each load's crossing of each
@@ -398,6 +401,15 @@ class Scenario(_Model):
     @field_validator("loads")
     @classmethod
     def _crossings(cls, loads: list[MovingLoad], info: ValidationInfo) -> list[MovingLoad]:
+        beam = info.data.get("beam")
+        for i, ld in enumerate(loads):
+            crossing = beam.length / ld.speed if beam is not None else math.inf
+            if crossing < TIME_RESOLUTION * (ld.entry_time + crossing):
+                raise ValueError(
+                    f"loads[{i}]: its crossing of the beam ({crossing:.3g} s) is below "
+                    f"{TIME_RESOLUTION:g} of its exit time ({ld.entry_time + crossing:.3g} s): "
+                    "times that far apart cannot resolve it; enter it earlier"
+                )
         model = info.data.get("modal_model")
         if model is not None and len(model.stations) * len(loads) > MAX_CROSSINGS:
             raise ValueError(

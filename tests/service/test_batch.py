@@ -32,9 +32,9 @@ from tests.service.pages import parse
 from tests.service.procs import session
 from tests.service.test_store import POSTGRES
 
-#: The PostgreSQL-backed tests share one database: under pytest-xdist they run on one
-#: worker (`--dist loadgroup`), one at a time.
-pytestmark = pytest.mark.xdist_group("postgresql")
+#: On the shared PostgreSQL database: under pytest-xdist such tests run on one worker
+#: (`--dist loadgroup`), one at a time.
+POSTGRESQL = pytest.mark.xdist_group("postgresql")
 
 CAB = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
 
@@ -265,6 +265,7 @@ def _share(k: int, body: dict[str, Any], name: str, queue: Any) -> None:
 
 
 @pytest.mark.slow
+@POSTGRESQL
 def test_two_processes_share_one_study_on_postgresql() -> None:
     # a time limit no loaded machine reaches: each share runs its whole part of the trials
     body = dict(cab(15_000.0, 3.0, "optuna", 256), time_limit=3600.0)
@@ -300,6 +301,7 @@ def test_two_processes_share_one_study_on_postgresql() -> None:
 
 
 @pytest.mark.slow
+@POSTGRESQL
 def test_shards_spread_one_problem_over_workers_on_postgresql(tmp_path: Path) -> None:
     body = cab(15_000.0, 3.0, "optuna", 256)
     inp = catalogue_dir(tmp_path / "catalogue", {"big": body})

@@ -95,6 +95,13 @@ def test_unknown_job_and_invalid_body(client: TestClient) -> None:
 
 
 def test_listing_is_paginated(client: TestClient) -> None:
+    """Four jobs of its own, cancelled at once (the test does not lean on the others'
+    jobs: under pytest-xdist a module's tests run on either worker)."""
+    ids = [client.post("/v1/jobs", json=dict(QUICK, seed=100 + s)).json()["id"] for s in range(4)]
+    for j in ids:
+        assert client.delete(f"/v1/jobs/{j}").status_code == 200
+    for j in ids:
+        assert _wait(client, j)["state"] == "cancelled"
     seen, cursor = [], None
     while True:
         params: dict[str, Any] = {"limit": 2} | ({"cursor": cursor} if cursor else {})
@@ -103,7 +110,7 @@ def test_listing_is_paginated(client: TestClient) -> None:
         cursor = page["next_cursor"]
         if cursor is None:
             break
-    assert len(seen) == len(set(seen)) >= 4
+    assert len(seen) == len(set(seen)) and set(ids) <= set(seen)
     cancelled = client.get("/v1/jobs", params={"state": "cancelled"}).json()["jobs"]
     assert cancelled and all(j["state"] == "cancelled" for j in cancelled)
     assert client.get("/v1/jobs", params={"cursor": "zz"}).status_code == 422

@@ -26,9 +26,9 @@ from tests.conftest import ROOT
 from tests.service.procs import alive, children
 from tests.service.servers import free_port, start_server
 
-#: The PostgreSQL-backed tests share one database: under pytest-xdist they run on one
-#: worker (`--dist loadgroup`), one at a time.
-pytestmark = pytest.mark.xdist_group("postgresql")
+#: On the shared PostgreSQL database: under pytest-xdist such tests run on one worker
+#: (`--dist loadgroup`), one at a time.
+POSTGRESQL = pytest.mark.xdist_group("postgresql")
 
 SCENARIO = json.loads((ROOT / "examples" / "parametric_10m.json").read_text())
 PROBLEM = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
@@ -341,6 +341,7 @@ def test_a_long_answer_is_streamed_from_a_file() -> None:
         assert os.listdir(http.app.state.spool) == []
 
 
+@POSTGRESQL
 def test_a_store_that_goes_away_is_a_503_and_comes_back() -> None:
     """PostgreSQL behind a proxy that drops every connection: the jobs routes answer 503 with
     Retry-After, readiness says why, and both recover once it is back."""
@@ -367,6 +368,7 @@ def test_a_store_that_goes_away_is_a_503_and_comes_back() -> None:
         proxy.close()
 
 
+@POSTGRESQL
 def test_a_store_that_stalls_is_a_503_not_a_hang_and_comes_back() -> None:
     """PostgreSQL behind a proxy that accepts and forwards nothing: no request hangs (503 with
     Retry-After after `store_timeout`), readiness says why, liveness stays 200, and once the

@@ -22,6 +22,7 @@ def test_contract_round_trip() -> None:
     # v1.1 adds the beam's layout, imported modes, stations and the modes' tolerance, with
     # defaults that keep the v1 meaning
     assert dumped.pop("modal_model") is None
+    assert dumped.pop("beam_absorbers") == []
     assert dumped["beam"].pop("supports") == ["pinned", "pinned"]
     assert dumped["beam"].pop("spans") is None
     assert dumped.pop("stations") == []
@@ -65,7 +66,7 @@ def test_the_default_load_model_is_the_full_one() -> None:
 
 def test_result_contract_names() -> None:
     res = simulate(Scenario.model_validate(CONTRACT), samples=3).model_dump(mode="json")
-    assert set(res) == {"duration", "beam", "subsystems", "series", "solver"}
+    assert set(res) == {"duration", "beam", "subsystems", "beam_absorbers", "series", "solver"}
     assert set(res["beam"]) == {"natural_frequencies", "midspan_deflection", "stations"}
     sub = res["subsystems"][0]
     assert set(sub) == {"natural_frequencies", "damping_ratios", "peaks"}
@@ -78,7 +79,13 @@ def test_result_contract_names() -> None:
         "beam_deflection",
     }
     assert set(sub["peaks"]["displacement"]) == {"value", "time"}
-    assert set(res["series"]) == {"time", "midspan_deflection", "subsystems", "stations"}
+    assert set(res["series"]) == {
+        "time",
+        "midspan_deflection",
+        "subsystems",
+        "stations",
+        "beam_absorbers",
+    }
     assert len(res["series"]["time"]) == 3
     assert set(res["solver"]) == {"method", "modes", "wall_time", "modes_change"}
 

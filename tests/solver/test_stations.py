@@ -138,8 +138,10 @@ def test_station_peaks_under_moving_mass_against_time_integration(seed: int) -> 
 
 
 def test_the_beam_alone_at_extreme_magnitudes_is_refused_or_answered() -> None:
-    """Found by the fuzz: no subsystems, two-way, every input near 1e16-1e30. The moving
-    force is answered; the moving mass is a SolverError (a 422), not a crash."""
+    """Found by the fuzz: no subsystems, two-way, every input near 1e16-1e30. A load that
+    crosses in 0.04 s but enters at 3e16 s cannot be resolved in time (the crossing is below
+    a double's resolution there): refused, naming the load; entering at 0 it is answered
+    (under the moving mass too, or refused by the collocation's bounds), never a crash."""
     body: dict[str, Any] = {
         "beam": {"cross_section_area": 5.0566617139281224e16,
                  "youngs_modulus": 5.4009348166246256e29, "density": 3.737016012483885e16,
@@ -148,7 +150,16 @@ def test_the_beam_alone_at_extreme_magnitudes_is_refused_or_answered() -> None:
                    "speed": 9.711649318974552e29}],
         "coupling": "two_way", "load_model": "moving_force",
     }  # fmt: skip
+    with pytest.raises(ValidationError, match=r"loads\[0\]: its crossing of the beam") as err:
+        Scenario.model_validate(body)
+    assert err.value.errors()[0]["loc"] == ("loads",)
+    body["loads"][0]["entry_time"] = 0.0
     res = simulate(Scenario.model_validate(body), samples=600)
     assert res.series is not None and np.isfinite(res.series.midspan_deflection).all()
-    with pytest.raises(SolverError, match="`duration`"):
-        simulate(Scenario.model_validate({**body, "load_model": "moving_mass"}))
+    try:  # the moving mass: answered, or refused by the collocation's bounds (a 422)
+        mass = simulate(Scenario.model_validate({**body, "load_model": "moving_mass"}))
+    except SolverError as exc:
+        assert "`duration`" in str(exc)
+    else:
+        assert mass.solver.method == "collocation"
+        assert np.isfinite(mass.beam.midspan_deflection.value)
