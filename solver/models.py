@@ -423,12 +423,8 @@ class Scenario(_Model):
     def _mounts(cls, subs: list[Subsystem], info: ValidationInfo) -> list[Subsystem]:
         beam, loads = info.data.get("beam"), info.data.get("loads")
         for j, sub in enumerate(subs):
-            if beam is not None and sub.position is not None:
-                if not 0.0 <= sub.position <= beam.length:
-                    raise ValueError(
-                        f"subsystems[{j}].position: {sub.position} m is outside the span "
-                        f"[0, {beam.length}] m"
-                    )
+            if sub.position is not None:
+                _within(beam, sub.position, f"subsystems[{j}].position")
             if loads is not None and sub.on_load is not None:
                 if not 0 <= sub.on_load < len(loads):
                     raise ValueError(
@@ -440,22 +436,15 @@ class Scenario(_Model):
     @field_validator("stations")
     @classmethod
     def _on_beam(cls, stations: list[float], info: ValidationInfo) -> list[float]:
-        beam = info.data.get("beam")
         for k, x in enumerate(stations):
-            if beam is not None and not 0.0 <= x <= beam.length:
-                raise ValueError(f"stations[{k}]: {x} m is outside the beam [0, {beam.length}] m")
+            _within(info.data.get("beam"), x, f"stations[{k}]")
         return stations
 
     @field_validator("beam_absorbers")
     @classmethod
     def _on_the_beam(cls, tmds: list[BeamAbsorber], info: ValidationInfo) -> list[BeamAbsorber]:
-        beam = info.data.get("beam")
         for i, ab in enumerate(tmds):
-            if beam is not None and not 0.0 <= ab.position <= beam.length:
-                raise ValueError(
-                    f"beam_absorbers[{i}].position: {ab.position} m is outside the beam "
-                    f"[0, {beam.length}] m"
-                )
+            _within(info.data.get("beam"), ab.position, f"beam_absorbers[{i}].position")
         return tmds
 
     @field_validator("duration")
@@ -546,6 +535,13 @@ class Scenario(_Model):
         if self.duration is not None:
             return self.duration
         return _last_exit(self.beam, self.loads)
+
+
+def _within(beam: Beam | None, x: float, name: str) -> None:
+    """Refuse a point `x` (m), the field `name`, off the beam (unless the beam itself was
+    refused)."""
+    if beam is not None and not 0.0 <= x <= beam.length:
+        raise ValueError(f"{name}: {x} m is outside the beam [0, {beam.length}] m")
 
 
 def _last_exit(beam: Beam, loads: list[MovingLoad]) -> float:
