@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import re
 from collections.abc import Iterator
 from pathlib import Path
@@ -18,6 +17,7 @@ from service.api.tenants import TokensFileError, digest
 from service.openapi import PATH, document
 from service.settings import Settings
 from solver import Scenario, SimulationResult, simulate
+from solver.system import modal_model_of
 from tests.conftest import ROOT
 
 SCENARIO = json.loads((ROOT / "examples" / "parametric_10m.json").read_text())
@@ -92,22 +92,12 @@ def test_a_continuous_beam_with_stations_over_http(client: TestClient) -> None:
 
 
 def _modal_body(stations: int) -> dict[str, Any]:
-    """The example scenario with its beam's sine modes given as an imported modal model."""
+    """The example scenario with its beam's first 4 modes given as an imported modal model
+    (values only: the slopes left to the spline)."""
     body = json.loads(json.dumps(SCENARIO))
-    scn = Scenario.model_validate(body)
-    x = [scn.beam.length * k / (stations - 1) for k in range(stations)]
-    res = simulate(scn.model_copy(update={"modes": 4}))
-    half = 0.5 * scn.beam.total_mass
-    body["modal_model"] = {
-        "stations": x,
-        "frequencies": res.beam.natural_frequencies,
-        "modal_masses": [half] * 4,
-        "damping_ratios": [scn.beam.damping_ratio] * 4,
-        "shapes": [
-            [math.sin((m + 1) * math.pi * xi / scn.beam.length) for xi in x] for m in range(4)
-        ],
-    }
     body.update(modes=4, load_model="linear_inertia")
+    model = modal_model_of(Scenario.model_validate(body), stations)
+    body["modal_model"] = model.model_copy(update={"slopes": None}).model_dump()
     return body
 
 
