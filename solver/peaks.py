@@ -12,6 +12,7 @@ fraction of its cost.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Protocol
 
@@ -23,6 +24,7 @@ from solver.expsum import Complex, ExpSum, Int, Real, exp_grid
 from solver.tolerances import (
     CANDIDATE_RATIO,
     COARSE_SAMPLES_PER_PERIOD,
+    GRID_CELLS,
     MAX_CANDIDATES,
     MAX_GRID,
     NEWTON_STEPS,
@@ -107,6 +109,17 @@ def _segment(
         return values, times, none
     most = min(MAX_GRID, MAX_GRID // flagged.size + 1)  # the flagged intervals share a bound
     n_f = max(2, samples(h_c, fine, SAMPLES_PER_PERIOD, most))
+    starts, mask = h_c * flagged.astype(float), maybe[:, flagged]
+    if n_f * e.s.size > GRID_CELLS:  # the grid of exp(s t) would be too large: split
+        # each flagged interval into r pieces, balancing the grid against each piece's start
+        # coefficients (memory ~ K (n_f / r + F r C))
+        side = max(64, math.isqrt(flagged.size * n_f * chans))
+        r = -(-(n_f - 1) // (side - 1))
+        n_f = -(-(n_f - 1) // r) + 1
+        starts = (starts[:, None] + (h_c / r) * np.arange(r)).ravel()
+        flagged = (r * flagged[:, None] + np.arange(r)).ravel()
+        mask = np.repeat(mask, r, axis=1)
+        h_c = h_c / r
     h_f = h_c / (n_f - 1)
     # between samples a maximum exceeds its best sample by at most h^2/8 max|x''|
     slack = (amp * rate**2).sum(axis=1) * h_f**2 / 8.0
@@ -117,8 +130,8 @@ def _segment(
     c = np.ascontiguousarray  # (the kernel takes C-ordered arrays)
     found = _dense_refine(
         c(e.s), c(e.q), c(e.a), c(d1.s), c(d1.q), c(d1.a), c(d2.s), c(d2.q), c(d2.a),
-        exp_grid(e.s, h_f, n_f), h_c * flagged.astype(float), flagged, h_f,
-        c(maybe[:, flagged]), slack, rivals, CANDIDATE_RATIO,
+        exp_grid(e.s, h_f, n_f), starts, flagged, h_f,
+        c(mask), slack, rivals, CANDIDATE_RATIO,
         MAX_CANDIDATES, NEWTON_STEPS, length, values, times, rows, val, tc,
     )  # fmt: skip
     return values, times, (rows[:found], val[:found], tc[:found])
@@ -185,6 +198,10 @@ def _slopes(s: Complex, a: Complex, c: int, t: float) -> tuple[float, float]:  #
     return d, dd
 
 
+#: `GRID_CELLS` as a plain int for the compiled kernel.
+_CELLS = int(GRID_CELLS)
+
+
 @numba.njit(_DENSE_REFINE, cache=True)
 def _dense_refine(
     s: Complex,
@@ -240,18 +257,22 @@ def _dense_refine(
     else:  # each interval's coefficients at its start, against exp(s j h_f)
         FT = np.empty((2 * K, n_f))
         FT[0::2], FT[1::2] = grid.real.T, -grid.imag.T
-        ZT = np.empty((F * C, 2 * K))
-        for f in range(F):
-            for k in range(K):
-                shift = np.exp(s[k] * starts[f])
+        block = max(1, _CELLS // max(1, C * 2 * K))  # intervals at once (memory bound)
+        for f0 in range(0, F, block):
+            f1 = min(F, f0 + block)
+            ZT = np.empty(((f1 - f0) * C, 2 * K))
+            for f in range(f0, f1):
+                for k in range(K):
+                    shift = np.exp(s[k] * starts[f])
+                    for c in range(C):
+                        z = a[c, k] * shift
+                        r = (f - f0) * C + c
+                        ZT[r, 2 * k], ZT[r, 2 * k + 1] = z.real, z.imag
+            X = ZT @ FT
+            for f in range(f0, f1):
                 for c in range(C):
-                    z = a[c, k] * shift
-                    ZT[f * C + c, 2 * k], ZT[f * C + c, 2 * k + 1] = z.real, z.imag
-        X = ZT @ FT
-        for f in range(F):
-            for c in range(C):
-                for j in range(n_f):
-                    xs[c, f * n_f + j] = abs(X[f * C + c, j])
+                    for j in range(n_f):
+                        xs[c, f * n_f + j] = abs(X[(f - f0) * C + c, j])
     for c in range(C):
         top = np.argmax(xs[c])
         values[c], times[c] = xs[c, top], starts[top // n_f] + (top % n_f) * h_f

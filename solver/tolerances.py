@@ -27,6 +27,9 @@ BATCH_COARSE_SAMPLES_PER_PERIOD = 8
 MIN_SAMPLES = 16
 #: Largest number of samples on one segment of the closed form, coarse or dense (time bound).
 MAX_GRID = 400_000
+#: Most cells ``exp(s_k t_j)`` of a segment's dense grid (64 MB); past it the flagged
+#: intervals are split, each with a shorter grid (many modes make many terms).
+GRID_CELLS = 1 << 22
 #: The same per batched grid (a chunk of designs shares it: memory bound).
 BATCH_MAX_GRID = 200_000
 

@@ -67,3 +67,27 @@ def test_cut_rate_is_the_rule_it_states(seed: int) -> None:
         first = int(np.argmax(ok)) if ok.any() else rate.size
         want = float(rate[order[first - 1]]) if first > 0 else 0.0
         assert cut_rate(rate, amp, tail) == want
+
+
+def test_a_split_dense_grid_finds_the_same_peaks(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Past `GRID_CELLS` the dense pass splits its intervals (hundreds of modes once asked
+    for 10 GB): the peaks are those of the unsplit pass and of a dense scan."""
+    from solver import peaks
+
+    rng = np.random.default_rng(5)
+    k = 300  # a slow mode and a faint fast tail: a coarse grid, a fine step
+    omega = np.concatenate([[2.0], np.sort(rng.uniform(1e2, 3e4, k - 1))])
+    s = (-0.2 + 1j * omega).astype(complex)
+    a = (rng.normal(size=(2, k)) + 1j * rng.normal(size=(2, k))) * 1e-4 / np.arange(1, k + 1)
+    a[:, 0] = 1j  # -sin(2 t): the peak lies inside the segment
+    e = ExpSum(s, np.zeros(k, np.int64), a)
+    whole = peaks.segment_peaks(e, 2.0)
+    monkeypatch.setattr(peaks, "GRID_CELLS", 2_000)
+    split = peaks.segment_peaks(e, 2.0)
+    np.testing.assert_allclose(split[0], whole[0], rtol=1e-13)
+    np.testing.assert_allclose(split[1], whole[1], atol=1e-9)
+    assert np.all(split[1] > 0.5)
+    t = np.linspace(0.0, 2.0, 100_001)  # (its step misses up to 5e-6 of the fast tail's top)
+    scan = np.abs(e(t)).max(axis=1)
+    assert np.all(split[0] >= scan * (1 - 1e-12))
+    assert np.all(split[0] <= scan * (1 + 1e-5))
