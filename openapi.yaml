@@ -1535,6 +1535,14 @@ components:
           title: Gravity
           description: Gravitational acceleration g, m/s^2.
           default: 9.81
+        static_correction:
+          type: boolean
+          title: Static Correction
+          description: 'Add the static deflection of the modes left out at every point
+            force (loads, mounts, beam absorbers): the residual flexibility, so that
+            few modes give the converged deflections, relative displacements and strokes
+            (accelerations stay the kept modes'').'
+          default: false
       additionalProperties: false
       type: object
       required:

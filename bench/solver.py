@@ -54,6 +54,7 @@ def main() -> None:
     light = sub.absorber.model_copy(update={"damping": 0.5})
     run(scn.with_absorber(0, light))
     structures(scn)
+    correction(scn)
 
 
 def structures(scn: Scenario) -> None:
@@ -86,6 +87,33 @@ def structures(scn: Scenario) -> None:
         print(f"  {label:30s} {t * 1e3:8.3f} ms  {t / base:6.2f} x")
     print("  (targets: two spans with two absorbers within 3 x one pinned span's time, an")
     print("   imported model of 100 elements within 10 x: the same beam's modes exported)")
+
+
+def correction(scn: Scenario) -> None:
+    """The static correction: 20 corrected modes against 160 uncorrected (converged), and
+    its cost against 20 uncorrected modes, both couplings (target: 1e-5 two-way)."""
+    print("\nstatic correction: 20 modes corrected vs 160 uncorrected; time vs 20 uncorrected")
+    for coupling in ("one_way", "two_way"):
+        case = scn.model_copy(update={"coupling": coupling})
+        on = case.model_copy(update={"static_correction": True})
+        many = simulate(case.model_copy(update={"modes": 160}))
+        worst = {}
+        for label, c in (("uncorrected", case), ("corrected", on)):
+            got = simulate(c)
+            pairs = [(got.beam.midspan_deflection, many.beam.midspan_deflection)]
+            pairs += [
+                (getattr(got.subsystems[0].peaks, q), getattr(many.subsystems[0].peaks, q))
+                for q in QUANTITIES
+            ]
+            worst[label] = max(abs(a.value / b.value - 1.0) for a, b in pairs)
+        t_off, t_on = (
+            median_time(lambda c=case: simulate(c), 30),
+            median_time(lambda c=on: simulate(c), 30),
+        )
+        print(
+            f"  {coupling:8s} worst peak vs 160 modes: {worst['uncorrected']:.2e} uncorrected, "
+            f"{worst['corrected']:.2e} corrected; time {t_on / t_off:5.2f} x"
+        )
 
 
 def _beam(scn: Scenario, **update: object) -> Scenario:

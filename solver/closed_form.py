@@ -11,7 +11,7 @@ modes and subsystems.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numba
@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from solver.channels import PER_SUBSYSTEM
 from solver.errors import SolverError
 from solver.expsum import Complex, Eigen, ExpSum, Real, concat, respond
+from solver.flexibility import Influence, flexibility, influence
 from solver.models import Coupling, LoadModel, Scenario
 from solver.system import (
     SubsystemMatrices,
@@ -73,16 +74,101 @@ def segments(scn: Scenario, mats: Sequence[SubsystemMatrices] | None = None) -> 
     z_core = _core_state(scn, tmds)  # the beam modes and the beam absorbers
     z_subs = [np.zeros(m.size) for m in mats]
     step = coupled if two_way else cascade
-    t = events(scn)
+    res = residual(scn)
+    t = _events(scn, res)
     out: list[Segment] = []
     for t0, t1 in itertools.pairwise(t):
         length = float(t1 - t0)
         if length <= 0.0:
             continue
         active = on_beam(scn, 0.5 * (t0 + t1))
-        outputs, z_core, z_subs = step(scn, mats, tmds, active, float(t0), z_core, z_subs, length)
+        outputs, z_core, z_subs = step(
+            scn, mats, tmds, active, float(t0), z_core, z_subs, length, res
+        )
         out.append(Segment(float(t0), length, outputs))
     return out
+
+
+@dataclass(frozen=True)
+class Residual:
+    """The static correction of a scenario: the residual flexibility of the modes left out
+    (`solver.flexibility`) at every point where the solver uses the beam's deflection.
+
+    `points` are the midspan, the stations, the fixed subsystems' mounts and the beam
+    absorbers, in that order; `lines` their influence lines; `modal` the kept modes' part
+    ``phi_m(x_p) / (M_m omega_m^2)`` (P, n), m/N per unit shape; `flex` ``R(x_p, x_q)`` (P, P),
+    m/N.
+    """
+
+    points: tuple[float, ...]
+    lines: tuple[Influence, ...]
+    modal: Real
+    flex: Real
+
+    def index(self, x: float) -> int:
+        """The index of point `x` (m) in `points`."""
+        return self.points.index(x)
+
+    def loads(self, scn: Scenario, active: list[int], t0: float, length: float) -> ExpSum:
+        """``g_p = sum_i P_i R(x_p, xi_i(t))``: the deflection the modes left out add at each
+        point under the loads `active` (forces ``M_i g``) on the segment from `t0` (s)."""
+        count = len(self.points)
+        modes = modes_of(scn)
+        s, q, a = [], [], []
+        for i in active:
+            ld = scn.axles[i]
+            force = ld.mass * scn.gravity
+            x0, v, span = _travel(scn, i, t0, length)
+            exps, degree, coef, mode = modes.along(x0, v, span)
+            s.append(exps)
+            q.append(degree)
+            a.append(-force * self.modal[:, mode] * coef[None, :])
+            middle = x0 + 0.5 * v * length
+            poly = np.array([ln.along(x0, v, ln.piece(middle)) for ln in self.lines])  # (P, 4)
+            s.append(np.zeros(4, complex))
+            q.append(np.arange(4))
+            a.append(force * poly.astype(complex))
+        if not s:
+            return ExpSum.zero(count)
+        return ExpSum(np.concatenate(s), np.concatenate(q), np.concatenate(a, axis=1)).merged()
+
+
+def residual(scn: Scenario) -> Residual | None:
+    """The scenario's `Residual` when it asks for the static correction (kept), else None."""
+    if not scn.static_correction:
+        return None
+    points = tuple(
+        dict.fromkeys(
+            [
+                scn.beam.midspan,
+                *scn.stations,
+                *(s.mount for s in scn.subsystems if s.mount is not None),
+                *(a.position for a in scn.beam_absorbers),
+            ]
+        )
+    )
+    modes = modes_of(scn)
+    key = (id(modes), points)
+    hit = scn._cache.get("residual")
+    if hit is not None and hit[0] == key and hit[1] is modes:
+        return hit[2]
+    xs = np.array(points)
+    phi = modes.at(points)  # (n, P)
+    modal = (phi / (modes.mass * modes.omega**2)[:, None]).T
+    flex = flexibility(scn.beam, xs, xs) - modal @ phi
+    res = Residual(points, tuple(influence(scn.beam, x) for x in points), modal, flex)
+    scn._cache["residual"] = (key, modes, res)
+    return res
+
+
+def _events(scn: Scenario, res: Residual | None) -> Real:
+    """`events`, and with the static correction the times a load passes one of its points
+    (where an influence line changes its cubic)."""
+    t = events(scn)
+    if res is None:
+        return t
+    extra = [ld.entry_time + x / ld.speed for ld in scn.axles for x in res.points]
+    return np.array(sorted({*t.tolist(), *(min(max(x, 0.0), scn.window) for x in extra)}))
 
 
 def _beam_forcing(scn: Scenario, active: list[int], t0: float, length: float) -> ExpSum:
@@ -170,14 +256,14 @@ def _subsystem_outputs(x: ExpSum, y: ExpSum, mats: SubsystemMatrices) -> ExpSum:
     )
 
 
-def _stations(scn: Scenario, state: ExpSum, pq: Real, pv: Real) -> list[ExpSum]:
-    """Each station's deflection and acceleration (`solver.channels.STATION_QUANTITIES`)
-    from a state whose modal displacements and velocities rows `pq` and `pv` select."""
+def _stations(scn: Scenario, core: Core) -> list[ExpSum]:
+    """Each station's deflection and acceleration (`solver.channels.STATION_QUANTITIES`) on
+    a segment; the acceleration is the kept modes' (the static correction is quasi-static)."""
     if not scn.stations:
         return []
     phi = modes_of(scn).at(tuple(scn.stations)).T  # (S, n)
-    deflection = state.project(phi @ pq)
-    acceleration = state.project(phi @ pv).derivative()
+    deflection = core.deflections(scn.stations)
+    acceleration = core.state.project(phi @ core.pv).derivative()
     both = concat(deflection, acceleration)
     order = np.arange(2 * len(scn.stations)).reshape(2, -1).T.ravel()  # interleaved
     return [both.project(np.eye(both.channels)[order])]
@@ -207,6 +293,33 @@ def _riding_base(
     return ExpSum(s[keep], p[keep], a[keep][None]).merged()
 
 
+@dataclass(frozen=True)
+class Core:
+    """One segment's beam modes and the mounts coupled to them, solved: the state history
+    and how the beam's deflection is read from it.
+
+    `state` is ``z`` (modal displacements and velocities at rows `pq` and `pv`, each mount's
+    states from `offsets`); `ext` is `state`, then with the static correction the loads'
+    residual deflection g at every `Residual` point and its derivative; `weights` maps a
+    point to the weights of `ext`'s channels giving the beam's deflection there (m).
+    """
+
+    state: ExpSum
+    ext: ExpSum
+    pq: Real
+    pv: Real
+    offsets: list[int]
+    weights: Callable[[float], Real]
+
+    def deflections(self, xs: Sequence[float]) -> ExpSum:
+        """The beam's deflection at points `xs` (m), one channel each."""
+        return self.ext.project(np.array([self.weights(x) for x in xs]))
+
+    def end(self, length: float) -> Real:
+        """The state at the segment's end `length` (s)."""
+        return self.state(np.array([length]))[:, 0]
+
+
 def _beam(
     scn: Scenario,
     tmds: Sequence[SubsystemMatrices],
@@ -214,12 +327,21 @@ def _beam(
     t0: float,
     z_core: Real,
     length: float,
-) -> tuple[ExpSum, Real, Real]:
-    """State of the beam modes ``[q_1, q_1', ...]`` and the beam absorbers (matrices `tmds`)
-    on one segment from state `z_core`, and the rows selecting q and q' out of it."""
+    res: Residual | None,
+) -> Core:
+    """The beam modes and the beam absorbers (matrices `tmds`) on one segment from state
+    `z_core`."""
     mounts = [(a.position, m) for a, m in zip(scn.beam_absorbers, tmds, strict=True)]
-    eig, u, pq, pv, _ = _system(scn, mounts, active, t0, length)
-    return respond(eig, u, z_core, length), pq, pv
+    return _system(scn, mounts, active, t0, z_core, length, res)
+
+
+def _plus(a: ExpSum, b: ExpSum) -> ExpSum:
+    """The sum of two signals on the same channels."""
+    if not b.s.size:
+        return a
+    return ExpSum(
+        np.concatenate([a.s, b.s]), np.concatenate([a.q, b.q]), np.concatenate([a.a, b.a], axis=1)
+    ).merged()
 
 
 def _system(
@@ -227,12 +349,19 @@ def _system(
     mounts: Sequence[tuple[float, SubsystemMatrices]],
     active: list[int],
     t0: float,
+    z0: Real,
     length: float,
-) -> tuple[Eigen, ExpSum, Real, Real, list[int]]:
+    res: Residual | None,
+) -> Core:
     """The beam modes and the mounts coupled to them (position m, state matrices) as one
-    system ``z' = F z + u`` on the segment from `t0` of `length` (s): F's decomposition, the
-    input u, the rows selecting q and q', and each mount's first state row. Without mounts
-    the modes are uncoupled and decomposed in closed form."""
+    system ``z' = F z + u`` on the segment from `t0` of `length` (s), solved from `z0`.
+
+    A mount's force on the beam is ``F = K (X - Y) + C (X' - Y')`` (N, downward). With the
+    static correction (`res`) its point's deflection is ``Y = Y_modes + g + R F`` (`Residual`:
+    the loads' residual g, the mounts' residual flexibility R), so ``F = (I + K R)^-1 (K (X -
+    Y_modes - g) + C (X' - Y_modes' - g'))``: the residual's own rate ``R F'`` is left out of
+    ``Y'``, a pole at ``(1 + K R) / (C R)``, far above every kept mode (the correction is
+    quasi-static). Without mounts the modes are uncoupled and decomposed in closed form."""
     n = scn.mode_count
     ratio = inertia_ratio(scn, active)
     modes = modes_of(scn)
@@ -240,52 +369,92 @@ def _system(
     scaled = forcing.a / np.repeat(1.0 + ratio, 2)[:, None]
     total = 2 * n + sum(m.size for _, m in mounts)
     pq, pv = _q_rows(n, total), _q_rows(n, total, 1)
+    P = 0 if res is None else len(res.points)
+    g = ExpSum.zero(2 * P) if res is None else res.loads(scn, active, t0, length)
+    if res is not None:
+        g = concat(g, g.derivative())  # g, then g' at every point
+    # the mount forces as weights of [z, g, g']
+    m = len(mounts)
+    H = np.zeros((m, total + 2 * P))
+    phis = np.zeros((n, m))
+    offsets = []
+    off = 2 * n
+    for k, (position, mt) in enumerate(mounts):
+        phis[:, k] = mode_shapes(scn, position)
+        H[k, :total] = -mt.stiffness * (phis[:, k] @ pq) - mt.damping * (phis[:, k] @ pv)
+        H[k, off : off + mt.size] += mt.force_x
+        if res is not None:
+            p = res.index(position)
+            H[k, total + p] -= mt.stiffness
+            H[k, total + P + p] -= mt.damping
+        offsets.append(off)
+        off += mt.size
+    flex = np.zeros((P, m))
+    if res is not None and m:
+        idx = [res.index(x) for x, _ in mounts]
+        flex = res.flex[:, idx]  # (P, m)
+        stiff = np.array([mt.stiffness for _, mt in mounts])
+        H = np.linalg.solve(np.eye(m) + stiff[:, None] * flex[idx], H)
+
+    def weights(x: float) -> Real:
+        w = np.zeros(total + 2 * P)
+        w[:total] = mode_shapes(scn, x) @ pq
+        if res is not None:
+            p = res.index(x)
+            w[total + p] = 1.0
+            if m:
+                w += flex[p] @ H
+        return w
+
+    u = ExpSum(forcing.s, forcing.q, np.vstack([scaled, np.zeros((total - 2 * n, forcing.s.size))]))
     if not mounts:
         eig = _beam_eigen(modes.omega, modes.zeta, ratio)
-        return eig, ExpSum(forcing.s, forcing.q, scaled), pq, pv, []
+        state = respond(eig, u, z0, length)
+        return Core(state, concat(state, g) if P else state, pq, pv, [], weights)
     F = np.zeros((total, total))
     i = np.arange(n)
     F[2 * i, 2 * i + 1] = 1.0
     F[2 * i + 1, 2 * i] = -(modes.omega**2) / (1.0 + ratio)
     F[2 * i + 1, 2 * i + 1] = -2.0 * modes.zeta * modes.omega / (1.0 + ratio)
     gain = 1.0 / (modes.mass * (1.0 + ratio))
-    offsets = []
-    off = 2 * n
-    for position, mt in mounts:
-        phi = mode_shapes(scn, position)
-        y_row, v_row = phi @ pq, phi @ pv
-        rows = slice(off, off + mt.size)
+    into = np.zeros((total, total + 2 * P))  # the forcing of z by [z, g, g']
+    into[2 * i + 1] = (gain[:, None] * phis) @ H
+    for (position, mt), o in zip(mounts, offsets, strict=True):
+        rows = slice(o, o + mt.size)
         F[rows, rows] += mt.A
-        F[rows] += np.outer(mt.b_y, y_row) + np.outer(mt.b_v, v_row)
-        force = -mt.stiffness * y_row - mt.damping * v_row
-        force[rows] += mt.force_x
-        F[2 * i + 1] += np.outer(gain * phi, force)
-        offsets.append(off)
-        off += mt.size
-    u = ExpSum(forcing.s, forcing.q, np.vstack([scaled, np.zeros((total - 2 * n, forcing.s.size))]))
-    return Eigen.of(F), u, pq, pv, offsets
+        velocity = np.zeros(total + 2 * P)
+        velocity[:total] = mode_shapes(scn, position) @ pv
+        if res is not None:
+            velocity[total + P + res.index(position)] = 1.0
+        into[rows] += np.outer(mt.b_y, weights(position)) + np.outer(mt.b_v, velocity)
+    F += into[:, :total]
+    if P:
+        u = _plus(u, g.project(into[:, total:]))
+    state = respond(Eigen.of(F), u, z0, length)
+    return Core(state, concat(state, g) if P else state, pq, pv, offsets, weights)
 
 
-def _strokes(scn: Scenario, state: ExpSum, pq: Real, offsets: Sequence[int]) -> list[ExpSum]:
-    """Each beam absorber's stroke ``Z - Y`` (m) from a state holding its ``[Z, Z']`` at
-    `offsets` and the modal displacements at rows `pq`."""
+def _strokes(scn: Scenario, core: Core, offsets: Sequence[int]) -> list[ExpSum]:
+    """Each beam absorber's stroke ``Z - Y`` (m) from a segment's `core` holding its
+    ``[Z, Z']`` at `offsets`."""
     if not scn.beam_absorbers:
         return []
-    w = np.zeros((len(offsets), state.channels))
+    w = np.zeros((len(offsets), core.ext.channels))
     for k, (ab, o) in enumerate(zip(scn.beam_absorbers, offsets, strict=True)):
         w[k, o] = 1.0
-        w[k] -= mode_shapes(scn, ab.position) @ pq
-    return [state.project(w)]
+        w[k] -= core.weights(ab.position)
+    return [core.ext.project(w)]
 
 
-def _base(scn: Scenario, j: int, q: ExpSum, active: list[int], t0: float, length: float) -> ExpSum:
-    """Base motion Y (m) of subsystem j from the modal displacements q on the segment from
-    `t0` of `length` (s)."""
+def _base(scn: Scenario, j: int, core: Core, active: list[int], t0: float, length: float) -> ExpSum:
+    """Base motion Y (m) of subsystem j from a segment's `core` on the segment from `t0` of
+    `length` (s)."""
     sub = scn.subsystems[j]
     if sub.mount is not None:
-        return q.project(mode_shapes(scn, sub.mount)[None, :])
+        return core.deflections([sub.mount])
     axle = scn.riding_axle(sub)
     if axle in active:
+        q = core.state.project(core.pq)
         return _riding_base(q, *modes_of(scn).along(*_travel(scn, axle, t0, length)))
     return ExpSum.zero(1)
 
@@ -301,16 +470,16 @@ def base_motions(scn: Scenario, j: int) -> list[tuple[float, float, ExpSum]]:
         raise SolverError("`scn`: base motions exist apart from the absorber only one-way")
     tmds = [beam_absorber_matrices(a) for a in scn.beam_absorbers]
     z_core = _core_state(scn, tmds)
+    res = residual(scn)
     out = []
-    t = events(scn)
-    for t0, t1 in itertools.pairwise(t):
+    for t0, t1 in itertools.pairwise(_events(scn, res)):
         if t1 <= t0:
             continue
         active = on_beam(scn, 0.5 * (t0 + t1))
-        state, pq, _ = _beam(scn, tmds, active, float(t0), z_core, float(t1 - t0))
-        q = state.project(pq)
-        out.append((float(t0), float(t1 - t0), _base(scn, j, q, active, float(t0), float(t1 - t0))))
-        z_core = state(np.array([t1 - t0]))[:, 0]
+        length = float(t1 - t0)
+        core = _beam(scn, tmds, active, float(t0), z_core, length, res)
+        out.append((float(t0), length, _base(scn, j, core, active, float(t0), length)))
+        z_core = core.end(length)
     return out
 
 
@@ -323,23 +492,22 @@ def cascade(
     z_core: Real,
     z_subs: list[Real],
     length: float,
+    res: Residual | None = None,
 ) -> tuple[ExpSum, Real, list[Real]]:
     """One-way segment from the state `z_core` of the beam modes and beam absorbers (matrices
     `tmds`) and the subsystem states `z_subs` at `t0` (s): the output channels over `length`
-    (s), and the core's and subsystems' states at its end."""
-    state, pq, pv = _beam(scn, tmds, active, t0, z_core, length)
-    q = state.project(pq)
-    parts = [q.project(mode_shapes(scn, scn.beam.midspan)[None, :])]
+    (s), and the core's and subsystems' states at its end (`res`: the static correction)."""
+    core = _beam(scn, tmds, active, t0, z_core, length, res)
+    parts = [core.deflections([scn.beam.midspan])]
     new_subs = []
     for j, (mt, x0) in enumerate(zip(mats, z_subs, strict=True)):
-        y = _base(scn, j, q, active, t0, length)
+        y = _base(scn, j, core, active, t0, length)
         x = respond(mt.eigen, _base_input(y, mt), x0, length)
         parts.append(_subsystem_outputs(x, y, mt))
         new_subs.append(x(np.array([length]))[:, 0])
-    parts += _stations(scn, state, pq, pv)
-    offsets = np.cumsum([2 * scn.mode_count] + [m.size for m in tmds])[:-1]
-    parts += _strokes(scn, state, pq, offsets.tolist())
-    return concat(*parts), state(np.array([length]))[:, 0], new_subs
+    parts += _stations(scn, core)
+    parts += _strokes(scn, core, core.offsets)
+    return concat(*parts), core.end(length), new_subs
 
 
 def coupled(
@@ -351,6 +519,7 @@ def coupled(
     z_core: Real,
     z_subs: list[Real],
     length: float,
+    res: Residual | None = None,
 ) -> tuple[ExpSum, Real, list[Real]]:
     """Two-way segment with fixed subsystems, as `cascade`: beam, beam absorbers and
     subsystems as one system."""
@@ -358,18 +527,16 @@ def coupled(
     for sub, mt in zip(scn.subsystems, mats, strict=True):
         assert sub.mount is not None
         mounts.append((sub.mount, mt))
-    eig, u, pq, pv, offsets = _system(scn, mounts, active, t0, length)
-    state = respond(eig, u, np.concatenate([z_core, *z_subs]), length)
-    parts = [state.project((mode_shapes(scn, scn.beam.midspan) @ pq)[None, :])]
+    core = _system(scn, mounts, active, t0, np.concatenate([z_core, *z_subs]), length, res)
+    parts = [core.deflections([scn.beam.midspan])]
     B = len(tmds)
-    total = state.channels
-    for sub, mt, o in zip(scn.subsystems, mats, offsets[B:], strict=True):
+    total = core.state.channels
+    for sub, mt, o in zip(scn.subsystems, mats, core.offsets[B:], strict=True):
         assert sub.mount is not None
-        x = state.project(np.eye(total)[o : o + mt.size])
-        y = state.project((mode_shapes(scn, sub.mount) @ pq)[None, :])
-        parts.append(_subsystem_outputs(x, y, mt))
-    parts += _stations(scn, state, pq, pv)
-    parts += _strokes(scn, state, pq, offsets[:B])
-    end = state(np.array([length]))[:, 0]
-    subs = [end[o : o + mt.size] for o, mt in zip(offsets[B:], mats, strict=True)]
+        x = core.state.project(np.eye(total)[o : o + mt.size])
+        parts.append(_subsystem_outputs(x, core.deflections([sub.mount]), mt))
+    parts += _stations(scn, core)
+    parts += _strokes(scn, core, core.offsets[:B])
+    end = core.end(length)
+    subs = [end[o : o + mt.size] for o, mt in zip(core.offsets[B:], mats, strict=True)]
     return concat(*parts), end[: z_core.size], subs

@@ -566,6 +566,13 @@ class Scenario(_Model):
         description='With modes "auto": the largest relative change of a peak accepted, -.',
     )
     gravity: Positive = Field(9.81, description="Gravitational acceleration g, m/s^2.")
+    static_correction: bool = Field(
+        False,
+        description="Add the static deflection of the modes left out at every point force "
+        "(loads, mounts, beam absorbers): the residual flexibility, so that few modes give "
+        "the converged deflections, relative displacements and strokes (accelerations stay "
+        "the kept modes').",
+    )
     _cache: dict[str, Any] = PrivateAttr(default_factory=dict)
 
     @model_validator(mode="after")
@@ -668,6 +675,30 @@ class Scenario(_Model):
                     "set a shorter `duration` or faster loads"
                 )
         return duration
+
+    @field_validator("static_correction")
+    @classmethod
+    def _corrected(cls, on: bool, info: ValidationInfo) -> bool:
+        if not on:
+            return on
+        if info.data.get("modal_model") is not None:
+            raise ValueError(
+                "an imported modal model carries no static flexibility of the modes it leaves "
+                'out; export more modes (or use modes "auto") instead'
+            )
+        if info.data.get("load_model") == LoadModel.moving_mass:
+            raise ValueError(
+                "the correction is made in the closed form of moving_force and "
+                "linear_inertia loads; a moving mass's inertia moves with it (set "
+                '`load_model`, or use modes "auto")'
+            )
+        for j, sub in enumerate(info.data.get("subsystems") or []):
+            if sub.on_load is not None:
+                raise ValueError(
+                    f"subsystems[{j}] rides on a load: the correction takes fixed points "
+                    '(mounts, stations, beam absorbers); use modes "auto"'
+                )
+        return on
 
     @field_validator("modes", mode="wrap")
     @classmethod

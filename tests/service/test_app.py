@@ -71,6 +71,10 @@ def test_simulate_matches_the_library(client: TestClient) -> None:
             ["body", "loads", 0, "speed"],
         ),
         (lambda b: b["loads"][0].update(speed={"min": 1.0}), ["body", "loads", 0, "speed", "max"]),
+        (
+            lambda b: b.update(static_correction=True, load_model="moving_mass"),
+            ["body", "static_correction"],
+        ),
     ],
 )
 def test_invalid_scenario_is_a_422_naming_the_field(

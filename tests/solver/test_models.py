@@ -19,14 +19,15 @@ CONTRACT = json.loads((ROOT / "examples" / "parametric_10m.json").read_text())
 def test_contract_round_trip() -> None:
     scn = Scenario.model_validate(CONTRACT)
     dumped = scn.model_dump(mode="json")
-    # v1.1 adds the beam's layout, imported modes, stations and the modes' tolerance, with
-    # defaults that keep the v1 meaning
+    # v1.1 adds the beam's layout, imported modes, stations, the modes' tolerance and the
+    # static correction, with defaults that keep the v1 meaning
     assert dumped.pop("modal_model") is None
     assert dumped.pop("beam_absorbers") == []
     assert dumped["beam"].pop("supports") == ["pinned", "pinned"]
     assert dumped["beam"].pop("spans") is None
     assert dumped.pop("stations") == []
     assert dumped.pop("modes_rtol") == 1e-6
+    assert dumped.pop("static_correction") is False
     assert dumped == CONTRACT
 
 
