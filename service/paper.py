@@ -21,7 +21,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from optim import DesignProblem
-from service import load_models, text
+from service import load_models, plots, text
 from solver import Scenario, SimulationResult, simulate
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -292,6 +292,7 @@ def reproduce(out: Path) -> list[Value]:
     )
 
     values += _load_model_study(out)
+    values += _structures_study(out)
     _write(out, values)
     return values
 
@@ -344,6 +345,59 @@ def _load_model_study(out: Path) -> list[Value]:
     return values
 
 
+#: Beyond one pinned span: example name, what it is, and the exact first natural frequency
+#: as a multiple of ``sqrt(EI / (rho A)) / (2 pi l^2)`` (l: a span), with its source.
+STRUCTURES = {
+    "runway_two_spans": (
+        "crane runway, two 20 m spans",
+        np.pi**2,
+        "exact: two equal pinned spans, first mode antisymmetric, beta l = pi (Blevins, "
+        "Formulas for Natural Frequency and Mode Shape, 1979, Table 8-1)",
+    ),
+    "clamped_portal": (
+        "clamped 6 m portal",
+        4.730040744862704**2,
+        "exact: clamped-clamped, cos x cosh x = 1, beta l = 4.730041 (Blevins, Table 8-1)",
+    ),
+}
+#: Modes of the converged reference the static correction's 20 modes are compared with.
+CONVERGED_MODES = 160
+
+
+def _structures_study(out: Path) -> list[Value]:
+    """The demo's structures beyond one pinned span, without absorber: the first frequency
+    against the exact characteristic equation, the subsystem's peak relative displacement
+    with 20 modes (plain and with the static correction) against `CONVERGED_MODES`, the
+    mode shapes and the peak deflection along the beam."""
+    values = []
+    for name, (what, factor, source) in STRUCTURES.items():
+        body = json.loads((EXAMPLES / f"{name}.json").read_text())
+        scn = Scenario.model_validate(body["scenarios"][0]).without_absorbers()
+        b = scn.beam
+        span = max(b.span_lengths)
+        exact = factor * np.sqrt(b.youngs_modulus * b.second_moment_of_area / b.mass_per_length)
+        freq = simulate(scn).beam.natural_frequencies[0]
+        values.append(
+            Value(f"{what}: first natural frequency", freq, exact / (2 * np.pi * span**2),
+                  "Hz", source)
+        )  # fmt: skip
+        reference = simulate(scn.model_copy(update={"modes": CONVERGED_MODES}))
+        want = reference.subsystems[0].peaks.relative_displacement.value
+        for label, corrected in (("20 modes", False), ("20 modes, static correction", True)):
+            case = scn.model_copy(update={"static_correction": corrected})
+            got = simulate(case).subsystems[0].peaks.relative_displacement.value
+            values.append(
+                Value(f"{what}, no absorber: subsystem relative displacement, {label}", got,
+                      want, "m", f"{CONVERGED_MODES} modes without the correction (converged)")
+            )  # fmt: skip
+        plots.save(plots.mode_shapes(scn), str(out / f"{name}_modes.png"))
+        plots.save(
+            plots.beam_envelope(scn, f"{what}: peak deflection along the beam, no absorber"),
+            str(out / f"{name}_envelope.png"),
+        )
+    return values
+
+
 def _crane_cab() -> Scenario:
     body = json.loads((EXAMPLES / "crane_cab.json").read_text())
     return Scenario.model_validate(body["scenarios"][0])
@@ -376,6 +430,7 @@ FIGURES = [
     "load_models.png",
     "coupling.png",
     "load_model_cross.png",
+    *(f"{name}_{kind}.png" for name in STRUCTURES for kind in ("modes", "envelope")),
 ]
 
 

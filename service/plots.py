@@ -21,7 +21,7 @@ from optim.baselines import den_hartog
 from optim.evaluate import with_absorber
 from optim.robust import at_worst
 from service.text import unit
-from solver import Coupling, Scenario, SimulationResult, simulate
+from solver import Coupling, Scenario, SimulationResult, closed_form, simulate
 from solver.system import modes_of
 
 #: Series samples drawn in history plots.
@@ -217,13 +217,37 @@ def deflection_envelope(problem: DesignProblem, res: DesignResult, title: str) -
     if scn.coupling == Coupling.one_way:
         cases = [("the beam (one-way coupling: the same with or without the absorber)", None)]
     for label, d in cases:
-        case = Scenario.model_validate({**with_absorber(scn, j, d).model_dump(), "stations": x})
-        r = simulate(case)
-        ax.plot(x, [1e3 * s.deflection.value for s in r.beam.stations], "o-", label=label)
+        _along(ax, with_absorber(scn, j, d), x, label)
     mount = scn.subsystems[j].mount
     if mount is not None:
         ax.axvline(mount, color="k", linestyle=":", label=f"subsystem {j} at {mount:g} m")
     return _finish(fig, ax, "position along the beam (m)", "peak deflection (mm)", title)
+
+
+def beam_envelope(scn: Scenario, title: str, stations: int = 11) -> Figure:
+    """The peak deflection along the beam of `scn` at `stations` evenly spaced points, with
+    the static correction where it applies (`Scenario.static_correction`); mounts marked."""
+    x = np.linspace(0.0, scn.beam.length, stations).tolist()
+    fig = Figure(figsize=(8, 4))
+    ax = fig.subplots()
+    label = f"{scn.modes} modes"
+    if closed_form.applies(scn) and scn.modal_model is None:
+        scn = scn.model_copy(update={"static_correction": True})
+        label += " and the static correction"
+    _along(ax, scn, x, label)
+    for j, sub in enumerate(scn.subsystems):
+        if sub.mount is not None:
+            ax.axvline(
+                sub.mount, color="k", linestyle=":", label=f"subsystem {j} at {sub.mount:g} m"
+            )
+    return _finish(fig, ax, "position along the beam (m)", "peak deflection (mm)", title)
+
+
+def _along(ax: Axes, scn: Scenario, x: list[float], label: str) -> None:
+    """Plot the peak deflection (mm) of `scn` at stations `x` (m)."""
+    case = Scenario.model_validate({**scn.model_dump(), "stations": x})
+    r = simulate(case)
+    ax.plot(x, [1e3 * s.deflection.value for s in r.beam.stations], "o-", label=label)
 
 
 def _finish(fig: Figure, ax: Axes, xlabel: str, ylabel: str, title: str) -> Figure:

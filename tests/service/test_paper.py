@@ -61,6 +61,13 @@ def test_paper_reproduces_printed_values(
         )
         assert 1e-3 <= ratio <= 10.0, beam
 
+    # beyond one pinned span: exact frequencies; 20 corrected modes converged
+    for what in ("crane runway, two 20 m spans", "clamped 6 m portal"):
+        assert abs(float(rows[f"{what}: first natural frequency"]["relative_difference"])) < 1e-9
+        rd = f"{what}, no absorber: subsystem relative displacement, 20 modes"
+        corrected = abs(float(rows[f"{rd}, static correction"]["relative_difference"]))
+        assert corrected < 1e-6 < abs(float(rows[rd]["relative_difference"]))
+
     for name in FIGURES:
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
     page = parse((out / "paper.html").read_text())
