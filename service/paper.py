@@ -375,12 +375,10 @@ def _structures_study(out: Path) -> list[Value]:
         scn = Scenario.model_validate(body["scenarios"][0]).without_absorbers()
         b = scn.beam
         span = max(b.span_lengths)
-        exact = factor * np.sqrt(b.youngs_modulus * b.second_moment_of_area / b.mass_per_length)
+        root = factor * np.sqrt(b.youngs_modulus * b.second_moment_of_area / b.mass_per_length)
+        exact = float(root / (2 * np.pi * span**2))
         freq = simulate(scn).beam.natural_frequencies[0]
-        values.append(
-            Value(f"{what}: first natural frequency", freq, exact / (2 * np.pi * span**2),
-                  "Hz", source)
-        )  # fmt: skip
+        values.append(Value(f"{what}: first natural frequency", freq, exact, "Hz", source))
         reference = simulate(scn.model_copy(update={"modes": CONVERGED_MODES}))
         want = reference.subsystems[0].peaks.relative_displacement.value
         for label, corrected in (("20 modes", False), ("20 modes, static correction", True)):
