@@ -549,6 +549,17 @@ components:
       - damping
       title: Absorber
       description: Dynamic vibration absorber mounted on a subsystem.
+    AbsorberResult:
+      properties:
+        stroke:
+          $ref: '#/components/schemas/Peak'
+          description: XA_i - X, m.
+      additionalProperties: false
+      type: object
+      required:
+      - stroke
+      title: AbsorberResult
+      description: The peak stroke of one of a subsystem's absorbers.
     Axle:
       properties:
         offset:
@@ -1766,6 +1777,17 @@ components:
           anyOf:
           - $ref: '#/components/schemas/Absorber'
           - type: 'null'
+          description: Its absorber (the one-absorber spelling).
+        absorbers:
+          anyOf:
+          - items:
+              $ref: '#/components/schemas/Absorber'
+            type: array
+            maxItems: 8
+          - type: 'null'
+          title: Absorbers
+          description: Several absorbers on the subsystem, each on its own spring
+            and damper (give this or `absorber`; one item is the same as `absorber`).
       additionalProperties: false
       type: object
       required:
@@ -1823,6 +1845,13 @@ components:
           description: Rigid-base modal damping ratios, -.
         peaks:
           $ref: '#/components/schemas/SubsystemPeaks'
+        absorbers:
+          items:
+            $ref: '#/components/schemas/AbsorberResult'
+          type: array
+          title: Absorbers
+          description: Each absorber's stroke, in order (`peaks.absorber_stroke` is
+            the first's).
       additionalProperties: false
       type: object
       required:

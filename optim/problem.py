@@ -96,7 +96,12 @@ class DesignProblem(_Model):
     """Tune the absorber of one subsystem over one or more scenarios."""
 
     scenarios: list[Scenario] = Field(min_length=1, max_length=MAX_SCENARIOS)
-    subsystem: Integer = Field(0, ge=0, description="Index of the subsystem carrying the absorber.")
+    subsystem: Integer = Field(
+        0,
+        ge=0,
+        validate_default=True,  # (the default index must exist, too)
+        description="Index of the subsystem carrying the absorber.",
+    )
     objective: Objective = Field(
         "relative_displacement", description="Peak quantity of the subsystem to minimise."
     )
@@ -167,6 +172,12 @@ class DesignProblem(_Model):
             if j >= len(scn.subsystems):
                 raise ValueError(
                     f"scenarios[{i}] has {len(scn.subsystems)} subsystems; no index {j}"
+                )
+            if scn.subsystems[j].absorbers is not None:
+                raise ValueError(
+                    f"scenarios[{i}].subsystems[{j}].absorbers: a design problem tunes the "
+                    "one absorber of `subsystem` (several on it are not tuned together); "
+                    "give it one `absorber`, or none"
                 )
         return j
 

@@ -121,6 +121,12 @@ def peak_table(results: dict[str, SimulationResult]) -> str:
             [name, text.unit(name)]
             + [cell(getattr(r.subsystems[0].peaks, name)) for r in results.values()]
         )
+    more = first.subsystems[0].absorbers if first.subsystems else []
+    for i in range(1, len(more)):  # (the first's is absorber_stroke)
+        rows.append(
+            [f"absorbers[{i}] stroke", "m"]
+            + [cell(r.subsystems[0].absorbers[i].stroke) for r in results.values()]
+        )
     for k, st in enumerate(first.beam.stations):
         for name in STATION_QUANTITIES:
             rows.append(

@@ -105,6 +105,11 @@ def batch_peaks(
         raise SolverError("`designs`: mass and stiffness must be finite and > 0, damping >= 0")
     if not 0 <= subsystem < len(scenario.subsystems):
         raise SolverError(f"`subsystem` must index one of {len(scenario.subsystems)} subsystems")
+    if scenario.subsystems[subsystem].absorbers is not None:
+        raise SolverError(
+            f"`subsystem`: subsystem {subsystem} carries several absorbers; the batch puts "
+            "each design in place of a subsystem's one absorber"
+        )
     names = list(QUANTITIES if quantities is None else quantities)
     unknown = set(names) - set(QUANTITIES)
     if unknown:

@@ -2,14 +2,15 @@
 
 Channel 0 is the midspan deflection (m); then each subsystem has `PER_SUBSYSTEM` channels in
 `solver.models.QUANTITIES` order; then each station of the scenario has `PER_STATION`
-channels in `STATION_QUANTITIES` order; then each beam absorber its stroke (m). The closed
-form, the time integration and the result builder read and write channels only through these
-functions.
+channels in `STATION_QUANTITIES` order; then each beam absorber its stroke (m); then the
+stroke of every absorber beyond a subsystem's first (m), subsystem by subsystem (the first's
+is its ``absorber_stroke``). The closed form, the time integration and the result builder
+read and write channels only through these functions.
 """
 
 from __future__ import annotations
 
-from solver.models import QUANTITIES
+from solver.models import QUANTITIES, Scenario
 
 #: Output channels per subsystem, in `solver.models.QUANTITIES` order.
 PER_SUBSYSTEM = len(QUANTITIES)
@@ -46,3 +47,20 @@ def count(subsystems: int, stations: int = 0, beam_absorbers: int = 0) -> int:
     """Number of output channels of a scenario with `subsystems` subsystems, `stations`
     stations and `beam_absorbers` beam absorbers."""
     return first(subsystems) + PER_STATION * stations + beam_absorbers
+
+
+def absorber_strokes(scn: Scenario) -> list[list[int]]:
+    """Per subsystem of `scn`, the channels of its absorbers' strokes, in order."""
+    J, S, B = len(scn.subsystems), len(scn.stations), len(scn.beam_absorbers)
+    out, k = [], count(J, S, B)
+    for j, sub in enumerate(scn.subsystems):
+        n = len(sub.fitted)
+        out.append([channel(j, "absorber_stroke"), *range(k, k + n - 1)][:n])
+        k += max(n - 1, 0)
+    return out
+
+
+def total(scn: Scenario) -> int:
+    """Number of output channels of `scn`."""
+    extra = sum(max(len(s.fitted) - 1, 0) for s in scn.subsystems)
+    return count(len(scn.subsystems), len(scn.stations), len(scn.beam_absorbers)) + extra

@@ -459,6 +459,14 @@ def _base(scn: Scenario, j: int, core: Core, active: list[int], t0: float, lengt
     return ExpSum.zero(1)
 
 
+def _more_strokes(states: Sequence[ExpSum], mats: Sequence[SubsystemMatrices]) -> list[ExpSum]:
+    """The strokes of every absorber beyond each subsystem's first (`solver.channels`), from
+    the subsystems' `states`."""
+    return [
+        x.project(mt.outputs[3:]) for x, mt in zip(states, mats, strict=True) if mt.absorbers > 1
+    ]
+
+
 def _core_state(scn: Scenario, tmds: Sequence[SubsystemMatrices]) -> Real:
     """The initial state of the beam modes and beam absorbers: at rest."""
     return np.zeros(2 * scn.mode_count + sum(m.size for m in tmds))
@@ -499,14 +507,16 @@ def cascade(
     (s), and the core's and subsystems' states at its end (`res`: the static correction)."""
     core = _beam(scn, tmds, active, t0, z_core, length, res)
     parts = [core.deflections([scn.beam.midspan])]
-    new_subs = []
+    new_subs, states = [], []
     for j, (mt, x0) in enumerate(zip(mats, z_subs, strict=True)):
         y = _base(scn, j, core, active, t0, length)
         x = respond(mt.eigen, _base_input(y, mt), x0, length)
         parts.append(_subsystem_outputs(x, y, mt))
         new_subs.append(x(np.array([length]))[:, 0])
+        states.append(x)
     parts += _stations(scn, core)
     parts += _strokes(scn, core, core.offsets)
+    parts += _more_strokes(states, mats)
     return concat(*parts), core.end(length), new_subs
 
 
@@ -531,12 +541,15 @@ def coupled(
     parts = [core.deflections([scn.beam.midspan])]
     B = len(tmds)
     total = core.state.channels
+    states = []
     for sub, mt, o in zip(scn.subsystems, mats, core.offsets[B:], strict=True):
         assert sub.mount is not None
         x = core.state.project(np.eye(total)[o : o + mt.size])
         parts.append(_subsystem_outputs(x, core.deflections([sub.mount]), mt))
+        states.append(x)
     parts += _stations(scn, core)
     parts += _strokes(scn, core, core.offsets[:B])
+    parts += _more_strokes(states, mats)
     end = core.end(length)
     subs = [end[o : o + mt.size] for o, mt in zip(core.offsets[B:], mats, strict=True)]
     return concat(*parts), end[: z_core.size], subs

@@ -87,7 +87,8 @@ PROBES = 64
 REFINE_STEPS = 60
 #: The search stops when the peak's time is known to this fraction of its bracket.
 REFINE_XTOL = 1e-7
-#: State slots per subsystem (two-state subsystems leave the absorber's pair at zero).
+#: State slots per subsystem at least (two-state subsystems leave the absorber's pair at
+#: zero; a subsystem with several absorbers widens every slot to its state).
 SUB = 4
 #: Bound (relative) on what the modes a step leaves unresolved may do to a peak
 #: (`_unresolved`, a pessimistic bound: it takes every such mode's phase as lost).
@@ -164,7 +165,8 @@ class Layout:
     load_mass: Real
     load_speed: Real
     load_entry: Real
-    sub_matrix: Real  # (J, SUB, SUB)
+    sub_matrix: Real  # (J, P, P), P = `slot`
+    sub_absorbers: Int  # (J,): absorbers per subsystem
     sub_in: Real  # (J, 2): weights of Y and Y' in the velocity row
     sub_force: Real  # (J, 2): K1, C1
     sub_pos: Real  # (J,): fixed position, or NaN when riding
@@ -176,7 +178,12 @@ class Layout:
     @property
     def size(self) -> int:
         """State dimension."""
-        return 2 * self.omega.size + SUB * self.sub_pos.size
+        return 2 * self.omega.size + self.sub_matrix.shape[1] * self.sub_pos.size
+
+
+def slot(mats: list[SubsystemMatrices]) -> int:
+    """State slots per subsystem: `SUB`, or the largest subsystem's state."""
+    return max([SUB, *(m.size for m in mats)])
 
 
 def covers(scn: Scenario) -> bool:
@@ -189,7 +196,8 @@ def covers(scn: Scenario) -> bool:
 def layout(scn: Scenario, mats: list[SubsystemMatrices]) -> Layout:
     """The kernels' view of `scn` with subsystem state matrices `mats`."""
     J = len(mats)
-    A = np.zeros((J, SUB, SUB))
+    P = slot(mats)
+    A = np.zeros((J, P, P))
     inputs, forces = np.zeros((J, 2)), np.zeros((J, 2))
     pos, ride = np.full(J, np.nan), np.full(J, -1, np.int64)
     for j, (sub, mt) in enumerate(zip(scn.subsystems, mats, strict=True)):
@@ -218,6 +226,7 @@ def layout(scn: Scenario, mats: list[SubsystemMatrices]) -> Layout:
         load_speed=np.array([ld.speed for ld in scn.axles], float),
         load_entry=np.array([ld.entry_time for ld in scn.axles], float),
         sub_matrix=A,
+        sub_absorbers=np.array([m.absorbers for m in mats], np.int64),
         sub_in=inputs,
         sub_force=forces,
         sub_pos=pos,
@@ -361,11 +370,12 @@ def _on_traces(scn: Scenario) -> Collocated | None:
     beam's step.
     """
     fitted = [j for j, sub in enumerate(scn.subsystems) if sub.absorber is not None]
-    if scn.coupling == Coupling.two_way or not fitted:
-        return None
+    several = any(sub.absorbers is not None for sub in scn.subsystems)
+    if scn.coupling == Coupling.two_way or not fitted or several:
+        return None  # (the designs below are one absorber each)
     beam = _kept(scn)
     if beam is None or any(
-        sub.absorber is None and kept.absorber is not None
+        not sub.fitted and kept.fitted
         for sub, kept in zip(scn.subsystems, beam.scn.subsystems, strict=True)
     ):
         return None  # its channels are the kept pass's own: without absorber there too
@@ -537,10 +547,7 @@ _BEAMS_LOCK = threading.Lock()
 
 def _key(scn: Scenario) -> str:
     """What a one-way scenario's base motions depend on: all of it but the absorbers."""
-    bare = scn.model_copy(
-        update={"subsystems": [s.model_copy(update={"absorber": None}) for s in scn.subsystems]}
-    )
-    return bare.model_dump_json(warnings=False)
+    return scn.without_absorbers().model_dump_json(warnings=False)
 
 
 def _kept(scn: Scenario) -> _Beam | None:
@@ -703,7 +710,7 @@ def _pass(
     deadline: _Clock,
 ) -> _Run:
     """Collocate every segment that needs it, `counts` steps each; its peaks at the step ends."""
-    ch = channels.count(len(mats), len(scn.stations))
+    ch = channels.total(scn)
     values, times = np.zeros(ch), np.zeros(ch)
     pieces: list[tuple[float, float, ExpSum | tuple[Real, System]]] = []
     probes: list[Real] = []
@@ -814,7 +821,7 @@ def _floored(scale: Real, unit: Real | Int) -> Real:
 def _units(scn: Scenario) -> Int:
     """Per output channel, its unit: 0 metre, 1 metre per second, 2 metre per second squared."""
     J, S = len(scn.subsystems), len(scn.stations)
-    out = np.zeros(channels.count(J, S), np.int64)
+    out = np.zeros(channels.total(scn), np.int64)
     for j in range(J):
         out[channels.channel(j, "velocity")] = 1
         out[channels.channel(j, "acceleration")] = 2
@@ -884,9 +891,9 @@ def _stepped(scn: Scenario, active: Int) -> bool:
 
 def _unused(scn: Scenario) -> NDArray[np.bool_]:
     """Channels that stay zero: the absorber stroke of a subsystem without absorber."""
-    out = np.zeros(channels.count(len(scn.subsystems), len(scn.stations)), bool)
+    out = np.zeros(channels.total(scn), bool)
     for j, sub in enumerate(scn.subsystems):
-        out[channels.channel(j, "absorber_stroke")] = sub.absorber is None
+        out[channels.channel(j, "absorber_stroke")] = not sub.fitted
     return out
 
 
@@ -894,8 +901,8 @@ def _free(
     scn: Scenario, mats: list[SubsystemMatrices], y: Real, t0: float, length: float
 ) -> tuple[ExpSum, Real]:
     """Closed-form outputs of a segment without loads on the beam from state y, and its end."""
-    n = scn.mode_count
-    z_subs = [y[2 * n + SUB * j : 2 * n + SUB * j + mt.size] for j, mt in enumerate(mats)]
+    n, P = scn.mode_count, slot(mats)
+    z_subs = [y[2 * n + P * j : 2 * n + P * j + mt.size] for j, mt in enumerate(mats)]
     step = closed_form.coupled if scn.coupling == Coupling.two_way else closed_form.cascade
     out, z_beam, z_end = step(
         scn, mats, [], [], t0, y[: 2 * n], z_subs, length
@@ -903,7 +910,7 @@ def _free(
     end = np.zeros_like(y)
     end[: 2 * n] = z_beam
     for j, (mt, z) in enumerate(zip(mats, z_end, strict=True)):
-        end[2 * n + SUB * j : 2 * n + SUB * j + mt.size] = z
+        end[2 * n + P * j : 2 * n + P * j + mt.size] = z
     return out, end
 
 
@@ -981,7 +988,8 @@ def _weights(sy: System) -> Real:
     base input's weights, its displacement, velocity and stroke filtered by the subsystem."""
     n, J = sy.omega.size, sy.sub_pos.size
     S = sy.station_phi.shape[0]
-    weights = np.zeros((channels.count(J, S), n))
+    weights = np.zeros((_channels(sy), n))
+    extra = channels.count(J, S)  # the strokes past each subsystem's first
     weights[channels.MIDSPAN] = np.abs(np.sin(sy.kappa * 0.5 * np.pi / sy.kappa[0]))
     for k in range(S):  # a unit modal oscillation: phi at the station, omega^2 phi accelerated
         weights[channels.station(J, k, "deflection")] = np.abs(sy.station_phi[k])
@@ -999,6 +1007,9 @@ def _weights(sy: System) -> Real:
             strict=True,
         ):
             weights[channels.channel(j, q)] = w
+        for _ in range(1, sy.sub_absorbers[j]):
+            weights[extra] = filtered
+            extra += 1
     return weights
 
 
@@ -1019,7 +1030,8 @@ class System(NamedTuple):
     load_mass: Real  # (k,) kg
     load_v: Real  # (k,) m/s
     load_t: Real  # (k,) entry times, s
-    sub_matrix: Real  # (J, SUB, SUB) state matrices
+    sub_matrix: Real  # (J, P, P) state matrices (P: the slot)
+    sub_absorbers: Int  # (J,) absorbers per subsystem
     sub_in: Real  # (J, 2) weights of Y and Y' in the velocity row
     sub_force: Real  # (J, 2) K1, C1
     sub_pos: Real  # (J,) fixed positions, m (riding: unused)
@@ -1061,6 +1073,7 @@ def system(lay: Layout, active: Int, ratio: float) -> System:
         load_v=lay.load_speed[active],
         load_t=lay.load_entry[active],
         sub_matrix=lay.sub_matrix,
+        sub_absorbers=lay.sub_absorbers,
         sub_in=lay.sub_in,
         sub_force=lay.sub_force,
         sub_pos=np.nan_to_num(lay.sub_pos),
@@ -1129,7 +1142,7 @@ def _scratch(sy: System) -> Scratch:  # pragma: no cover - compiled
     (J, N), load shapes and slopes (k, n), the loads' mass matrix, its rows on the state, and
     the identity (k, k)."""
     n, k, J = sy.omega.size, sy.load_mass.size, sy.sub_pos.size
-    N = 2 * n + SUB * J
+    N = 2 * n + sy.sub_matrix.shape[1] * J
     return (
         np.zeros((J, n)),
         np.zeros((J, n)),
@@ -1155,13 +1168,14 @@ def _low_rank(
     D the modal accelerations without the loads and ``S = I + M phi^T (gain / inertia) phi``.
     """
     n, k, J = sy.omega.size, sy.load_mass.size, sy.sub_pos.size
-    N = 2 * n + SUB * J
+    P = sy.sub_matrix.shape[1]
+    N = 2 * n + P * J
     g = sy.gain / sy.inertia
     phi_s, vdphi_s, WF, phi, dphi, S, rows, eye = scratch
     _mounts_into(t, sy, phi_s, vdphi_s)
     for j in range(J):  # base input wy Y + wv Y' on the subsystem's velocity row
         col = k + j
-        U[2 * n + SUB * j + 1, col] = 1.0
+        U[2 * n + P * j + 1, col] = 1.0
         for m in range(n):
             W[col, 2 * m] = sy.sub_in[j, 0] * phi_s[j, m] + sy.sub_in[j, 1] * vdphi_s[j, m]
             W[col, 2 * m + 1] = sy.sub_in[j, 1] * phi_s[j, m]
@@ -1171,7 +1185,7 @@ def _low_rank(
         for j in range(J):
             if not sy.mounted[j]:
                 continue
-            o = 2 * n + SUB * j
+            o = 2 * n + P * j
             K1, C1 = sy.sub_force[j, 0], sy.sub_force[j, 1]
             WF[j, o], WF[j, o + 1] = K1, C1
             for m in range(n):
@@ -1258,9 +1272,10 @@ def _block_inverses(
     h: float, sy: System, A: Real
 ) -> tuple[Real, Real, Real, Real]:  # pragma: no cover - compiled
     """Inverses of ``K = I - h A (x) F0_b`` per block of F0, stage-major: modes (n, 2s, 2s) and
-    subsystems (J, SUB s, SUB s); and ``K^-1 (h A e_q (x) I)`` per block and stage q, modes
-    (n, s, 2s, 2) and subsystems (J, s, SUB s, SUB)."""
+    subsystems (J, P s, P s); and ``K^-1 (h A e_q (x) I)`` per block and stage q, modes
+    (n, s, 2s, 2) and subsystems (J, s, P s, P) (P: the subsystems' slot)."""
     s, n, J = A.shape[0], sy.omega.size, sy.sub_matrix.shape[0]
+    P = sy.sub_matrix.shape[1]
     modes = np.empty((n, 2 * s, 2 * s))
     F = np.zeros((2, 2))
     for m in range(n):
@@ -1274,18 +1289,18 @@ def _block_inverses(
                     for b in range(2):
                         M[2 * st + a, 2 * q + b] -= h * A[st, q] * F[a, b]
         modes[m] = _solve(M, np.eye(2 * s))
-    subs = np.empty((J, SUB * s, SUB * s))
+    subs = np.empty((J, P * s, P * s))
     for j in range(J):
-        M = np.eye(SUB * s)
+        M = np.eye(P * s)
         for st in range(s):
             for q in range(s):
-                for a in range(SUB):
-                    for b in range(SUB):
-                        M[SUB * st + a, SUB * q + b] -= h * A[st, q] * sy.sub_matrix[j, a, b]
-        subs[j] = _solve(M, np.eye(SUB * s))
+                for a in range(P):
+                    for b in range(P):
+                        M[P * st + a, P * q + b] -= h * A[st, q] * sy.sub_matrix[j, a, b]
+        subs[j] = _solve(M, np.eye(P * s))
     # K^-1 (h A e_q (x) I) per block and stage q: K^-1 of a column that enters at stage q only
     cmodes = np.zeros((n, s, 2 * s, 2))
-    csubs = np.zeros((J, s, SUB * s, SUB))
+    csubs = np.zeros((J, s, P * s, P))
     for q in range(s):
         for p in range(s):
             w = h * A[p, q]
@@ -1294,9 +1309,9 @@ def _block_inverses(
                     for b in range(2):
                         cmodes[m, q, row, b] += modes[m, row, 2 * p + b] * w
             for j in range(J):
-                for row in range(SUB * s):
-                    for b in range(SUB):
-                        csubs[j, q, row, b] += subs[j, row, SUB * p + b] * w
+                for row in range(P * s):
+                    for b in range(P):
+                        csubs[j, q, row, b] += subs[j, row, P * p + b] * w
     return modes, subs, cmodes, csubs
 
 
@@ -1306,6 +1321,7 @@ def _apply(modes: Real, subs: Real, Z: Real, out: Real) -> None:  # pragma: no c
     below the size where a BLAS call pays)."""
     s = Z.shape[0]
     n, J = modes.shape[0], subs.shape[0]
+    P = subs.shape[1] // s if J else SUB
     for m in range(n):
         B = modes[m]
         for st in range(s):
@@ -1318,14 +1334,14 @@ def _apply(modes: Real, subs: Real, Z: Real, out: Real) -> None:  # pragma: no c
                     )
                 out[st, 2 * m + a] = acc
     for j in range(J):
-        o = 2 * n + SUB * j
+        o = 2 * n + P * j
         B = subs[j]
         for st in range(s):
-            for a in range(SUB):
+            for a in range(P):
                 acc = 0.0
                 for q in range(s):
-                    for b in range(SUB):
-                        acc += B[SUB * st + a, SUB * q + b] * Z[q, o + b]
+                    for b in range(P):
+                        acc += B[P * st + a, P * q + b] * Z[q, o + b]
                 out[st, o + a] = acc
 
 
@@ -1369,6 +1385,7 @@ def _step(
     A, d = gs.A, gs.d
     n, J = modes.shape[0], subs.shape[0]
     s, N = gs.c.size, y0.size
+    P = sy.sub_matrix.shape[1]
     r = _rank(sy)
     Us[:] = 0.0
     Ws[:] = 0.0
@@ -1409,16 +1426,16 @@ def _step(
                         for a in range(2):
                             out[st, 2 * m + a] = G[2 * st + a, 0] * u0 + G[2 * st + a, 1] * u1
                 for jj in range(J):
-                    o = 2 * n + SUB * jj
-                    if not Us[q, o : o + SUB, j].any():
+                    o = 2 * n + P * jj
+                    if not Us[q, o : o + P, j].any():
                         continue
-                    lo[p], hi[p] = min(lo[p], o), max(hi[p], o + SUB)
+                    lo[p], hi[p] = min(lo[p], o), max(hi[p], o + P)
                     G = csubs[jj, q]
                     for st in range(s):
-                        for a in range(SUB):
+                        for a in range(P):
                             acc = 0.0
-                            for b in range(SUB):
-                                acc += G[SUB * st + a, b] * Us[q, o + b, j]
+                            for b in range(P):
+                                acc += G[P * st + a, b] * Us[q, o + b, j]
                             out[st, o + a] = acc
         C = np.eye(R)
         wx = np.empty(R)
@@ -1467,15 +1484,17 @@ def _output(y: Real, t: float, sy: System) -> Real:  # pragma: no cover - compil
         mid += (1.0 - (m % 4)) * y[2 * m]
     out[0] = mid
     phi, vdphi = _mounts(t, sy)
+    P = sy.sub_matrix.shape[1]
+    extra = 1 + PER_SUBSYSTEM * J + 2 * sy.station_phi.shape[0]  # strokes past the first
     for j in range(J):
-        o = 2 * n + SUB * j
+        o = 2 * n + P * j
         Y = 0.0
         Yv = 0.0
         for m in range(n):
             Y += phi[j, m] * y[2 * m]
             Yv += phi[j, m] * y[2 * m + 1] + vdphi[j, m] * y[2 * m]
         acc = sy.sub_in[j, 0] * Y + sy.sub_in[j, 1] * Yv
-        for b in range(SUB):
+        for b in range(P):
             acc += sy.sub_matrix[j, 1, b] * y[o + b]
         base = 1 + PER_SUBSYSTEM * j  # QUANTITIES order
         out[base] = y[o]
@@ -1484,6 +1503,9 @@ def _output(y: Real, t: float, sy: System) -> Real:  # pragma: no cover - compil
         out[base + 3] = y[o] - Y
         out[base + 4] = y[o + 2] - y[o]
         out[base + 5] = Y
+        for i in range(1, sy.sub_absorbers[j]):
+            out[extra] = y[o + 2 + 2 * i] - y[o]
+            extra += 1
     S = sy.station_phi.shape[0]
     if S:
         qdd = _modal_accelerations(y.reshape((1, y.size)), np.full(1, t), sy)[0]
@@ -1502,7 +1524,10 @@ def _output(y: Real, t: float, sy: System) -> Real:  # pragma: no cover - compil
 @numba.njit(cache=True)
 def _channels(sy: System) -> int:  # pragma: no cover - compiled
     """Number of output channels (`solver.channels.count`)."""
-    return 1 + PER_SUBSYSTEM * sy.sub_pos.size + 2 * sy.station_phi.shape[0]
+    extra = 0
+    for a in sy.sub_absorbers:
+        extra += max(a - 1, 0)
+    return 1 + PER_SUBSYSTEM * sy.sub_pos.size + 2 * sy.station_phi.shape[0] + extra
 
 
 @numba.njit(cache=True)

@@ -60,6 +60,10 @@ def peak_items(res: SimulationResult) -> list[tuple[str, Peak]]:
         out += [(f"beam.stations[{k}].acceleration", st.acceleration)]
     for j, sub in enumerate(res.subsystems):
         out += [(f"subsystems[{j}].{name}", pk) for name, pk in sub.peaks if pk is not None]
+        out += [
+            (f"subsystems[{j}].absorbers[{i}].stroke", a.stroke)
+            for i, a in enumerate(sub.absorbers)
+        ]
     out += [(f"beam_absorbers[{i}].stroke", ab.stroke) for i, ab in enumerate(res.beam_absorbers)]
     return out
 
@@ -89,7 +93,15 @@ def with_peaks(res: SimulationResult, peaks: dict[str, Peak]) -> SimulationResul
                         for name, pk in sub.peaks
                         if pk is not None
                     }
-                )
+                ),
+                "absorbers": [
+                    a.model_copy(
+                        update={
+                            "stroke": peaks.get(f"subsystems[{j}].absorbers[{i}].stroke", a.stroke)
+                        }
+                    )
+                    for i, a in enumerate(sub.absorbers)
+                ],
             }
         )
         for j, sub in enumerate(res.subsystems)

@@ -18,6 +18,7 @@ from solver.models import (
     AUTO_MODES,
     MAX_SAMPLES,
     QUANTITIES,
+    AbsorberResult,
     BeamAbsorberResult,
     BeamAbsorberSeries,
     BeamResult,
@@ -231,6 +232,7 @@ def _result(
     wall: float,
 ) -> SimulationResult:
     subs, sub_series = [], []
+    strokes_of = channels.absorber_strokes(scn)
     for j, (sub, mt) in enumerate(zip(scn.subsystems, mats, strict=True)):
         freqs, ratios = rigid_base_modes(mt)
         base = channels.first(j)
@@ -238,16 +240,22 @@ def _result(
             name: Peak(value=float(values[base + i]), time=float(times[base + i]))
             for i, name in enumerate(QUANTITIES)
         }
-        if sub.absorber is None:
+        if not sub.fitted:
             pk.pop("absorber_stroke")
         subs.append(
             SubsystemResult(
-                natural_frequencies=freqs, damping_ratios=ratios, peaks=SubsystemPeaks(**pk)
+                natural_frequencies=freqs,
+                damping_ratios=ratios,
+                peaks=SubsystemPeaks(**pk),
+                absorbers=[
+                    AbsorberResult(stroke=Peak(value=float(values[c]), time=float(times[c])))
+                    for c in strokes_of[j]
+                ],
             )
         )
         if series is not None:
             hist = {name: series[base + i].tolist() for i, name in enumerate(QUANTITIES)}
-            if sub.absorber is None:
+            if not sub.fitted:
                 hist.pop("absorber_stroke")
             sub_series.append(SubsystemSeries(**hist))
     J = len(scn.subsystems)

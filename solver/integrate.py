@@ -141,6 +141,8 @@ class _Model:
             rows.append(both)
         for j in range(J, len(self.mats)):  # each beam absorber's stroke
             rows.append((y[self.offsets[j]] - self.base(j, t, y, active)[0])[None, :])
+        for mt, o in zip(self.mats[:J], self.offsets, strict=False):  # absorbers past the first
+            rows.append(mt.outputs[3:] @ y[o : o + mt.size])
         return np.vstack(rows)
 
 
@@ -216,7 +218,7 @@ def integrate(
     t_ev = events(scn)
     end = end_time(time_limit)
     rhs = _bounded(md.rhs, end, scn) if end < math.inf or _STOP.get() else md.rhs
-    ch = channels.count(len(scn.subsystems), len(scn.stations), len(scn.beam_absorbers))
+    ch = channels.total(scn)
     values, times = np.zeros(ch), np.zeros(ch)
     t_series = np.linspace(0.0, scn.window, samples) if samples else np.zeros(0)
     series = np.zeros((ch, samples)) if samples else None

@@ -42,6 +42,8 @@ MAX_RANGES = 2
 MAX_AXLES = 200
 #: Largest number of subsystems in one scenario.
 MAX_SUBSYSTEMS = 16
+#: Most absorbers on one subsystem.
+MAX_ABSORBERS = 8
 #: Largest number of stations (beam points reported) in one scenario.
 MAX_STATIONS = 64
 #: Largest simulated window, s.
@@ -496,18 +498,50 @@ class Subsystem(_Model):
         None, description="Mount position along the beam, m (or a range)."
     )
     on_load: Integer | None = Field(None, description="Index of the load the subsystem rides on.")
-    absorber: Absorber | None = None
+    absorber: Absorber | None = Field(None, description="Its absorber (the one-absorber spelling).")
+    absorbers: list[Absorber] | None = Field(
+        None,
+        max_length=MAX_ABSORBERS,
+        description="Several absorbers on the subsystem, each on its own spring and damper "
+        "(give this or `absorber`; one item is the same as `absorber`).",
+    )
 
     @property
     def mount(self) -> float | None:
         """Where it is mounted, m (None: it rides on a load); not a range."""
         return None if self.position is None else fixed(self.position)
 
+    @property
+    def fitted(self) -> list[Absorber]:
+        """Every absorber on the subsystem, in order (`absorber` or `absorbers`)."""
+        if self.absorbers is not None:
+            return list(self.absorbers)
+        return [] if self.absorber is None else [self.absorber]
+
     @model_validator(mode="after")
     def _one_mount(self) -> Subsystem:
         if (self.position is None) == (self.on_load is None):
             raise ValueError("give exactly one of `position` and `on_load`")
         return self
+
+    @field_validator("absorbers")
+    @classmethod
+    def _one_spelling(
+        cls, absorbers: list[Absorber] | None, info: ValidationInfo
+    ) -> list[Absorber] | None:
+        if absorbers is not None and info.data.get("absorber") is not None:
+            raise ValueError("give `absorber` (one) or `absorbers` (a list), not both")
+        return absorbers
+
+    @model_validator(mode="before")
+    @classmethod
+    def _one_is_absorber(cls, data: Any) -> Any:
+        # one spelling per meaning: a list of one is `absorber`, an empty list none
+        if isinstance(data, dict) and data.get("absorber") is None:
+            many = data.get("absorbers")
+            if isinstance(many, list | tuple) and len(many) <= 1:
+                data = {**data, "absorbers": None, "absorber": many[0] if many else None}
+        return data
 
 
 class Scenario(_Model):
@@ -807,14 +841,15 @@ class Scenario(_Model):
         return self.model_copy(update={"loads": loads, "subsystems": subs})
 
     def with_absorber(self, j: int, absorber: Absorber | None) -> Scenario:
-        """This scenario with subsystem j's absorber replaced by `absorber` (None: none)."""
+        """This scenario with subsystem j's absorbers replaced by `absorber` alone (None:
+        none)."""
         subs = list(self.subsystems)
-        subs[j] = subs[j].model_copy(update={"absorber": absorber})
+        subs[j] = subs[j].model_copy(update={"absorber": absorber, "absorbers": None})
         return self.model_copy(update={"subsystems": subs})
 
     def without_absorbers(self) -> Scenario:
         """This scenario with no absorber on any subsystem."""
-        subs = [s.model_copy(update={"absorber": None}) for s in self.subsystems]
+        subs = [s.model_copy(update={"absorber": None, "absorbers": None}) for s in self.subsystems]
         return self.model_copy(update={"subsystems": subs})
 
     @property
@@ -901,12 +936,22 @@ class SubsystemPeaks(_Model):
     beam_deflection: Peak = Field(description="Base motion Y, m.")
 
 
+class AbsorberResult(_Model):
+    """The peak stroke of one of a subsystem's absorbers."""
+
+    stroke: Peak = Field(description="XA_i - X, m.")
+
+
 class SubsystemResult(_Model):
     """Results for one subsystem."""
 
     natural_frequencies: list[float] = Field(description="Rigid-base natural frequencies, Hz.")
     damping_ratios: list[float] = Field(description="Rigid-base modal damping ratios, -.")
     peaks: SubsystemPeaks
+    absorbers: list[AbsorberResult] = Field(
+        default_factory=list,
+        description="Each absorber's stroke, in order (`peaks.absorber_stroke` is the first's).",
+    )
 
 
 class StationResult(_Model):

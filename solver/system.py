@@ -118,7 +118,7 @@ def inertia_ratio(scn: Scenario, active: list[int]) -> Real:
 
 @dataclass(frozen=True)
 class SubsystemMatrices:
-    """``x' = A x + b_y Y + b_v Y'`` with ``x = [X, X', (XA, XA')]``.
+    """``x' = A x + b_y Y + b_v Y'`` with ``x = [X, X', XA_1, XA_1', ...]``.
 
     The mount force on the beam (N, downward) is ``force_x @ x - K1 Y - C1 Y'`` with
     ``force_x = [K1, C1, 0, 0]`` (`stiffness` K1, `damping` C1).
@@ -137,7 +137,7 @@ class SubsystemMatrices:
 
     @property
     def size(self) -> int:
-        """State dimension, 2 or 4."""
+        """State dimension, 2 + 2 per absorber."""
         return int(self.A.shape[0])
 
     @property
@@ -148,37 +148,42 @@ class SubsystemMatrices:
         return out
 
     @property
+    def absorbers(self) -> int:
+        """Number of absorbers on the subsystem."""
+        return (self.size - 2) // 2
+
+    @property
     def outputs(self) -> Real:
-        """Weights of the state for displacement, velocity, absorber_stroke, shape (3, size)."""
-        w = np.zeros((3, self.size))
+        """Weights of the state for displacement, velocity and each absorber's stroke
+        ``XA_i - X`` (a zero row without absorber), shape (2 + max(1, absorbers), size)."""
+        w = np.zeros((2 + max(1, self.absorbers), self.size))
         w[0, 0] = w[1, 1] = 1.0
-        if self.size == 4:
-            w[2, 2], w[2, 0] = 1.0, -1.0
+        for i in range(self.absorbers):
+            w[2 + i, 2 + 2 * i], w[2 + i, 0] = 1.0, -1.0
         return w
 
 
 def subsystem_matrices(sub: Subsystem, absorber: Absorber | None = None) -> SubsystemMatrices:
-    """State matrices of a subsystem with `absorber` (default: its own)."""
+    """State matrices of a subsystem with its absorbers, or with `absorber` alone."""
     return _matrices(
-        sub.mass, sub.stiffness, sub.damping, sub.absorber if absorber is None else absorber
+        sub.mass, sub.stiffness, sub.damping, sub.fitted if absorber is None else [absorber]
     )
 
 
 def beam_absorber_matrices(tmd: BeamAbsorber) -> SubsystemMatrices:
     """State matrices of a beam absorber: its mass ``[Z, Z']`` on its spring and damper,
     as a subsystem without absorber (its stroke is ``Z - Y``)."""
-    return _matrices(tmd.mass, tmd.stiffness, tmd.damping, None)
+    return _matrices(tmd.mass, tmd.stiffness, tmd.damping, [])
 
 
-def _matrices(m1: float, k1: float, c1: float, ab: Absorber | None) -> SubsystemMatrices:
+def _matrices(m1: float, k1: float, c1: float, fitted: list[Absorber]) -> SubsystemMatrices:
     wy, wv = dva.base_input(m1, k1, c1)
-    if ab is None:
-        A: Real = np.array(dva.state_rows(m1, k1, c1), float)
-        return SubsystemMatrices(A, np.array([0.0, wy]), np.array([0.0, wv]), k1, c1)
-    A = np.array(dva.state_rows(m1, k1, c1, (ab.mass, ab.stiffness, ab.damping)), float)
-    return SubsystemMatrices(
-        A, np.array([0.0, wy, 0.0, 0.0]), np.array([0.0, wv, 0.0, 0.0]), k1, c1
+    A: Real = np.array(
+        dva.state_rows(m1, k1, c1, *((a.mass, a.stiffness, a.damping) for a in fitted)), float
     )
+    b_y, b_v = np.zeros(A.shape[0]), np.zeros(A.shape[0])
+    b_y[1], b_v[1] = wy, wv
+    return SubsystemMatrices(A, b_y, b_v, k1, c1)
 
 
 def rigid_base_modes(mats: SubsystemMatrices) -> tuple[list[float], list[float]]:

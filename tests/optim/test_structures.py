@@ -60,3 +60,26 @@ def test_moving_mass_on_a_continuous_beam_is_refused_naming_the_field() -> None:
         body = runway(["pinned", "pinned"], 2, 30.0).model_dump(mode="json")
         body["scenarios"][0]["load_model"] = "moving_mass"
         DesignProblem.model_validate(body)
+
+
+def test_a_corrected_runway_is_tuned_on_the_corrected_model() -> None:
+    """With `static_correction` the optimisers' paths (the casadi twin and the batch take
+    the corrected base motion; the verification the corrected closed form) tune the model
+    simulate reports: the returned objective is simulate's peak for the design."""
+    from optim.evaluate import with_absorber
+    from solver import simulate
+
+    problem = runway(["pinned", "pinned"], 2, 30.0, method="ipopt")
+    body = problem.model_dump(mode="json")
+    for scn in body["scenarios"]:
+        scn["static_correction"] = True
+    corrected = DesignProblem.model_validate(body)
+    res = optimize(corrected)
+    assert res.status.value == "converged", res.message
+    design = (res.absorber.mass, res.absorber.stiffness, res.absorber.damping)
+    got = simulate(with_absorber(corrected.scenarios[0], 0, design))
+    assert got.subsystems[0].peaks.relative_displacement.value == pytest.approx(
+        res.objective, rel=1e-9
+    )
+    plain = simulate(with_absorber(problem.scenarios[0], 0, design))
+    assert abs(plain.subsystems[0].peaks.relative_displacement.value / res.objective - 1) > 1e-5

@@ -55,6 +55,19 @@ def test_simulate_matches_the_library(client: TestClient) -> None:
     assert got.series is not None and len(got.series.time) == 11
 
 
+def test_simulate_reports_each_absorber(client: TestClient) -> None:
+    body = json.loads(json.dumps(SCENARIO))
+    sub = body["subsystems"][0]
+    one = sub.pop("absorber")
+    sub["absorbers"] = [one, {**one, "mass": one["mass"] / 2}]
+    r = client.post("/v1/simulate", json=body)
+    assert r.status_code == 200, r.text
+    got = r.json()["subsystems"][0]
+    assert len(got["absorbers"]) == 2
+    assert got["absorbers"][0]["stroke"] == got["peaks"]["absorber_stroke"]
+    assert got["absorbers"][1]["stroke"]["value"] > 0.0
+
+
 @pytest.mark.parametrize(
     ("mutate", "loc"),
     [
