@@ -363,11 +363,11 @@ def _on_traces(scn: Scenario) -> Collocated | None:
     absorber's subsystem exact on its base motion (`solver._batch_stepped`), on the accepted
     pass's trace and, for the Richardson estimate, on the coarser one's.
 
-    None (the caller collocates the whole scenario) when it is coupled both ways or has no
-    absorber; when no pass of its beam is kept, or the kept one has an absorber on a subsystem
-    this one has without; when a subsystem is (nearly) defective; or when the design misses
-    `COLLOCATION_RTOL` or `UNRESOLVED_RTOL` even after `REFINE_BEAM` halvings of the kept
-    beam's step.
+    None (the caller collocates the whole scenario) when it is coupled both ways, has no
+    absorber or several on a subsystem; when no pass of its beam is kept, or the kept one has
+    an absorber on a subsystem this one has without, or several on one; when a subsystem is
+    (nearly) defective; or when the design misses `COLLOCATION_RTOL` or `UNRESOLVED_RTOL`
+    even after `REFINE_BEAM` halvings of the kept beam's step.
     """
     fitted = [j for j, sub in enumerate(scn.subsystems) if sub.absorber is not None]
     several = any(sub.absorbers is not None for sub in scn.subsystems)
@@ -375,7 +375,7 @@ def _on_traces(scn: Scenario) -> Collocated | None:
         return None  # (the designs below are one absorber each)
     beam = _kept(scn)
     if beam is None or any(
-        not sub.fitted and kept.fitted
+        (not sub.fitted and kept.fitted) or kept.absorbers is not None
         for sub, kept in zip(scn.subsystems, beam.scn.subsystems, strict=True)
     ):
         return None  # its channels are the kept pass's own: without absorber there too
