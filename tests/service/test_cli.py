@@ -47,6 +47,17 @@ def test_simulate_the_beam_alone_with_stations(
     assert png.read_bytes()[:4] == b"\x89PNG"
 
 
+def test_simulate_tables_every_absorber(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    body = json.loads((ROOT / "examples" / "parametric_10m.json").read_text())
+    one = body["subsystems"][0].pop("absorber")
+    body["subsystems"][0]["absorbers"] = [one, {**one, "stiffness": 2 * one["stiffness"]}]
+    path = tmp_path / "two.json"
+    path.write_text(json.dumps(body))
+    assert main(["simulate", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "absorber_stroke" in out and "absorbers[1] stroke" in out
+
+
 def test_main_job(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["demo", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
