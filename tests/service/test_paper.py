@@ -66,7 +66,8 @@ def test_paper_reproduces_printed_values(
         assert abs(float(rows[f"{what}: first natural frequency"]["relative_difference"])) < 1e-9
         rd = f"{what}, no absorber: subsystem relative displacement, 20 modes"
         corrected = abs(float(rows[f"{rd}, static correction"]["relative_difference"]))
-        assert corrected < 1e-6 < abs(float(rows[rd]["relative_difference"]))
+        plain = abs(float(rows[rd]["relative_difference"]))
+        assert corrected < 1e-6 and corrected < 0.1 * plain  # (8.5e-8 vs 1.7e-3; 7e-12 vs 9e-7)
 
     for name in FIGURES:
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name

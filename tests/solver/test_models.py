@@ -28,6 +28,7 @@ def test_contract_round_trip() -> None:
     assert dumped.pop("stations") == []
     assert dumped.pop("modes_rtol") == 1e-6
     assert dumped.pop("static_correction") is False
+    assert dumped["subsystems"][0].pop("absorbers") is None
     assert dumped == CONTRACT
 
 
@@ -79,7 +80,8 @@ def test_result_contract_names() -> None:
     assert res["envelope"] is None  # (with a range: `solver.models.Envelope`)
     assert set(res["beam"]) == {"natural_frequencies", "midspan_deflection", "stations"}
     sub = res["subsystems"][0]
-    assert set(sub) == {"natural_frequencies", "damping_ratios", "peaks"}
+    assert set(sub) == {"natural_frequencies", "damping_ratios", "peaks", "absorbers"}
+    assert sub["absorbers"] == [{"stroke": sub["peaks"]["absorber_stroke"]}]  # v1.1: each one
     assert set(sub["peaks"]) == {
         "displacement",
         "velocity",
