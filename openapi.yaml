@@ -560,20 +560,6 @@ components:
       - stroke
       title: AbsorberResult
       description: The peak stroke of one of a subsystem's absorbers.
-    AbsorberSeries:
-      properties:
-        stroke:
-          items:
-            type: number
-          type: array
-          title: Stroke
-          description: XA_i - X, m.
-      additionalProperties: false
-      type: object
-      required:
-      - stroke
-      title: AbsorberSeries
-      description: Sampled stroke of one of a subsystem's absorbers.
     Axle:
       properties:
         offset:
@@ -1908,13 +1894,6 @@ components:
             type: number
           type: array
           title: Beam Deflection
-        absorbers:
-          items:
-            $ref: '#/components/schemas/AbsorberSeries'
-          type: array
-          title: Absorbers
-          description: Each absorber's stroke, in order (`absorber_stroke` is the
-            first's).
       additionalProperties: false
       type: object
       required:

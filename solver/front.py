@@ -19,7 +19,6 @@ from solver.models import (
     MAX_SAMPLES,
     QUANTITIES,
     AbsorberResult,
-    AbsorberSeries,
     BeamAbsorberResult,
     BeamAbsorberSeries,
     BeamResult,
@@ -203,7 +202,6 @@ def _peaks_of(r: SimulationResult) -> list[tuple[float, str]]:
         for name, peak in sub.peaks:
             if peak is not None:
                 out.append((peak.value, unit_of(name)))
-        out += [(a.stroke.value, "m") for a in sub.absorbers[1:]]  # (the first: absorber_stroke)
     out += [(ab.stroke.value, "m") for ab in r.beam_absorbers]
     return out
 
@@ -259,8 +257,7 @@ def _result(
             hist = {name: series[base + i].tolist() for i, name in enumerate(QUANTITIES)}
             if not sub.fitted:
                 hist.pop("absorber_stroke")
-            more = [AbsorberSeries(stroke=series[c].tolist()) for c in strokes_of[j]]
-            sub_series.append(SubsystemSeries(**hist, absorbers=more))
+            sub_series.append(SubsystemSeries(**hist))
     J = len(scn.subsystems)
 
     def peak(c: int) -> Peak:

@@ -981,12 +981,6 @@ class BeamResult(_Model):
     )
 
 
-class AbsorberSeries(_Model):
-    """Sampled stroke of one of a subsystem's absorbers."""
-
-    stroke: list[float] = Field(description="XA_i - X, m.")
-
-
 class SubsystemSeries(_Model):
     """Sampled histories of one subsystem."""
 
@@ -996,10 +990,6 @@ class SubsystemSeries(_Model):
     relative_displacement: list[float]
     absorber_stroke: list[float] | None = None
     beam_deflection: list[float]
-    absorbers: list[AbsorberSeries] = Field(
-        default_factory=list,
-        description="Each absorber's stroke, in order (`absorber_stroke` is the first's).",
-    )
 
 
 class StationSeries(_Model):

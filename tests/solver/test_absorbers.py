@@ -72,26 +72,6 @@ def test_two_halves_act_as_one_absorber(coupling: str) -> None:
     np.testing.assert_allclose(h[w.size :], w[-1], rtol=1e-9)  # the second stroke: the same
 
 
-def test_series_and_converged_modes_take_every_absorber() -> None:
-    """Each absorber's sampled stroke (the first is `absorber_stroke`'s), and `modes: "auto"`
-    weighs every stroke when it compares doublings."""
-    from solver.front import _peaks_of
-
-    scn = _scenario(THREE)
-    res = simulate(scn, samples=33)
-    assert res.series is not None
-    sub = res.series.subsystems[0]
-    assert [len(a.stroke) for a in sub.absorbers] == [33, 33, 33]
-    assert sub.absorbers[0].stroke == sub.absorber_stroke
-    top = [max(abs(x) for x in a.stroke) for a in sub.absorbers]
-    assert all(
-        t <= a.stroke.value * (1 + 1e-12)
-        for t, a in zip(top, res.subsystems[0].absorbers, strict=True)
-    )
-    strokes = {a.stroke.value for a in res.subsystems[0].absorbers}
-    assert strokes <= {v for v, _ in _peaks_of(res)}
-
-
 def test_a_list_of_one_is_the_absorber() -> None:
     listed, single = _scenario([THREE[0]]), _scenario({"absorber": THREE[0]})
     assert listed == single and listed.subsystems[0].absorbers is None
