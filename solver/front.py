@@ -202,6 +202,7 @@ def _peaks_of(r: SimulationResult) -> list[tuple[float, str]]:
         for name, peak in sub.peaks:
             if peak is not None:
                 out.append((peak.value, unit_of(name)))
+        out += [(a.stroke.value, "m") for a in sub.absorbers[1:]]  # (the first: absorber_stroke)
     out += [(ab.stroke.value, "m") for ab in r.beam_absorbers]
     return out
 

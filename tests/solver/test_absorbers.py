@@ -72,6 +72,15 @@ def test_two_halves_act_as_one_absorber(coupling: str) -> None:
     np.testing.assert_allclose(h[w.size :], w[-1], rtol=1e-9)  # the second stroke: the same
 
 
+def test_converged_modes_weigh_every_absorber() -> None:
+    """`modes: "auto"` compares every reported peak between doublings, each stroke too."""
+    from solver.front import _peaks_of
+
+    res = simulate(_scenario(THREE))
+    strokes = [a.stroke.value for a in res.subsystems[0].absorbers]
+    assert len(strokes) == 3 and set(strokes) <= {v for v, _ in _peaks_of(res)}
+
+
 def test_a_list_of_one_is_the_absorber() -> None:
     listed, single = _scenario([THREE[0]]), _scenario({"absorber": THREE[0]})
     assert listed == single and listed.subsystems[0].absorbers is None
