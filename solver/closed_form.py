@@ -155,8 +155,8 @@ def residual(scn: Scenario) -> Residual | None:
     xs = np.array(points)
     phi = modes.at(points)  # (n, P)
     modal = (phi / (modes.mass * modes.omega**2)[:, None]).T
-    flex = flexibility(scn.beam, xs, xs) - modal @ phi
-    res = Residual(points, tuple(influence(scn.beam, x) for x in points), modal, flex)
+    lines = tuple(influence(scn.beam, x) for x in points)
+    res = Residual(points, lines, modal, flexibility(lines, xs) - modal @ phi)
     scn._cache["residual"] = (key, modes, res)
     return res
 

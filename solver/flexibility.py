@@ -16,6 +16,7 @@ method).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from math import comb
 
@@ -83,7 +84,6 @@ def influence(beam: Beam, x: float) -> Influence:
     pieces = nodes.size - 1
     h = np.diff(nodes)
     ei = beam.youngs_modulus * beam.second_moment_of_area
-    rigid = np.any(np.abs(supports[1:-1] - x) <= _SAME * length)  # on an intermediate support
     size = 4 * pieces
     rows: list[Real] = []
     rhs: list[float] = []
@@ -104,7 +104,7 @@ def influence(beam: Beam, x: float) -> Influence:
     for side, (p, end, node) in enumerate(((0, False, 0), (pieces - 1, True, pieces))):
         kind = beam.supports[side]
         for d in kept[kind]:
-            shear = d == 3 and node == load and not rigid
+            shear = d == 3 and node == load
             condition(value(p, d, end), (1.0 if side == 0 else -1.0) / ei if shear else 0.0)
     for node in range(1, pieces):
         left, right = node - 1, node
@@ -116,12 +116,13 @@ def influence(beam: Beam, x: float) -> Influence:
         else:
             derivatives = (0, 1, 2, 3)
         for d in derivatives:
-            jump = 1.0 / ei if d == 3 and node == load and not rigid else 0.0
+            jump = 1.0 / ei if d == 3 and node == load else 0.0  # (none on a support)
             condition(value(right, d, False) - value(left, d, True), jump)
     coef = np.linalg.solve(np.array(rows), np.array(rhs)).reshape(pieces, 4)
     return Influence(nodes, coef)
 
 
-def flexibility(beam: Beam, xs: Real, ys: Real) -> Real:
-    """``G(x_i, y_j)``, m/N, shape (len(xs), len(ys))."""
-    return np.array([influence(beam, float(x))(np.asarray(ys, dtype=float)) for x in xs])
+def flexibility(lines: Sequence[Influence], ys: Real) -> Real:
+    """``G(x_i, y_j)`` from the influence lines of the points x_i, m/N, shape
+    (len(lines), len(ys))."""
+    return np.array([line(np.asarray(ys, dtype=float)) for line in lines])

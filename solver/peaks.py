@@ -198,10 +198,6 @@ def _slopes(s: Complex, a: Complex, c: int, t: float) -> tuple[float, float]:  #
     return d, dd
 
 
-#: `GRID_CELLS` as a plain int for the compiled kernel.
-_CELLS = int(GRID_CELLS)
-
-
 @numba.njit(_DENSE_REFINE, cache=True)
 def _dense_refine(
     s: Complex,
@@ -257,7 +253,7 @@ def _dense_refine(
     else:  # each interval's coefficients at its start, against exp(s j h_f)
         FT = np.empty((2 * K, n_f))
         FT[0::2], FT[1::2] = grid.real.T, -grid.imag.T
-        block = max(1, _CELLS // max(1, C * 2 * K))  # intervals at once (memory bound)
+        block = max(1, GRID_CELLS // max(1, C * 2 * K))  # intervals at once (memory bound)
         for f0 in range(0, F, block):
             f1 = min(F, f0 + block)
             ZT = np.empty(((f1 - f0) * C, 2 * K))

@@ -68,7 +68,7 @@ def test_all_the_modes_sum_to_the_flexibility(supports: list[str], spans: list[f
     than 1e-5 (so that the check can fail)."""
     b = _beam(supports, spans, 9.0)
     x = np.linspace(0.3, b.length - 0.2, 7)
-    G = flexibility(b, x, x)
+    G = flexibility([influence(b, float(p)) for p in x], x)
     np.testing.assert_allclose(G, G.T, rtol=1e-12, atol=1e-18 * np.abs(G).max())
     scn = Scenario(beam=b, loads=[{"mass": 1.0, "speed": 1.0}], load_model="moving_force")
     for n, bound in ((200, 1e-6), (10, None)):
