@@ -747,6 +747,22 @@ components:
 
         coupled both ways by nature (its force acts on the beam whatever `coupling`
         says).'
+    BeamAbsorberRef:
+      properties:
+        beam_absorber:
+          type: integer
+          minimum: 0.0
+          title: Beam Absorber
+          description: Index among the scenario's beam absorbers.
+      additionalProperties: false
+      type: object
+      required:
+      - beam_absorber
+      title: BeamAbsorberRef
+      description: 'Beam absorber `beam_absorber` of the scenarios (its position stays;
+        the design gives
+
+        its mass, stiffness and damping).'
     BeamAbsorberResult:
       properties:
         position:
@@ -867,21 +883,39 @@ components:
           maxItems: 64
           minItems: 1
           title: Scenarios
+        tune:
+          anyOf:
+          - items:
+              oneOf:
+              - $ref: '#/components/schemas/SubsystemAbsorber'
+              - $ref: '#/components/schemas/BeamAbsorberRef'
+            type: array
+            maxItems: 8
+            minItems: 1
+          - type: 'null'
+          title: Tune
+          description: 'The absorbers tuned together, each `{subsystem, absorber}`
+            or `{beam_absorber}` (null: the absorber of `subsystem`, v1). The others
+            stay as given.'
         subsystem:
           type: integer
           minimum: 0.0
           title: Subsystem
-          description: Index of the subsystem carrying the absorber.
+          description: Index of the subsystem whose quantity is the objective (and,
+            without `tune`, carrying the absorber).
           default: 0
         objective:
-          type: string
-          enum:
-          - displacement
-          - velocity
-          - acceleration
-          - relative_displacement
+          oneOf:
+          - type: string
+            enum:
+            - displacement
+            - velocity
+            - acceleration
+            - relative_displacement
+          - $ref: '#/components/schemas/StationObjective'
           title: Objective
-          description: Peak quantity of the subsystem to minimise.
+          description: Peak quantity of `subsystem` to minimise, or a station's `{station,
+            quantity}`.
           default: relative_displacement
         aggregate:
           type: string
@@ -892,14 +926,37 @@ components:
           description: 'Over scenarios: worst case (max) or mean of the peaks.'
           default: max
         bounds:
-          $ref: '#/components/schemas/Bounds'
+          oneOf:
+          - $ref: '#/components/schemas/Bounds'
+          - items:
+              $ref: '#/components/schemas/Bounds'
+            type: array
+            maxItems: 8
+          title: Bounds
+          description: 'Search box: one shared by every tuned absorber, or one per
+            `tune` item.'
         max_absorber_stroke:
           anyOf:
           - type: number
             exclusiveMinimum: 0.0
           - type: 'null'
           title: Max Absorber Stroke
-          description: Upper limit of the peak stroke, m.
+          description: Upper limit of every tuned absorber's peak stroke, m.
+        max_total_absorber_mass:
+          anyOf:
+          - type: number
+            exclusiveMinimum: 0.0
+          - type: 'null'
+          title: Max Total Absorber Mass
+          description: Upper limit of the tuned absorbers' mass in all, kg.
+        max_station_acceleration:
+          anyOf:
+          - type: number
+            exclusiveMinimum: 0.0
+          - type: 'null'
+          title: Max Station Acceleration
+          description: Upper limit of the peak beam acceleration at every station,
+            m/s^2.
         method:
           type: string
           enum:
@@ -938,18 +995,29 @@ components:
           - type: 'null'
           description: 'Relative tolerances: the objective becomes the worst case
             over their box (and over the scenarios'' ranges), `DesignResult.worst_case`
-            says where.'
+            says where (one absorber of `subsystem`, v1).'
       additionalProperties: false
       type: object
       required:
       - scenarios
       - bounds
       title: DesignProblem
-      description: Tune the absorber of one subsystem over one or more scenarios.
+      description: 'Tune the absorber of one subsystem (or several absorbers, `tune`)
+        over one or more
+
+        scenarios.'
     DesignResult:
       properties:
         absorber:
           $ref: '#/components/schemas/Absorber'
+          description: 'The tuned absorber (with `tune`: the first).'
+        absorbers:
+          items:
+            $ref: '#/components/schemas/Absorber'
+          type: array
+          title: Absorbers
+          description: Every tuned absorber, in `tune` order (empty in results stored
+            before v1.1).
         objective:
           type: number
           title: Objective
@@ -963,7 +1031,8 @@ components:
         absorber_stroke:
           type: number
           title: Absorber Stroke
-          description: Worst peak stroke over scenarios, m.
+          description: Worst peak stroke over scenarios (and over the tuned absorbers),
+            m.
         feasible:
           type: boolean
           title: Feasible
@@ -1131,9 +1200,24 @@ components:
       properties:
         absorber:
           $ref: '#/components/schemas/Absorber'
+          description: The (first tuned) absorber.
         objective:
           type: number
           title: Objective
+        absorbers:
+          anyOf:
+          - items:
+              $ref: '#/components/schemas/Absorber'
+            type: array
+          - type: 'null'
+          title: Absorbers
+          description: 'With several tuned absorbers: each, in `tune` order.'
+        total_mass:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Total Mass
+          description: 'With several tuned absorbers: their mass in all, kg.'
       additionalProperties: false
       type: object
       required:
@@ -1570,7 +1654,14 @@ components:
         absorber_stroke:
           type: number
           title: Absorber Stroke
-          description: Peak absorber stroke, m.
+          description: Peak absorber stroke (the tuned ones' worst), m.
+        station_acceleration:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Station Acceleration
+          description: 'With `max_station_acceleration`: the worst station''s peak
+            acceleration, m/s^2.'
       additionalProperties: false
       type: object
       required:
@@ -1687,6 +1778,26 @@ components:
       - wall_time
       title: SolverInfo
       description: Which path computed the result.
+    StationObjective:
+      properties:
+        station:
+          type: integer
+          minimum: 0.0
+          title: Station
+          description: Index among the scenario's stations.
+        quantity:
+          type: string
+          enum:
+          - deflection
+          - acceleration
+          title: Quantity
+      additionalProperties: false
+      type: object
+      required:
+      - station
+      - quantity
+      title: StationObjective
+      description: A beam quantity at one of the scenarios' stations.
     StationResult:
       properties:
         position:
@@ -1797,6 +1908,28 @@ components:
       title: Subsystem
       description: Mass-spring-damper mounted on the beam at `position` or riding
         on load `on_load`.
+    SubsystemAbsorber:
+      properties:
+        subsystem:
+          type: integer
+          minimum: 0.0
+          title: Subsystem
+          description: Index of the subsystem.
+        absorber:
+          type: integer
+          minimum: 0.0
+          title: Absorber
+          description: Index among the subsystem's absorbers.
+          default: 0
+      additionalProperties: false
+      type: object
+      required:
+      - subsystem
+      title: SubsystemAbsorber
+      description: 'Absorber `absorber` of subsystem `subsystem` (the next index past
+        its absorbers adds
+
+        one).'
     SubsystemPeaks:
       properties:
         displacement:

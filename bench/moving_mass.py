@@ -135,7 +135,7 @@ def optim_targets(quick: bool) -> None:
     print("\nauto, crane cab, mass fixed at 30 kg (2 free)")
     base = _problem()
     fixed = base.model_copy(
-        update={"bounds": base.bounds.model_copy(update={"mass": (30.0, 30.0)})}
+        update={"bounds": base.bounds_of(0).model_copy(update={"mass": (30.0, 30.0)})}
     )
     walls = {}
     for model in ("linear_inertia", "moving_mass"):

@@ -24,7 +24,7 @@ def cases() -> dict[str, tuple[DesignProblem, int]]:
     """Problem and grid points per axis for each case."""
     base = DesignProblem.model_validate_json((EXAMPLES / "crane_cab.json").read_text())
     fixed = base.model_copy(
-        update={"bounds": base.bounds.model_copy(update={"mass": (30.0, 30.0)})}
+        update={"bounds": base.bounds_of(0).model_copy(update={"mass": (30.0, 30.0)})}
     )
     stroke = base.model_copy(update={"max_absorber_stroke": 0.03})
     scn = base.scenarios[0]

@@ -6,6 +6,7 @@ machines are noisy, so only ratios measured side by side mean anything.
 
 from __future__ import annotations
 
+import json
 import statistics
 import sys
 import time
@@ -21,6 +22,8 @@ from solver import QUANTITIES, Absorber, Scenario, simulate
 from solver.batch import batch_peaks
 from solver.integrate import integrate
 from solver.system import modal_model_of
+
+ROOT = Path(__file__).resolve().parent.parent
 
 #: Designs of the batch checked against `simulate`, all six quantities.
 CHECKED = 2000
@@ -55,6 +58,7 @@ def main() -> None:
     run(scn.with_absorber(0, light))
     structures(scn)
     correction(scn)
+    two_absorbers()
 
 
 def structures(scn: Scenario) -> None:
@@ -175,6 +179,34 @@ def run(scn: Scenario) -> None:
         f"batch worst relative difference vs simulate on {CHECKED} designs: {err:.2e}"
         " (target <= 1e-4)"
     )
+
+
+def two_absorbers(points: int = 100) -> None:
+    """`auto` tuning the cab's absorber and a beam absorber at midspan together (their
+    stiffnesses free) against a dense grid of the same problem (`points` per variable, its
+    five best points polished by Nelder-Mead)."""
+    from optim import DesignProblem, optimize, reference
+
+    body = json.loads((ROOT / "examples" / "crane_cab.json").read_text())
+    body["scenarios"][0]["beam_absorbers"] = [
+        {"position": 20.0, "mass": 300.0, "stiffness": 1e5, "damping": 800.0}
+    ]
+    body["tune"] = [{"subsystem": 0}, {"beam_absorber": 0}]
+    body["bounds"] = [
+        {"mass": [10.0, 10.0], "stiffness": [300.0, 10000.0], "damping": [40.0, 40.0]},
+        {"mass": [300.0, 300.0], "stiffness": [1e4, 1e6], "damping": [800.0, 800.0]},
+    ]
+    problem = DesignProblem.model_validate(body)
+    t = time.perf_counter()
+    res = optimize(problem)
+    t_auto = time.perf_counter() - t
+    t = time.perf_counter()
+    grid = reference.grid_optimum(problem, points=points)
+    t_grid = time.perf_counter() - t
+    print("\ntwo absorbers tuned at once (the cab's and a beam absorber, stiffnesses free):")
+    print(f"  auto        {res.objective:.9g} m  {t_auto:7.1f} s  ({res.evaluations} evaluations)")
+    print(f"  dense grid  {grid:.9g} m  {t_grid:7.1f} s  ({points} x {points}, polished)")
+    print(f"  auto / grid - 1 = {res.objective / grid - 1:+.2e}  (target <= 1e-3)")
 
 
 if __name__ == "__main__":

@@ -11,7 +11,9 @@ from numpy.typing import NDArray
 from scipy.optimize import minimize, minimize_scalar
 
 from optim.errors import OptimError
-from solver.models import Absorber, Subsystem
+from optim.problem import DesignProblem, SubsystemAbsorber, Tuned
+from solver.models import Absorber, Scenario, Subsystem
+from solver.system import modes_of
 
 
 def den_hartog(subsystem: Subsystem, mass: float) -> Absorber:
@@ -141,3 +143,33 @@ TUNINGS = {
     "nishihara_asami_hinf": nishihara_asami_hinf,
     "damped_hinf": damped_hinf,
 }
+
+
+def host(scn: Scenario, ref: Tuned) -> Subsystem:
+    """What a tuned absorber is tuned against: its subsystem, or the beam mode that moves
+    most at a beam absorber (``phi^2 / M`` largest among the first three) as a subsystem."""
+    if isinstance(ref, SubsystemAbsorber):
+        return scn.subsystems[ref.subsystem]
+    x = scn.beam_absorbers[ref.beam_absorber].position
+    modes = modes_of(scn)
+    phi = np.atleast_1d(modes.shapes(x)).ravel()[:3]
+    share = phi**2 / modes.mass[:3]
+    r = int(np.argmax(share))
+    m_eff = float(modes.mass[r] / max(phi[r] ** 2, 1e-300))
+    return Subsystem(
+        mass=m_eff, stiffness=m_eff * float(modes.omega[r]) ** 2, damping=0.0, position=x
+    )
+
+
+def classical(problem: DesignProblem, design: tuple[float, ...]) -> dict[str, tuple[float, ...]]:
+    """Each of `TUNINGS` applied to every tuned absorber of `problem` with the mass it has in
+    `design` (against its `host` in the first scenario), as designs by tuning's name."""
+    scn = problem.scenarios[0]
+    out = {}
+    for name, tuning in TUNINGS.items():
+        parts: list[float] = []
+        for n, ref in enumerate(problem.tuned):
+            a = tuning(host(scn, ref), design[3 * n])
+            parts += [a.mass, a.stiffness, a.damping]
+        out[name] = tuple(parts)
+    return out

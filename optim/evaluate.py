@@ -7,16 +7,25 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import NoReturn
+from typing import NoReturn, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from optim.errors import OptimError
-from optim.problem import DesignProblem, HistoryPoint, ScenarioValue, log_box
+from optim.problem import (
+    BeamAbsorberRef,
+    DesignProblem,
+    HistoryPoint,
+    Quantity,
+    ScenarioValue,
+    StationObjective,
+    log_box,
+)
 from solver import Absorber, Scenario, channels, closed_form, simulate
 from solver.batch import batch_peaks
-from solver.expsum import DefectiveError
+from solver.closed_form import Segment
+from solver.expsum import DefectiveError, ExpSum
 from solver.integrate import TimeLimitError, deadline, stop_asked
 from solver.peaks import peaks_and_contenders
 
@@ -66,43 +75,157 @@ class ShareSpent(Stop):
     """Raised when the current `Evaluator.share` of the budget is spent (not the budget)."""
 
 
+#: A design: mass (kg), stiffness (N/m), damping (N s/m) of each tuned absorber in turn.
+Design = tuple[float, ...]
+
+#: Relative excess of a limit that still counts as met.
+LIMIT_RTOL = 1e-9
+
+
 @dataclass(frozen=True)
 class Verified:
-    """Full-accuracy values of one design over the problem's scenarios."""
+    """Full-accuracy values of one design over the problem's scenarios.
 
-    design: tuple[float, float, float]
+    `excess` is the largest relative excess over the problem's limits (stroke, station
+    acceleration, total absorber mass): ``value / limit - 1``, at most 0 when every limit is
+    met (-1 with no limit).
+    """
+
+    design: Design
     objective: float
     stroke: float
     scenarios: list[ScenarioValue]
-    times: list[list[float]]  # per scenario: times of the objective and stroke peaks and rivals
+    times: list[list[float]]  # per scenario: times of the objective and limits' peaks, rivals
+    excess: float = -1.0
 
-    def feasible(self, limit: float | None) -> bool:
-        """Whether the worst stroke (m) respects `limit`."""
-        return limit is None or self.stroke <= limit * (1 + 1e-9)
+    def feasible(self) -> bool:
+        """Whether every limit is met (within `LIMIT_RTOL`)."""
+        return self.excess <= LIMIT_RTOL
 
-    def violation(self, limit: float | None) -> float:
-        """How far the worst stroke exceeds `limit`, m (0 when feasible)."""
-        return 0.0 if limit is None else max(0.0, self.stroke - limit)
+    def violation(self) -> float:
+        """How far the worst limit is exceeded, relative (0 when feasible)."""
+        return max(0.0, self.excess)
 
 
-def with_absorber(scn: Scenario, j: int, design: tuple[float, float, float] | None) -> Scenario:
+def with_absorber(scn: Scenario, j: int, design: Design | None) -> Scenario:
     """`scn` with subsystem j's absorber the design ``(mass, stiffness, damping)`` (None: no
     absorber): `Scenario.with_absorber` for the optimisers' designs."""
     return scn.with_absorber(j, None if design is None else absorber(design))
 
 
-def absorber(design: tuple[float, float, float] | NDArray[np.floating]) -> Absorber:
+def absorber(design: Design | NDArray[np.floating]) -> Absorber:
     """The absorber of a design ``(mass kg, stiffness N/m, damping N s/m)``."""
     m, k, c = (float(x) for x in design)
     return Absorber(mass=m, stiffness=k, damping=c)
+
+
+def absorbers(design: Design | NDArray[np.floating]) -> list[Absorber]:
+    """The tuned absorbers of a design, in `DesignProblem.tuned` order."""
+    d = tuple(float(x) for x in np.asarray(design, float).ravel())
+    return [absorber(d[i : i + 3]) for i in range(0, len(d), 3)]
+
+
+def place(problem: DesignProblem, i: int, design: Design | None) -> Scenario:
+    """Scenario i of `problem` with its tuned absorbers set to `design` (None: without them,
+    the bare structure); a v1 problem's design is built with the scenario's factors."""
+    scn = problem.scenarios[i]
+    if not problem.general:
+        return with_absorber(scn, problem.subsystem, problem.built(i, design))
+    parts = None if design is None else absorbers(design)
+    subs = [list(s.fitted) for s in scn.subsystems]
+    tmds = list(scn.beam_absorbers)
+    drop_subs: set[tuple[int, int]] = set()
+    drop_tmds: set[int] = set()
+    # added absorbers in index order, so that each one lands at its index
+    order = sorted(
+        range(len(problem.tuned)),
+        key=lambda n: (
+            (0, 0)
+            if isinstance(problem.tuned[n], BeamAbsorberRef)
+            else (
+                1,
+                problem.tuned[n].absorber,  # type: ignore[union-attr]
+            )
+        ),
+    )
+    for n in order:
+        ref = problem.tuned[n]
+        if isinstance(ref, BeamAbsorberRef):
+            if parts is None:
+                drop_tmds.add(ref.beam_absorber)
+            else:
+                a = parts[n]
+                tmds[ref.beam_absorber] = tmds[ref.beam_absorber].model_copy(
+                    update={"mass": a.mass, "stiffness": a.stiffness, "damping": a.damping}
+                )
+            continue
+        fitted = subs[ref.subsystem]
+        if parts is None:
+            drop_subs.add((ref.subsystem, ref.absorber))
+        elif ref.absorber < len(fitted):
+            fitted[ref.absorber] = parts[n]
+        else:
+            fitted.append(parts[n])
+    new_subs = []
+    for j, (sub, fitted) in enumerate(zip(scn.subsystems, subs, strict=True)):
+        kept = [a for i, a in enumerate(fitted) if (j, i) not in drop_subs]
+        one = len(kept) == 1
+        new_subs.append(
+            sub.model_copy(
+                update={
+                    "absorber": kept[0] if one else None,
+                    "absorbers": kept if len(kept) > 1 else None,
+                }
+            )
+        )
+    kept_tmds = [t for i, t in enumerate(tmds) if i not in drop_tmds]
+    return scn.model_copy(update={"subsystems": new_subs, "beam_absorbers": kept_tmds})
+
+
+@dataclass(frozen=True)
+class Targets:
+    """The channels a design is judged on in one placed scenario: the objective, the tuned
+    absorbers' strokes and (with `max_station_acceleration`) every station's acceleration."""
+
+    objective: int
+    strokes: list[int]
+    accelerations: list[int]
+
+    @classmethod
+    def of(cls, problem: DesignProblem, scn: Scenario, placed: bool) -> Targets:
+        """The targets in `scn`, which holds the tuned absorbers when `placed`."""
+        J, S = len(scn.subsystems), len(scn.stations)
+        o = problem.objective
+        if isinstance(o, StationObjective):
+            obj = channels.station(J, o.station, o.quantity)
+        else:
+            obj = channels.channel(problem.subsystem, o)
+        strokes = []
+        if placed:
+            per_sub = channels.absorber_strokes(scn)
+            for ref in problem.tuned:
+                if isinstance(ref, BeamAbsorberRef):
+                    strokes.append(channels.beam_absorber(J, S, ref.beam_absorber))
+                else:
+                    strokes.append(per_sub[ref.subsystem][ref.absorber])
+        acc = []
+        if problem.max_station_acceleration is not None:
+            acc = [channels.station(J, k, "acceleration") for k in range(S)]
+        return cls(obj, strokes, acc)
+
+    @property
+    def limited(self) -> list[int]:
+        """Channels under a limit, strokes first."""
+        return [*self.strokes, *self.accelerations]
 
 
 @dataclass
 class Evaluator:
     """Evaluates designs of `problem`, counting them against its budgets.
 
-    Designs are physical ``(mass, stiffness, damping)``; methods search ``z = log(design)``
-    over the free variables (`to_design`, `to_z`). Every call counts each design once.
+    Designs are physical ``(mass, stiffness, damping)`` of each tuned absorber in turn; methods
+    search ``z = log(design)`` over the free variables (`to_design`, `to_z`). Every call
+    counts each design once.
     """
 
     problem: DesignProblem
@@ -117,8 +240,8 @@ class Evaluator:
         lo, hi, free = log_box(self.problem)
         self.lo, self.hi, self.free = np.array(lo), np.array(hi), np.array(free)
         self.fixed = np.exp(self.lo)  # value of fixed variables (lo == hi)
-        self._cache: dict[tuple[float, float, float], Verified] = {}
-        self._least: float | None = None  # least stroke screened while none is feasible, m
+        self._cache: dict[Design, Verified] = {}
+        self._least: float | None = None  # least excess screened while none is feasible
         self._share: tuple[int | None, float] | None = None  # (evaluations end, deadline)
 
     # --- coordinates -------------------------------------------------------------------
@@ -128,26 +251,28 @@ class Evaluator:
         return int(self.free.sum())
 
     def to_design(self, z: NDArray[np.floating]) -> Real:
-        """Physical designs (n, 3) from log coordinates of the free variables (n, dim)."""
+        """Physical designs (n, 3 x tuned) from log coordinates of the free variables
+        (n, dim)."""
         z = np.atleast_2d(np.asarray(z, float))
         out = np.tile(self.fixed, (z.shape[0], 1))
         out[:, self.free] = np.exp(np.clip(z, self.lo[self.free], self.hi[self.free]))
         return out
 
     def full_log(self, z: NDArray[np.floating]) -> Real:
-        """All three log parameters from the free ones (fixed ones from the bounds)."""
+        """Every log parameter from the free ones (fixed ones from the bounds)."""
         out = self.lo.copy()
         out[self.free] = z
         return out
 
     def to_z(self, design: NDArray[np.floating]) -> Real:
-        """Log coordinates of the free variables of physical designs (n, 3)."""
+        """Log coordinates of the free variables of physical designs (n, 3 x tuned)."""
         d = np.atleast_2d(np.asarray(design, float))
         return np.clip(np.log(d[:, self.free]), self.lo[self.free], self.hi[self.free])
 
     @contextmanager
     def fixing(self, index: int, value: float) -> Iterator[None]:
-        """Within the block, variable `index` (0 mass, 1 stiffness, 2 damping) is fixed."""
+        """Within the block, variable `index` (0 mass, 1 stiffness, 2 damping of the first
+        tuned absorber, 3 the second's mass ...) is fixed."""
         saved = self.lo.copy(), self.hi.copy(), self.free.copy(), self.fixed.copy()
         self.lo[index] = self.hi[index] = math.log(value)
         self.free[index] = False
@@ -213,7 +338,7 @@ class Evaluator:
         """Count `n` evaluations; `best`, a verified design, joins the history if it is the
         best feasible one so far. Raises `Stop` at the budget's end or on request."""
         self.evaluations += n
-        if best is not None and best.feasible(self.problem.max_absorber_stroke):
+        if best is not None and best.feasible():
             if best.objective < self.best:
                 self.best = best.objective
                 self.history.append(
@@ -240,55 +365,68 @@ class Evaluator:
 
     # --- evaluation --------------------------------------------------------------------
     def screen(self, designs: NDArray[np.floating]) -> tuple[Real, Real]:
-        """Batched objective and worst stroke (m) of designs (n, 3), about 1e-5 accurate.
+        """Objective and excess over the limits (`Verified.excess`) of designs (n, 3 x tuned):
+        batched and about 1e-5 accurate on a v1 problem, each design's simulation on a
+        general one.
 
-        Designs beyond the evaluation budget are not evaluated (objective and stroke inf),
+        Designs beyond the evaluation budget are not evaluated (objective and excess inf),
         and the budget's end raises `Stop` as usual.
         """
         p = self.problem
         full = np.asarray(designs, float)
         left = self.left()
         d = full if left is None or left >= full.shape[0] else full[:left]
-        per_obj, per_stroke = [], []
         with self._bounded():
-            for i, scn in enumerate(p.scenarios):
-                peaks = batch_peaks(
-                    scn,
-                    d * np.array(p.factors(i)),
-                    p.subsystem,
-                    quantities=[p.objective, "absorber_stroke"],
-                )
-                per_obj.append(peaks[p.objective])
-                per_stroke.append(peaks["absorber_stroke"])
-        obj = np.max(per_obj, axis=0) if p.aggregate == "max" else np.mean(per_obj, axis=0)
-        stroke = np.max(per_stroke, axis=0)
-        ok = self.feasible_mask(stroke)
+            if p.general:
+                done = [self._full(x) for x in d]
+                obj = np.array([v.objective for v in done])
+                excess = np.array([v.excess for v in done])
+            else:
+                obj, excess = self._batched(d)
         if d.shape[0] < full.shape[0]:
             pad = np.full(full.shape[0] - d.shape[0], np.inf)
-            obj, stroke, ok = np.r_[obj, pad], np.r_[stroke, pad], np.r_[ok, pad < 0]
-        self._count(d.shape[0], self._screened_best(d, obj[: d.shape[0]], stroke[: d.shape[0]]))
-        return obj, stroke
+            obj, excess = np.r_[obj, pad], np.r_[excess, pad]
+        self._count(d.shape[0], self._screened_best(d, obj[: d.shape[0]], excess[: d.shape[0]]))
+        return obj, excess
 
-    def _screened_best(self, d: Real, obj: Real, stroke: Real) -> Verified | None:
+    def _batched(self, d: Real) -> tuple[Real, Real]:
+        """`screen` of a v1 problem: `solver.batch.batch_peaks` on every scenario."""
+        p = self.problem
+        per_obj, per_stroke = [], []
+        for i, scn in enumerate(p.scenarios):
+            peaks = batch_peaks(
+                scn,
+                d * np.array(p.factors(i)),
+                p.subsystem,
+                quantities=[cast(Quantity, p.quantity), "absorber_stroke"],
+            )
+            per_obj.append(peaks[p.quantity])
+            per_stroke.append(peaks["absorber_stroke"])
+        obj = np.max(per_obj, axis=0) if p.aggregate == "max" else np.mean(per_obj, axis=0)
+        limit = p.max_absorber_stroke
+        stroke = np.max(per_stroke, axis=0)
+        excess = np.full(stroke.shape, -1.0) if limit is None else stroke / limit - 1.0
+        return obj, excess
+
+    def _screened_best(self, d: Real, obj: Real, excess: Real) -> Verified | None:
         """The screen's best design verified at full accuracy, when it may beat the history's
-        best (or, while nothing is feasible, violate the stroke limit least); None otherwise.
+        best (or, while nothing is feasible, exceed the limits least); None otherwise.
 
         Every value in the history is then a verified design's, and every way a search ends
         can report the best design it saw: the screened designs stay in `verified`. The
         verification is the design's own evaluation, not counted again; it keeps the call's
         deadline, not the search budget's, which the screen itself may have spent.
         """
-        limit = self.problem.max_absorber_stroke
-        ok = self.feasible_mask(stroke) & np.isfinite(obj)
+        ok = self.feasible_mask(excess) & np.isfinite(obj)
         if ok.any():
             i = int(np.argmin(np.where(ok, obj, np.inf)))
             if not obj[i] < self.best * (1 + SCREEN_ACCURACY):
                 return None
-        elif limit is not None and not np.isfinite(self.best) and np.isfinite(stroke).any():
-            i = int(np.nanargmin(np.where(np.isfinite(stroke), stroke, np.nan)))
-            if self._least is not None and self._least <= stroke[i]:
+        elif not np.isfinite(self.best) and (np.isfinite(excess) & (excess > 0)).any():
+            i = int(np.nanargmin(np.where(np.isfinite(excess), excess, np.nan)))
+            if self._least is not None and self._least <= excess[i]:
                 return None
-            self._least = float(stroke[i])
+            self._least = float(excess[i])
         else:
             return None
         try:
@@ -296,10 +434,10 @@ class Evaluator:
         except TimeLimitError:  # beyond the call's deadline: the search goes on without it
             return None
 
-    def feasible_mask(self, stroke: Real) -> NDArray[np.bool_]:
-        """Which strokes respect the problem's limit."""
-        limit = self.problem.max_absorber_stroke
-        return np.ones(stroke.shape, bool) if limit is None else stroke <= limit
+    @staticmethod
+    def feasible_mask(excess: Real) -> NDArray[np.bool_]:
+        """Which screened excesses (`screen`) meet every limit."""
+        return np.asarray(excess) <= 0.0
 
     @contextmanager
     def _bounded(self) -> Iterator[None]:
@@ -310,7 +448,7 @@ class Evaluator:
         except TimeLimitError as exc:
             raise Stop(f"budget exhausted in a time integration ({exc})") from exc
 
-    def verify(self, design: NDArray[np.floating] | tuple[float, float, float]) -> Verified:
+    def verify(self, design: NDArray[np.floating] | Design) -> Verified:
         """Full-accuracy objective of one design (`solver.simulate` on every scenario)."""
         key = _key(design)
         if key in self._cache:
@@ -320,7 +458,7 @@ class Evaluator:
         self._count(1, res)
         return res
 
-    def _full(self, design: NDArray[np.floating] | tuple[float, float, float]) -> Verified:
+    def _full(self, design: NDArray[np.floating] | Design) -> Verified:
         """`evaluate` of one design, kept in `verified` (not counted: see `verify`)."""
         key = _key(design)
         if key not in self._cache:
@@ -328,54 +466,80 @@ class Evaluator:
         return self._cache[key]
 
 
-def _key(design: NDArray[np.floating] | tuple[float, float, float]) -> tuple[float, float, float]:
-    m, k, c = (float(x) for x in np.asarray(design, float).ravel())
-    return (m, k, c)
+def _key(design: NDArray[np.floating] | Design) -> Design:
+    return tuple(float(x) for x in np.asarray(design, float).ravel())
 
 
-def evaluate(problem: DesignProblem, design: tuple[float, float, float] | None) -> Verified:
+def evaluate(problem: DesignProblem, design: Design | None) -> Verified:
     """Full-accuracy values of `design` (None: no absorber) over `problem`'s scenarios."""
     return evaluate_all(problem, [design])[0]
 
 
-def evaluate_all(
-    problem: DesignProblem, designs: list[tuple[float, float, float] | None]
-) -> list[Verified]:
+def evaluate_all(problem: DesignProblem, designs: list[Design | None]) -> list[Verified]:
     """`evaluate` of each design, scenario by scenario: the designs on one beam follow each
     other, so that a moving-mass beam's kept motion (`solver.collocation`) serves them all
     (put None first: the bare subsystem's pass is the one every design can use)."""
-    j = problem.subsystem
-    io, ist = channels.channel(j, problem.objective), channels.channel(j, "absorber_stroke")
     values: list[list[ScenarioValue]] = [[] for _ in designs]
     times: list[list[list[float]]] = [[] for _ in designs]
-    for k, scn in enumerate(problem.scenarios):
+    limits = problem.max_absorber_stroke, problem.max_station_acceleration
+    excess = [
+        -1.0
+        if d is None or problem.max_total_absorber_mass is None
+        else sum(d[0::3]) / problem.max_total_absorber_mass - 1.0
+        for d in designs
+    ]
+    for k in range(len(problem.scenarios)):
         for i, design in enumerate(designs):
-            s = with_absorber(scn, j, problem.built(k, design))
-            try:
-                # the closed form also gives the peaks' rivals, whose times refine the twin's
-                segs = closed_form.segments(s) if closed_form.applies(s) else None
-            except DefectiveError:
-                segs = None
-            if segs is not None:
-                v, t, rivals = peaks_and_contenders(segs)
-                obj, stroke = float(v[io]), float(v[ist]) if design is not None else 0.0
-                times[i].append(
-                    [float(t[io]), *rivals[io].tolist(), float(t[ist]), *rivals[ist].tolist()]
+            s = place(problem, k, design)
+            tg = Targets.of(problem, s, design is not None)
+            v, t, rivals = _peaks(s, [tg.objective, *tg.limited])
+            strokes = [float(v[c]) for c in tg.strokes]
+            stroke = max(strokes, default=0.0)
+            acc = max((float(v[c]) for c in tg.accelerations), default=None)
+            ts = []
+            for c in (tg.objective, *tg.limited):
+                ts += [float(t[c]), *rivals[c]]
+            times[i].append(ts)
+            for value, limit in ((stroke, limits[0]), (acc, limits[1])):
+                if limit is not None and value is not None:
+                    excess[i] = max(excess[i], value / limit - 1.0)
+            values[i].append(
+                ScenarioValue(
+                    objective=float(v[tg.objective]),
+                    absorber_stroke=stroke,
+                    station_acceleration=acc,
                 )
-            else:
-                pk = simulate(s).subsystems[j].peaks
-                st = pk.absorber_stroke
-                obj = getattr(pk, problem.objective).value
-                stroke = 0.0 if st is None else st.value
-                times[i].append(
-                    [getattr(pk, problem.objective).time, 0.0 if st is None else st.time]
-                )
-            values[i].append(ScenarioValue(objective=obj, absorber_stroke=stroke))
+            )
     out = []
-    for design, vals, ts in zip(designs, values, times, strict=True):
+    for design, vals, at, ex in zip(designs, values, times, excess, strict=True):
         objs = [v.objective for v in vals]
         agg = max(objs) if problem.aggregate == "max" else float(np.mean(objs))
         stroke = max(v.absorber_stroke for v in vals)
-        d = (0.0, 0.0, 0.0) if design is None else design
-        out.append(Verified(d, float(agg), float(stroke), vals, ts))
+        d = (0.0,) * (3 * len(problem.tuned)) if design is None else design
+        out.append(Verified(d, float(agg), float(stroke), vals, at, float(ex)))
     return out
+
+
+def _peaks(scn: Scenario, rows: list[int]) -> tuple[Real, Real, list[list[float]]]:
+    """The peaks of channels `rows` (the others 0) and their times, s, and the rivals' times:
+    the closed form where it applies (its peaks' rivals refine the samples of the
+    gradient-based methods; only `rows` are searched), else `solver.simulate`."""
+    try:
+        segs = closed_form.segments(scn) if closed_form.applies(scn) else None
+    except DefectiveError:
+        segs = None
+    if segs is None:
+        v, t = channels.peaks(simulate(scn), scn)
+        return v, t, [[] for _ in v]
+    n = segs[0].outputs.channels
+    wanted = sorted(set(rows))
+    few = [
+        Segment(g.start, g.length, ExpSum(g.outputs.s, g.outputs.q, g.outputs.a[wanted]))
+        for g in segs
+    ]
+    pv, pt, pr = peaks_and_contenders(few)
+    v, t = np.zeros(n), np.zeros(n)
+    rivals: list[list[float]] = [[] for _ in range(n)]
+    for k, c in enumerate(wanted):
+        v[c], t[c], rivals[c] = pv[k], pt[k], pr[k].tolist()
+    return v, t, rivals

@@ -6,22 +6,21 @@ import time
 from contextlib import AbstractContextManager
 from dataclasses import dataclass
 
-import numpy as np
-
 from optim import verdict
-from optim.baselines import TUNINGS
+from optim.baselines import TUNINGS, classical
 from optim.evaluate import (
     Evaluator,
     Progress,
     SharedStudy,
     Stop,
     Verified,
-    absorber,
+    absorbers,
     evaluate,
     evaluate_all,
 )
 from optim.methods import METHODS
-from optim.methods._base import Design, best_of, den_hartog_start, screened_starts
+from optim.methods._base import Design, best_of, den_hartog_start, masses, screened_starts
+from optim.methods._sampled import why_not as sampled_why_not
 from optim.problem import (
     DETUNING_FACTORS,
     Baselines,
@@ -188,7 +187,11 @@ def search(problem: DesignProblem, progress: Progress | None, study: SharedStudy
     screen's best: the best verified design, feasible first."""
     ev = Evaluator(problem, progress=progress, study=study)
     method = problem.method
-    why_not = next((r for r in (unsupported(s) for s in problem.scenarios) if r), None)
+    if problem.general:
+        why_not, needs = sampled_why_not(ev), "the closed form"
+    else:
+        why_not = next((r for r in (unsupported(s) for s in problem.scenarios) if r), None)
+        why_not, needs = (f"a scenario {why_not}" if why_not else None), "the casadi twin"
     if method in ("ipopt", "slp", "auto", "pareto") and why_not:
         method = "optuna"
     status, message, front = Status.converged, "", None
@@ -201,7 +204,7 @@ def search(problem: DesignProblem, progress: Progress | None, study: SharedStudy
         try:
             outcome = METHODS[method](ev, starts)
         except TwinUnavailableError as exc:  # found only when the twin is built
-            why_not, method = str(exc), "optuna"
+            why_not, method = f"a scenario {exc}", "optuna"
             outcome = METHODS[method](ev, starts)
         candidates, front, message = outcome.candidates, outcome.front, outcome.message
         if outcome.exhausted:
@@ -209,10 +212,7 @@ def search(problem: DesignProblem, progress: Progress | None, study: SharedStudy
         elif not outcome.converged:
             status = Status.not_converged
         if method != problem.method:
-            message = (
-                f"{problem.method} needs the casadi twin, but a scenario {why_not}; "
-                f"used optuna. {message}"
-            )
+            message = f"{problem.method} needs {needs}, but {why_not}; used optuna. {message}"
     except _Fixed:
         message = "every variable is fixed by its bounds; the design was evaluated"
     except Stop as stop:
@@ -233,29 +233,29 @@ def report(problem: DesignProblem, found: Found) -> DesignResult:
         found.message,
         found.method,
     )
-    limit = problem.max_absorber_stroke
-    feasible = best.feasible(limit)
+    feasible = best.feasible()
     if not feasible:
         status = Status.infeasible
-        message = (
-            f"no design met max_absorber_stroke = {limit} m; least violating has a stroke of "
-            f"{best.stroke:.6g} m. {message}"
-        )
-    sub = problem.scenarios[0].subsystems[problem.subsystem]
-    tuned = {name: tuning(sub, best.design[0]) for name, tuning in TUNINGS.items()}
-    bare, *classical = evaluate_all(
-        problem, [None, *((a.mass, a.stiffness, a.damping) for a in tuned.values())]
-    )
+        message = f"no design met {_limits(problem, best)}. {message}"
+    tuned = classical(problem, best.design)
+    bare, *tunings = evaluate_all(problem, [None, *tuned.values()])
     baselines = Baselines(
         no_absorber=bare.objective,
-        **{name: v.objective for name, v in zip(tuned, classical, strict=True)},
+        **{name: v.objective for name, v in zip(tuned, tunings, strict=True)},
     )
     if (
         feasible
         and status is not Status.failed
         and not verdict.benefits(best.objective, bare.objective)
     ):
-        why = verdict.explain(problem, best.objective, bare.objective, best.design[0])
+        if problem.general:
+            why = (
+                f"no tuning of the {len(problem.tuned)} tuned absorbers within their bounds "
+                f"lowers the peak {problem.quantity} ({best.objective:.6g} {problem.unit}) "
+                f"below the structure's without them ({bare.objective:.6g} {problem.unit})."
+            )
+        else:
+            why = verdict.explain(problem, best.objective, bare.objective, best.design[0])
         if status is Status.budget_exhausted:  # the search did not end: no verdict yet
             message = f"{message}; so far {why}"
         else:
@@ -284,8 +284,10 @@ def report(problem: DesignProblem, found: Found) -> DesignResult:
             f"{check.objective:.6g} ({check.difference:+.1%}) and the bare subsystem's "
             f"{check.no_absorber:.6g}: the load model matters here",
         )
+    parts = absorbers(best.design)
     return DesignResult(
-        absorber=absorber(best.design),
+        absorber=parts[0],
+        absorbers=parts,
         objective=best.objective,
         baselines=baselines,
         reduction=1.0 - best.objective / bare.objective if bare.objective > 0 else 0.0,
@@ -305,16 +307,17 @@ def report(problem: DesignProblem, found: Found) -> DesignResult:
     )
 
 
-def detuning(problem: DesignProblem, design: tuple[float, float, float]) -> list[DetuningPoint]:
-    """The objective of `design` with the absorber's stiffness, then the subsystem's, scaled
-    by each of `DETUNING_FACTORS`."""
-    m, k, c = design
+def detuning(problem: DesignProblem, design: Design) -> list[DetuningPoint]:
+    """The objective of `design` with the tuned absorbers' stiffnesses, then the subsystem's,
+    scaled by each of `DETUNING_FACTORS`."""
     factors = DETUNING_FACTORS
+
+    def scaled(f: float) -> Design:
+        return tuple(x * f if i % 3 == 1 else x for i, x in enumerate(design))
+
     out = [
         DetuningPoint(variable="absorber_stiffness", factor=f, objective=v.objective)
-        for f, v in zip(
-            factors, evaluate_all(problem, [(m, k * f, c) for f in factors]), strict=True
-        )
+        for f, v in zip(factors, evaluate_all(problem, [scaled(f) for f in factors]), strict=True)
     ]
     for f in factors:
         value = evaluate(problem.with_subsystem_stiffness(f), design).objective
@@ -339,6 +342,28 @@ def model_check(problem: DesignProblem, best: Verified) -> ModelCheck | None:
     return ModelCheck(objective=objective, no_absorber=bare, difference=difference)
 
 
+def _limits(problem: DesignProblem, best: Verified) -> str:
+    """The limits a design missed, and how far the least violating one is off them."""
+    said = []
+    if problem.max_absorber_stroke is not None:
+        said.append(
+            f"max_absorber_stroke = {problem.max_absorber_stroke} m (the least violating "
+            f"design's stroke is {best.stroke:.6g} m)"
+        )
+    if problem.max_station_acceleration is not None:
+        acc = max(v.station_acceleration or 0.0 for v in best.scenarios)
+        said.append(
+            f"max_station_acceleration = {problem.max_station_acceleration} m/s^2 (its "
+            f"stations reach {acc:.6g} m/s^2)"
+        )
+    if problem.max_total_absorber_mass is not None:
+        said.append(
+            f"max_total_absorber_mass = {problem.max_total_absorber_mass} kg (its absorbers "
+            f"weigh {sum(best.design[0::3]):.6g} kg)"
+        )
+    return " and ".join(said)
+
+
 def _what_is_left(ev: Evaluator) -> AbstractContextManager[None]:
     """A `deadline` of what is left of the problem's `time_limit`, and `CHECK_GRACE`."""
     return deadline(max(ev.problem.time_limit - ev.elapsed, 0.0) + CHECK_GRACE)
@@ -354,13 +379,12 @@ class _Fixed(Exception):  # noqa: N818 (control flow, not an error)
 
 
 def dh_start(ev: Evaluator) -> Design:
-    """Den Hartog's tuning for the middle (geometric) mass, clipped into the box."""
-    return den_hartog_start(ev, float(np.exp(0.5 * (ev.lo[0] + ev.hi[0]))))
+    """Den Hartog's tuning for the middle (geometric) mass of each, clipped into the box."""
+    return den_hartog_start(ev, masses(ev, 0.5))
 
 
 def _best(ev: Evaluator, candidates: list[Design], fallback: Design) -> Verified:
     """The best of the candidates and of everything verified, at full accuracy."""
-    limit = ev.problem.max_absorber_stroke
     pool = list(ev.verified)
     for d in candidates:
         try:
@@ -369,4 +393,4 @@ def _best(ev: Evaluator, candidates: list[Design], fallback: Design) -> Verified
             pool.append(evaluate(ev.problem, d))
     if not pool:
         pool.append(evaluate(ev.problem, fallback))
-    return best_of(pool, limit)
+    return best_of(pool)

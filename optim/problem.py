@@ -6,9 +6,29 @@ import math
 from enum import StrEnum
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationInfo, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    PrivateAttr,
+    Tag,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
-from solver.models import TINY, Absorber, Integer, LoadModel, NonNegative, Real, Scenario
+from solver.models import (
+    MAX_ABSORBERS,
+    TINY,
+    Absorber,
+    Integer,
+    LoadModel,
+    NonNegative,
+    Real,
+    Scenario,
+    unit_of,
+)
 
 #: Largest number of scenarios in one problem.
 MAX_SCENARIOS = 64
@@ -17,12 +37,64 @@ MAX_TIME_LIMIT = 24 * 3600.0
 #: Largest `max_evaluations`.
 MAX_EVALUATIONS = 10_000_000
 
-Objective = Literal["displacement", "velocity", "acceleration", "relative_displacement"]
+#: Largest number of absorbers tuned together.
+MAX_TUNED = 8
+
+Quantity = Literal["displacement", "velocity", "acceleration", "relative_displacement"]
 Method = Literal["auto", "ipopt", "optuna", "slp", "pareto"]
 
 
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class SubsystemAbsorber(_Model):
+    """Absorber `absorber` of subsystem `subsystem` (the next index past its absorbers adds
+    one)."""
+
+    subsystem: Integer = Field(ge=0, description="Index of the subsystem.")
+    absorber: Integer = Field(0, ge=0, description="Index among the subsystem's absorbers.")
+
+
+class BeamAbsorberRef(_Model):
+    """Beam absorber `beam_absorber` of the scenarios (its position stays; the design gives
+    its mass, stiffness and damping)."""
+
+    beam_absorber: Integer = Field(ge=0, description="Index among the scenario's beam absorbers.")
+
+
+def _tuned_kind(value: object) -> str:
+    beam = isinstance(value, BeamAbsorberRef) or (
+        isinstance(value, dict) and "beam_absorber" in value
+    )
+    return "(beam absorber)" if beam else "(subsystem absorber)"
+
+
+#: A tuned absorber. (Union members are tagged in parentheses, which error locations leave
+#: out: `service.fields.field_error`.)
+Tuned = Annotated[
+    Annotated[SubsystemAbsorber, Tag("(subsystem absorber)")]
+    | Annotated[BeamAbsorberRef, Tag("(beam absorber)")],
+    Discriminator(_tuned_kind),
+]
+
+
+class StationObjective(_Model):
+    """A beam quantity at one of the scenarios' stations."""
+
+    station: Integer = Field(ge=0, description="Index among the scenario's stations.")
+    quantity: Literal["deflection", "acceleration"]
+
+
+def _objective_kind(value: object) -> str:
+    return "(station)" if isinstance(value, dict | StationObjective) else "(quantity)"
+
+
+#: A subsystem's quantity, or a station's.
+Objective = Annotated[
+    Annotated[Quantity, Tag("(quantity)")] | Annotated[StationObjective, Tag("(station)")],
+    Discriminator(_objective_kind),
+]
 
 
 Interval = Annotated[
@@ -55,6 +127,17 @@ class Bounds(_Model):
         return [self.mass, self.stiffness, self.damping]
 
 
+def _boxes_kind(value: object) -> str:
+    return "(boxes)" if isinstance(value, list) else "(box)"
+
+
+#: One search box shared by every tuned absorber, or one per `tune` item.
+Boxes = Annotated[
+    Annotated[Bounds, Tag("(box)")]
+    | Annotated[list[Annotated[Bounds, Field()]], Tag("(boxes)"), Field(max_length=MAX_TUNED)],
+    Discriminator(_boxes_kind),
+]
+
 Fraction = Annotated[Real, Field(ge=0.0, lt=1.0)]
 
 
@@ -83,8 +166,8 @@ class Tolerances(_Model):
 
 
 def built(
-    design: tuple[float, float, float] | None, factors: tuple[float, float, float]
-) -> tuple[float, float, float] | None:
+    design: tuple[float, ...] | None, factors: tuple[float, float, float]
+) -> tuple[float, ...] | None:
     """The absorber built for `design` (mass, stiffness, damping; None: none) with
     `factors` on each."""
     if design is None:
@@ -93,24 +176,45 @@ def built(
 
 
 class DesignProblem(_Model):
-    """Tune the absorber of one subsystem over one or more scenarios."""
+    """Tune the absorber of one subsystem (or several absorbers, `tune`) over one or more
+    scenarios."""
 
     scenarios: list[Scenario] = Field(min_length=1, max_length=MAX_SCENARIOS)
+    tune: list[Tuned] | None = Field(
+        None,
+        min_length=1,
+        max_length=MAX_TUNED,
+        description="The absorbers tuned together, each `{subsystem, absorber}` or "
+        "`{beam_absorber}` (null: the absorber of `subsystem`, v1). The others stay as given.",
+    )
     subsystem: Integer = Field(
         0,
         ge=0,
         validate_default=True,  # (the default index must exist, too)
-        description="Index of the subsystem carrying the absorber.",
+        description="Index of the subsystem whose quantity is the objective (and, without "
+        "`tune`, carrying the absorber).",
     )
     objective: Objective = Field(
-        "relative_displacement", description="Peak quantity of the subsystem to minimise."
+        "relative_displacement",
+        description="Peak quantity of `subsystem` to minimise, or a station's "
+        "`{station, quantity}`.",
     )
     aggregate: Literal["max", "mean"] = Field(
         "max", description="Over scenarios: worst case (max) or mean of the peaks."
     )
-    bounds: Bounds
+    bounds: Boxes = Field(
+        description="Search box: one shared by every tuned absorber, or one per `tune` item."
+    )
     max_absorber_stroke: Real | None = Field(
-        None, gt=0.0, description="Upper limit of the peak stroke, m."
+        None, gt=0.0, description="Upper limit of every tuned absorber's peak stroke, m."
+    )
+    max_total_absorber_mass: Real | None = Field(
+        None, gt=0.0, description="Upper limit of the tuned absorbers' mass in all, kg."
+    )
+    max_station_acceleration: Real | None = Field(
+        None,
+        gt=0.0,
+        description="Upper limit of the peak beam acceleration at every station, m/s^2.",
     )
     method: Method = "auto"
     seed: Integer = Field(0, ge=0, le=2**32 - 1, description="Seed of every random choice.")
@@ -121,7 +225,8 @@ class DesignProblem(_Model):
     tolerances: Tolerances | None = Field(
         None,
         description="Relative tolerances: the objective becomes the worst case over their box "
-        "(and over the scenarios' ranges), `DesignResult.worst_case` says where.",
+        "(and over the scenarios' ranges), `DesignResult.worst_case` says where (one "
+        "absorber of `subsystem`, v1).",
     )
 
     #: Per scenario, factors on the design's (mass, stiffness, damping): the absorber built
@@ -146,9 +251,7 @@ class DesignProblem(_Model):
         out._factors = tuple(factors)
         return out
 
-    def built(
-        self, i: int, design: tuple[float, float, float] | None
-    ) -> tuple[float, float, float] | None:
+    def built(self, i: int, design: tuple[float, ...] | None) -> tuple[float, ...] | None:
         """The absorber built in scenario i for `design` (None: none)."""
         return built(design, self.factors(i))
 
@@ -165,6 +268,91 @@ class DesignProblem(_Model):
                 )
         return scenarios
 
+    @property
+    def tuned(self) -> list[Tuned]:
+        """The tuned absorbers in design order: `tune`, or the absorber of `subsystem`."""
+        return (
+            list(self.tune)
+            if self.tune is not None
+            else [SubsystemAbsorber(subsystem=self.subsystem)]
+        )
+
+    @property
+    def general(self) -> bool:
+        """Whether the problem goes beyond v1's (one absorber, on the subsystem whose quantity
+        is the objective, no other limit than the stroke's): the batched screen, the casadi
+        twin, the baselines and the robust search are v1's; a general problem is evaluated
+        by the simulation of each design (`optim.evaluate`)."""
+        v1 = [SubsystemAbsorber(subsystem=self.subsystem)]
+        return (
+            self.tuned != v1
+            or any(len(s.subsystems[self.subsystem].fitted) > 1 for s in self.scenarios)
+            or isinstance(self.objective, StationObjective)
+            or self.max_station_acceleration is not None
+            or self.max_total_absorber_mass is not None
+        )
+
+    @property
+    def quantity(self) -> str:
+        """The objective as a result field's name: ``relative_displacement`` (of
+        `subsystem`), or ``stations[k].acceleration``."""
+        o = self.objective
+        return o if isinstance(o, str) else f"stations[{o.station}].{o.quantity}"
+
+    @property
+    def unit(self) -> str:
+        """The objective's unit."""
+        o = self.objective
+        return unit_of(o if isinstance(o, str) else o.quantity)
+
+    def bounds_of(self, i: int) -> Bounds:
+        """The search box of tuned absorber i."""
+        return self.bounds[i] if isinstance(self.bounds, list) else self.bounds
+
+    @field_validator("tune")
+    @classmethod
+    def _tuned_exist(cls, tune: list[Tuned] | None, info: ValidationInfo) -> list[Tuned] | None:
+        if tune is None:
+            return tune
+        seen = set()
+        for n, ref in enumerate(tune):
+            if ref in seen:
+                raise ValueError(f"tune[{n}] repeats an earlier item")
+            seen.add(ref)
+        for i, scn in enumerate(info.data.get("scenarios") or []):
+            _no_ranges(i, scn, "tune")
+            added: dict[int, list[int]] = {}
+            for n, ref in enumerate(tune):
+                if isinstance(ref, BeamAbsorberRef):
+                    if ref.beam_absorber >= len(scn.beam_absorbers):
+                        raise ValueError(
+                            f"tune[{n}]: scenarios[{i}] has {len(scn.beam_absorbers)} beam "
+                            f"absorbers; no index {ref.beam_absorber}"
+                        )
+                    continue
+                j = ref.subsystem
+                if j >= len(scn.subsystems):
+                    raise ValueError(
+                        f"tune[{n}]: scenarios[{i}] has {len(scn.subsystems)} subsystems; "
+                        f"no index {j}"
+                    )
+                have = len(scn.subsystems[j].fitted)
+                if ref.absorber >= have:
+                    added.setdefault(j, []).append(ref.absorber)
+            for j, idx in added.items():
+                have = len(scn.subsystems[j].fitted)
+                if sorted(idx) != list(range(have, have + len(idx))):
+                    raise ValueError(
+                        f"tune: scenarios[{i}].subsystems[{j}] has {have} absorbers; the ones "
+                        f"tuned beyond them must be the next indices {have}, {have + 1}, ..."
+                    )
+                if have + len(idx) > MAX_ABSORBERS:
+                    raise ValueError(
+                        f"tune: scenarios[{i}].subsystems[{j}] would carry "
+                        f"{have + len(idx)} absorbers; at most {MAX_ABSORBERS}"
+                    )
+        return tune
+
     @field_validator("subsystem")
     @classmethod
     def _subsystem_exists(cls, j: int, info: ValidationInfo) -> int:
@@ -173,13 +361,70 @@ class DesignProblem(_Model):
                 raise ValueError(
                     f"scenarios[{i}] has {len(scn.subsystems)} subsystems; no index {j}"
                 )
-            if scn.subsystems[j].absorbers is not None:
+            if scn.subsystems[j].absorbers is not None and info.data.get("tune") is None:
                 raise ValueError(
-                    f"scenarios[{i}].subsystems[{j}].absorbers: a design problem tunes the "
-                    "one absorber of `subsystem` (several on it are not tuned together); "
-                    "give it one `absorber`, or none"
+                    f"scenarios[{i}].subsystems[{j}].absorbers: without `tune` a design "
+                    "problem tunes the one absorber of `subsystem`; say which of its "
+                    "absorbers are tuned in `tune`, or give it one `absorber`, or none"
                 )
         return j
+
+    @field_validator("objective")
+    @classmethod
+    def _station_exists(cls, objective: Objective, info: ValidationInfo) -> Objective:
+        if isinstance(objective, StationObjective):
+            for i, scn in enumerate(info.data.get("scenarios") or []):
+                _no_ranges(i, scn, "a station objective")
+                if objective.station >= len(scn.stations):
+                    raise ValueError(
+                        f"scenarios[{i}] has {len(scn.stations)} stations; no index "
+                        f"{objective.station}"
+                    )
+        return objective
+
+    @field_validator("bounds")
+    @classmethod
+    def _one_box_per_tuned(
+        cls, bounds: Bounds | list[Bounds], info: ValidationInfo
+    ) -> Bounds | list[Bounds]:
+        if isinstance(bounds, list):
+            tune = info.data.get("tune")
+            n = 1 if tune is None else len(tune)
+            if len(bounds) != n:
+                raise ValueError(
+                    f"{len(bounds)} boxes for {n} tuned absorbers: give one shared box, or "
+                    "one per `tune` item"
+                )
+        return bounds
+
+    @field_validator("max_total_absorber_mass")
+    @classmethod
+    def _masses_fit(cls, limit: float | None, info: ValidationInfo) -> float | None:
+        bounds = info.data.get("bounds")
+        if limit is None or bounds is None:
+            return limit
+        for i, scn in enumerate(info.data.get("scenarios") or []):
+            _no_ranges(i, scn, "max_total_absorber_mass")
+        tune = info.data.get("tune")
+        n = 1 if tune is None else len(tune)
+        least = sum(b.mass[0] for b in bounds) if isinstance(bounds, list) else n * bounds.mass[0]
+        if least > limit * (1 + 1e-12):
+            raise ValueError(
+                f"the tuned absorbers' least masses (`bounds`) sum to {least:g} kg, above "
+                f"{limit:g} kg"
+            )
+        return limit
+
+    @field_validator("max_station_acceleration")
+    @classmethod
+    def _stations_given(cls, limit: float | None, info: ValidationInfo) -> float | None:
+        if limit is None:
+            return limit
+        for i, scn in enumerate(info.data.get("scenarios") or []):
+            _no_ranges(i, scn, "max_station_acceleration")
+            if not scn.stations:
+                raise ValueError(f"scenarios[{i}] has no stations to limit")
+        return limit
 
     @field_validator("aggregate")
     @classmethod
@@ -191,6 +436,16 @@ class DesignProblem(_Model):
                 "case: give aggregate max"
             )
         return aggregate
+
+    @model_validator(mode="after")
+    def _tolerances_for_one(self) -> DesignProblem:
+        if self.tolerances is not None and self.general:
+            raise ValueError(
+                "tolerances: a worst case over tolerances tunes the one absorber of "
+                "`subsystem` on its own quantity (v1); leave out `tune`, station objectives "
+                "and limits, or the tolerances",
+            )
+        return self
 
     def with_subsystem_stiffness(self, factor: float) -> DesignProblem:
         """The same problem with the tuned subsystem's stiffness times `factor` in every
@@ -227,7 +482,12 @@ class ScenarioValue(_Model):
     """Full-accuracy values of the design on one scenario."""
 
     objective: float = Field(description="Peak of the objective quantity, its unit.")
-    absorber_stroke: float = Field(description="Peak absorber stroke, m.")
+    absorber_stroke: float = Field(description="Peak absorber stroke (the tuned ones' worst), m.")
+    station_acceleration: float | None = Field(
+        None,
+        description="With `max_station_acceleration`: the worst station's peak acceleration, "
+        "m/s^2.",
+    )
 
 
 class Baselines(_Model):
@@ -271,8 +531,14 @@ class ModelCheck(_Model):
 class FrontPoint(_Model):
     """One design of the mass-objective Pareto front."""
 
-    absorber: Absorber
+    absorber: Absorber = Field(description="The (first tuned) absorber.")
     objective: float
+    absorbers: list[Absorber] | None = Field(
+        None, description="With several tuned absorbers: each, in `tune` order."
+    )
+    total_mass: float | None = Field(
+        None, description="With several tuned absorbers: their mass in all, kg."
+    )
 
 
 class HistoryPoint(_Model):
@@ -315,11 +581,17 @@ class WorstCase(_Model):
 class DesignResult(_Model):
     """The tuned absorber and how good it is."""
 
-    absorber: Absorber
+    absorber: Absorber = Field(description="The tuned absorber (with `tune`: the first).")
+    absorbers: list[Absorber] = Field(
+        default_factory=list,
+        description="Every tuned absorber, in `tune` order (empty in results stored before v1.1).",
+    )
     objective: float = Field(description="Full-accuracy aggregated objective of `absorber`.")
     baselines: Baselines
     reduction: float = Field(description="1 - objective / baselines.no_absorber.")
-    absorber_stroke: float = Field(description="Worst peak stroke over scenarios, m.")
+    absorber_stroke: float = Field(
+        description="Worst peak stroke over scenarios (and over the tuned absorbers), m."
+    )
     feasible: bool
     scenarios: list[ScenarioValue]
     front: list[FrontPoint] | None = None
@@ -346,15 +618,27 @@ class DesignResult(_Model):
     )
 
 
+def _no_ranges(i: int, scn: Scenario, what: str) -> None:
+    """Refuse a range of scenario i for `what` (the worst case over a continuum is v1's)."""
+    if scn.ranges:
+        field, _ = scn.ranges[0]
+        raise ValueError(
+            f"scenarios[{i}].{field} is a range: a worst case over ranges tunes the one "
+            f"absorber of `subsystem` on its own quantity (v1), not with {what}"
+        )
+
+
 def log_box(problem: DesignProblem) -> tuple[list[float], list[float], list[bool]]:
-    """Log-scale box ``(lo, hi, free)`` per variable; a zero damping bound maps to a tiny one.
+    """Log-scale box ``(lo, hi, free)`` per variable (mass, stiffness, damping of each tuned
+    absorber in turn); a zero damping bound maps to a tiny one.
 
     Zero lies at minus infinity in log scale: a damping lower bound of 0 is searched from
     ``1e-6 * hi`` (a damping ratio of about a millionth of the upper one); damping bounds
     ``[0, 0]`` fix it at exactly 0 (log -inf).
     """
     lo, hi, free = [], [], []
-    for a, b in problem.bounds.as_rows():
+    rows = [r for i in range(len(problem.tuned)) for r in problem.bounds_of(i).as_rows()]
+    for a, b in rows:
         if b == 0.0:  # damping fixed at zero: minus infinity in log scale, exp gives 0
             lo.append(-math.inf)
             hi.append(-math.inf)

@@ -18,21 +18,20 @@ def grid_optimum(problem: DesignProblem, points: int = 100, polish: int = 5) -> 
     """Best feasible aggregated objective over a grid of `points` per free variable.
 
     The `polish` best grid points are refined by Nelder-Mead on the full-accuracy objective
-    (infeasible designs, by the stroke limit, count as infinitely bad).
+    (infeasible designs, by the problem's limits, count as infinitely bad).
     """
     ev = Evaluator(problem.model_copy(update={"time_limit": 1e6, "max_evaluations": None}))
     lo, hi = ev.lo[ev.free], ev.hi[ev.free]
     axes = [np.linspace(a, b, points) for a, b in zip(lo, hi, strict=True)]
     z = np.array(list(itertools.product(*axes)))
     designs = ev.to_design(z)
-    obj, stroke = ev.screen(designs)
-    obj = np.where(ev.feasible_mask(stroke), obj, np.inf)
-    limit = problem.max_absorber_stroke
+    obj, excess = ev.screen(designs)
+    obj = np.where(ev.feasible_mask(excess), obj, np.inf)
 
     def f(zz: np.ndarray) -> float:
         d = ev.to_design(zz)[0]
-        v = evaluate(problem, (float(d[0]), float(d[1]), float(d[2])))
-        return v.objective if v.feasible(limit) else np.inf
+        v = evaluate(problem, tuple(float(x) for x in d))
+        return v.objective if v.feasible() else np.inf
 
     best = float(np.min(obj))
     for i in np.argsort(obj)[:polish]:

@@ -43,7 +43,7 @@ ROBUST_RTOL = 1e-4
 #: Most optimisations (growths of the active set).
 MAX_ROUNDS = 8
 
-Design = tuple[float, float, float]
+Design = tuple[float, ...]
 
 
 NOMINAL = (1.0, 1.0, 1.0)
@@ -122,7 +122,7 @@ def middle(problem: DesignProblem, i: int) -> Point:
 
 def _channels(problem: DesignProblem) -> list[str]:
     j = problem.subsystem
-    return [f"subsystems[{j}].{problem.objective}", f"subsystems[{j}].absorber_stroke"]
+    return [f"subsystems[{j}].{problem.quantity}", f"subsystems[{j}].absorber_stroke"]
 
 
 def _peaks(scn: Scenario, names: list[str]) -> np.ndarray:

@@ -55,7 +55,7 @@ def dominant_frequency(problem: DesignProblem) -> tuple[float, str]:
             "velocity": s * follow,
             "acceleration": s**2 * follow,
             "relative_displacement": follow - 1.0,
-        }[problem.objective]
+        }[problem.quantity]
         weight = np.abs(y.a[0] * gain)
         k = int(np.argmax(weight))
         if weight[k] > best:
@@ -89,7 +89,7 @@ def explain(problem: DesignProblem, objective: float, bare: float, mass: float) 
     f_d, what = dominant_frequency(problem)
     ratio = f_s / f_d if f_d > 0 else math.inf
     parts = [
-        f"no absorber within the bounds lowers the peak {problem.objective.replace('_', ' ')} "
+        f"no absorber within the bounds lowers the peak {problem.quantity.replace('_', ' ')} "
         f"by {100 * MIN_BENEFIT:g} % or more (best {objective:.6g}, bare subsystem "
         f"{bare:.6g})."
     ]
@@ -113,7 +113,7 @@ def explain(problem: DesignProblem, objective: float, bare: float, mass: float) 
     else:
         parts.append(f"{base}, near it, yet no tuning within the bounds lowers the peak.")
     dh = den_hartog(sub, mass)
-    (k_lo, k_hi), (c_lo, c_hi) = problem.bounds.stiffness, problem.bounds.damping
+    (k_lo, k_hi), (c_lo, c_hi) = problem.bounds_of(0).stiffness, problem.bounds_of(0).damping
     where = []
     if not k_lo <= dh.stiffness <= k_hi:
         side = "below" if dh.stiffness < k_lo else "above"

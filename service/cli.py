@@ -207,12 +207,18 @@ def _worst_rows(res: DesignResult) -> list[tuple[str, str]]:
 
 def design_table(res: DesignResult, quantity: str) -> str:
     """A text summary of a design result whose objective is the peak of `quantity`."""
-    ab = res.absorber
     u = text.unit(quantity)
+    tuned = res.absorbers if len(res.absorbers) > 1 else [res.absorber]
     rows = [
-        ("absorber mass", f"{ab.mass:.6g} kg"),
-        ("absorber stiffness", f"{ab.stiffness:.6g} N/m"),
-        ("absorber damping", f"{ab.damping:.6g} N s/m"),
+        row
+        for i, ab in enumerate(tuned)
+        for row in (
+            (f"absorber{f' {i}' if len(tuned) > 1 else ''} mass", f"{ab.mass:.6g} kg"),
+            (f"absorber{f' {i}' if len(tuned) > 1 else ''} stiffness", f"{ab.stiffness:.6g} N/m"),
+            (f"absorber{f' {i}' if len(tuned) > 1 else ''} damping", f"{ab.damping:.6g} N s/m"),
+        )
+    ]
+    rows += [
         (f"peak {quantity.replace('_', ' ')}", f"{res.objective:.6g} {u}"),
         ("no absorber", f"{res.baselines.no_absorber:.6g} {u}"),
         ("Den Hartog (same mass)", f"{res.baselines.den_hartog:.6g} {u}"),
@@ -260,7 +266,7 @@ def _optimize(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(res.model_dump(mode="json")))
     else:
-        print(design_table(res, problem.objective))
+        print(design_table(res, problem.quantity))
     if args.plot:
         _save(plots.design(problem, res, _stem(args.problem)), args.plot)
     return 0
@@ -309,17 +315,17 @@ def _main_job(args: argparse.Namespace) -> int:
         model = problem.scenarios[0].load_model
         res = study.tuned[load_models.MODELS.index(model)] if name == "crane_cab" else None
         res = res or optimize(problem)
-        print(f"\nOptimised absorber: examples/{name}.json ({problem.objective}, {res.method})")
-        print(design_table(res, problem.objective))
+        print(f"\nOptimised absorber: examples/{name}.json ({problem.quantity}, {res.method})")
+        print(design_table(res, problem.quantity))
         plots.save(plots.design(problem, res, name), str(out / f"{name}.png"))
         if res.detuning:
             plots.save(plots.detuning(res, name), str(out / f"{name}_detuning.png"))
     print("\nThe crane cab (load 1.2 x the girder) tuned under each load model, each design")
-    print(f"evaluated under every model ({crane.objective}):")
-    print(load_models.cross_table(study, crane.objective))
+    print(f"evaluated under every model ({crane.quantity}):")
+    print(load_models.cross_table(study, crane.quantity))
     title = "Crane cab: tuned under each load model, evaluated under each"
     plots.save(
-        load_models.cross_figure(study, crane.objective, title),
+        load_models.cross_figure(study, crane.quantity, title),
         str(out / "crane_cab_load_models.png"),
     )
     ratio = load_models.threshold(crane.scenarios[0].model_copy(update={"modes": 8}), lo=1e-3)
@@ -345,8 +351,8 @@ def _structures(out: Path) -> None:
         problem = _load_problem(str(EXAMPLES / f"{name}.json"))
         res = optimize(problem)
         print(f"\nOptimised absorber: examples/{name}.json, {what}")
-        print(f"({problem.objective}, {res.method})")
-        print(design_table(res, problem.objective))
+        print(f"({problem.quantity}, {res.method})")
+        print(design_table(res, problem.quantity))
         plots.save(plots.design(problem, res, name), str(out / f"{name}.png"))
         plots.save(plots.mode_shapes(problem.scenarios[0]), str(out / f"{name}_modes.png"))
         title = f"{what}: peak deflection along the beam"

@@ -314,7 +314,7 @@ def _load_model_study(out: Path) -> list[Value]:
     subsystem response differs from the full model's by more than 5 %."""
     crane_problem = DesignProblem.model_validate_json((EXAMPLES / "crane_cab.json").read_text())
     study = load_models.cross(crane_problem)
-    objective = crane_problem.objective
+    objective = crane_problem.quantity
     fig = load_models.cross_figure(
         study, objective, "Crane cab: tuned and evaluated per load model"
     )

@@ -17,8 +17,8 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from optim import DesignProblem, DesignResult
-from optim.baselines import den_hartog
-from optim.evaluate import with_absorber
+from optim.baselines import classical
+from optim.evaluate import place, with_absorber
 from optim.robust import at_worst
 from service.text import unit
 from solver import Coupling, Scenario, SimulationResult, closed_form, simulate
@@ -90,24 +90,30 @@ def envelope(res: SimulationResult, title: str) -> Figure:
 
 def design(problem: DesignProblem, res: DesignResult, title: str) -> Figure:
     """The objective's history in scenario 0 (with ranges or tolerances: at the worst
-    point): no absorber, Den Hartog (same mass), optimum."""
+    point): without the tuned absorbers, Den Hartog's tuning (same masses), optimum."""
     j = problem.subsystem
     scn = at_worst(problem, res.worst_case)
-    dh = den_hartog(problem.scenarios[0].subsystems[j], res.absorber.mass)  # (nominal)
-    ab = res.absorber
+    tuned = res.absorbers or [res.absorber]
+    design = tuple(x for a in tuned for x in (a.mass, a.stiffness, a.damping))
     cases = {
         f"no absorber ({res.baselines.no_absorber:.4g})": None,
-        f"Den Hartog ({res.baselines.den_hartog:.4g})": (dh.mass, dh.stiffness, dh.damping),
-        f"optimum ({res.objective:.4g})": (ab.mass, ab.stiffness, ab.damping),
+        f"Den Hartog ({res.baselines.den_hartog:.4g})": classical(problem, design)["den_hartog"],
+        f"optimum ({res.objective:.4g})": design,
     }
     fig = Figure(figsize=(9, 4.5))
     ax = fig.subplots()
+    o = problem.objective
     for label, d in cases.items():
-        r = simulate(with_absorber(scn, j, d), samples=SAMPLES)
+        s = place(problem, 0, d) if problem.general else with_absorber(scn, j, d)
+        r = simulate(s, samples=SAMPLES)
         assert r.series is not None
-        ax.plot(r.series.time, getattr(r.series.subsystems[j], problem.objective), label=label)
+        if isinstance(o, str):
+            y = getattr(r.series.subsystems[j], o)
+        else:
+            y = getattr(r.series.stations[o.station], o.quantity)
+        ax.plot(r.series.time, y, label=label)
     ax.set_xlabel("time (s)")
-    ax.set_ylabel(f"{problem.objective.replace('_', ' ')} ({unit(problem.objective)})")
+    ax.set_ylabel(f"{problem.quantity.replace('_', ' ')} ({unit(problem.quantity)})")
     caption = None
     if res.status.value == "no_benefit":  # the reason, below the axes
         title += ": no absorber within the bounds helps"

@@ -10,7 +10,10 @@ read and write channels only through these functions.
 
 from __future__ import annotations
 
-from solver.models import QUANTITIES, Scenario
+import numpy as np
+from numpy.typing import NDArray
+
+from solver.models import QUANTITIES, Peak, Scenario, SimulationResult
 
 #: Output channels per subsystem, in `solver.models.QUANTITIES` order.
 PER_SUBSYSTEM = len(QUANTITIES)
@@ -64,3 +67,27 @@ def total(scn: Scenario) -> int:
     """Number of output channels of `scn`."""
     extra = sum(max(len(s.fitted) - 1, 0) for s in scn.subsystems)
     return count(len(scn.subsystems), len(scn.stations), len(scn.beam_absorbers)) + extra
+
+
+def peaks(r: SimulationResult, scn: Scenario) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Every peak of `r` (the result of `scn`) and its time, s, in channel order (a channel
+    the result leaves out, a subsystem's absorber stroke without absorber: 0 at t = 0)."""
+    values, times = np.zeros(total(scn)), np.zeros(total(scn))
+
+    def put(ch: int, pk: Peak | None) -> None:
+        if pk is not None:
+            values[ch], times[ch] = pk.value, pk.time
+
+    put(MIDSPAN, r.beam.midspan_deflection)
+    J = len(scn.subsystems)
+    for j, (sub, strokes) in enumerate(zip(r.subsystems, absorber_strokes(scn), strict=True)):
+        for q in QUANTITIES:
+            put(channel(j, q), getattr(sub.peaks, q))
+        for ch, ab in zip(strokes, sub.absorbers, strict=True):
+            put(ch, ab.stroke)
+    for k, st in enumerate(r.beam.stations):
+        put(station(J, k, "deflection"), st.deflection)
+        put(station(J, k, "acceleration"), st.acceleration)
+    for i, tmd in enumerate(r.beam_absorbers):
+        put(beam_absorber(J, len(scn.stations), i), tmd.stroke)
+    return values, times

@@ -921,8 +921,9 @@ QUANTITIES: tuple[str, ...] = get_args(Quantity)
 
 def unit_of(quantity: str) -> str:
     """SI unit of a reported quantity (a subsystem's, or a station's deflection or
-    acceleration)."""
-    return {"velocity": "m/s", "acceleration": "m/s^2"}.get(quantity, "m")
+    acceleration; a result field's name, ``stations[0].acceleration``, also)."""
+    name = quantity.rsplit(".", 1)[-1]
+    return {"velocity": "m/s", "acceleration": "m/s^2"}.get(name, "m")
 
 
 class SubsystemPeaks(_Model):

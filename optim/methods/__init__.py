@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from optim.evaluate import Evaluator
+from optim.evaluate import Design, Evaluator
 from optim.methods._auto import run_auto
 from optim.methods._base import Outcome
 from optim.methods._ipopt import run_ipopt
@@ -22,7 +22,6 @@ from optim.methods._optuna import run_optuna
 from optim.methods._pareto import run_pareto
 from optim.methods._slp import run_slp
 
-Design = tuple[float, float, float]
 Run = Callable[[Evaluator, list[Design]], Outcome]
 
 METHODS: dict[str, Run] = {

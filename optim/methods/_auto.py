@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from optim.evaluate import Evaluator
-from optim.methods._base import Design, Outcome, den_hartog_start
+from optim.methods._base import Design, Outcome, den_hartog_start, masses
 from optim.methods._ipopt import run_ipopt
 from optim.methods._optuna import run_optuna
 
@@ -25,7 +23,7 @@ def run_auto(ev: Evaluator, starts: list[Design]) -> Outcome:
     # the global search's best, then Den Hartog's tuning with the heaviest absorber allowed
     # (the engineer's classic, and another basin than the search's runner-up, which mostly
     # shares the best's), then the search's others
-    heavy = den_hartog_start(ev, float(np.exp(ev.hi[0])))
+    heavy = den_hartog_start(ev, masses(ev, 1.0))
     polish = run_ipopt(ev, _distinct([*found.candidates[:1], heavy, *found.candidates[1:]], POLISH))
     return Outcome(
         found.candidates + polish.candidates,

@@ -6,11 +6,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from optim.baselines import den_hartog
-from optim.evaluate import Evaluator, Verified
+from optim.baselines import den_hartog, host
+from optim.evaluate import Design, Evaluator, Verified
 from optim.problem import FrontPoint
-
-Design = tuple[float, float, float]
 
 
 @dataclass(frozen=True)
@@ -32,31 +30,30 @@ class Outcome:
 STROKE_MARGIN = 1e-7
 
 
-def better(a: Verified, b: Verified | None, limit: float | None) -> bool:
+def better(a: Verified, b: Verified | None) -> bool:
     """Whether `a` beats `b`: feasible first, then lower objective, else lower violation."""
     if b is None:
         return True
-    fa, fb = a.feasible(limit), b.feasible(limit)
+    fa, fb = a.feasible(), b.feasible()
     if fa != fb:
         return fa
     if fa:
         return a.objective < b.objective
-    return a.violation(limit) < b.violation(limit)
+    return a.violation() < b.violation()
 
 
-def best_of(pool: list[Verified], limit: float | None) -> Verified:
+def best_of(pool: list[Verified]) -> Verified:
     """The design of a non-empty `pool` that beats every other one (`better`)."""
     best = pool[0]
     for v in pool[1:]:
-        if better(v, best, limit):
+        if better(v, best):
             best = v
     return best
 
 
 def design(x: np.ndarray) -> Design:
     """A physical design as a tuple of floats."""
-    m, k, c = (float(v) for v in np.asarray(x, float).ravel())
-    return (m, k, c)
+    return tuple(float(v) for v in np.asarray(x, float).ravel())
 
 
 def random_starts(ev: Evaluator, n: int, seed: int) -> list[Design]:
@@ -67,11 +64,24 @@ def random_starts(ev: Evaluator, n: int, seed: int) -> list[Design]:
     return [design(d) for d in ev.to_design(lo + u * (hi - lo))]
 
 
-def den_hartog_start(ev: Evaluator, mass: float) -> Design:
-    """Den Hartog's tuning for absorber `mass` (kg), clipped into the box."""
+def den_hartog_start(ev: Evaluator, mass: float | list[float]) -> Design:
+    """Den Hartog's tuning of each tuned absorber for its `mass` (kg; one for all, or one
+    each), clipped into the box: on its subsystem, or (a beam absorber) on the beam's mode
+    that moves most where it sits, as a subsystem of that mode's effective mass and frequency."""
     p = ev.problem
-    ab = den_hartog(p.scenarios[0].subsystems[p.subsystem], mass)
-    return design(ev.to_design(ev.to_z(np.array([ab.mass, ab.stiffness, ab.damping])))[0])
+    scn = p.scenarios[0]
+    masses = mass if isinstance(mass, list) else [mass] * len(p.tuned)
+    parts: list[float] = []
+    for ref, m in zip(p.tuned, masses, strict=True):
+        ab = den_hartog(host(scn, ref), m)
+        parts += [ab.mass, ab.stiffness, ab.damping]
+    return design(ev.to_design(ev.to_z(np.array(parts)))[0])
+
+
+def masses(ev: Evaluator, where: float) -> list[float]:
+    """Each tuned absorber's mass at `where` of its log box (0 lowest, 1 highest), kg."""
+    lo, hi = ev.lo[0::3], ev.hi[0::3]
+    return [float(np.exp(a + where * (b - a))) for a, b in zip(lo, hi, strict=True)]
 
 
 #: Designs of the seeded Latin-hypercube screen that picks the local methods' starts (at most

@@ -62,7 +62,7 @@ class Exchange:
     def __init__(self, ev: Evaluator, twin: Twin) -> None:
         p = ev.problem
         self.ev, self.twin = ev, twin
-        self.channels = [p.objective] + (
+        self.channels = [p.quantity] + (
             ["absorber_stroke"] if p.max_absorber_stroke is not None else []
         )
         grids = [twin.grid(i) for i in range(len(p.scenarios))]

@@ -23,6 +23,7 @@ import numpy as np
 from optim.evaluate import Evaluator, Verified
 from optim.methods._base import STROKE_MARGIN, Design, Outcome, better, design
 from optim.methods._exchange import Exchange, Placed
+from optim.methods._sampled import run_sampled_ipopt
 from optim.twin import Twin
 
 #: Sample re-refinement rounds per start at most.
@@ -45,7 +46,10 @@ ACCEPTABLE_ITER = 3
 
 
 def run_ipopt(ev: Evaluator, starts: list[Design]) -> Outcome:
-    """IPOPT from each start; every verified iterate is a candidate."""
+    """IPOPT from each start; every verified iterate is a candidate (a general problem's on
+    the sampled closed form, `optim.methods._sampled`)."""
+    if ev.problem.general:
+        return run_sampled_ipopt(ev, starts)
     twin = Twin(ev.problem)
     candidates: list[Design] = []
     messages = []
@@ -68,8 +72,6 @@ def solve_from(
     samples. Passing the same one to several starts lets a later start sample from its first
     round what the earlier ones found, on the same NLP.
     """
-    p = ev.problem
-    limit = p.max_absorber_stroke
     z = z_current = ev.to_z(np.array(start))[0]
     best = ev.verify(start)
     current = best
@@ -90,7 +92,7 @@ def solve_from(
             ev.out_of_budget()  # the budget, not IPOPT, ended the solve
         gap = abs(v.objective - epigraph) / max(v.objective, 1e-300)
         close = gap <= max(AGREEMENT, twin.agreement)
-        if _succeeded(status) and not v.feasible(limit):
+        if _succeeded(status) and not v.feasible():
             close = False  # the stroke peaked where no sample was
         # a design on the trust region's edge (not the box's) may improve further out
         edge = ((z_new <= box[0] + 1e-9) & (box[0] > lo)) | (
@@ -98,7 +100,7 @@ def solve_from(
         )
         z_current, current = z_new, v  # its samples join the set; the next solve starts
         # from the best design
-        if better(v, best, limit):
+        if better(v, best):
             best, z = v, z_new
             if gap <= FAITHFUL:
                 radius = min(2.0 * radius, RADIUS_MAX)

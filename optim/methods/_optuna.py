@@ -21,7 +21,13 @@ DEFAULT_TRIALS = 640
 #: Best screened designs handed on for full-accuracy verification.
 VERIFY = 4
 
+#: The first tuned absorber's parameters (v1's names), then ``absorbers[1].log_mass`` ...
 NAMES = ("log_mass", "log_stiffness", "log_damping")
+
+
+def name(i: int) -> str:
+    """The trial parameter of design variable i."""
+    return NAMES[i % 3] if i < 3 else f"absorbers[{i // 3}].{NAMES[i % 3]}"
 
 
 def run_optuna(ev: Evaluator, starts: list[Design], trials: int | None = None) -> Outcome:
@@ -35,16 +41,19 @@ def run_optuna(ev: Evaluator, starts: list[Design], trials: int | None = None) -
     if p.max_evaluations is not None:  # end in time to verify the best, not by running out
         budget = max(0, min(budget, p.max_evaluations - ev.evaluations - VERIFY))
     study = _study(p.seed, shared)
-    free = [i for i in range(3) if ev.free[i]]
+    free = [i for i in range(ev.free.size) if ev.free[i]]
     dist: dict[str, BaseDistribution] = {
-        NAMES[i]: FloatDistribution(float(ev.lo[i]), float(ev.hi[i])) for i in free
+        name(i): FloatDistribution(float(ev.lo[i]), float(ev.hi[i])) for i in free
     }
     if shared is None or shared.shard == 0:
         for s in starts:
             z = ev.to_z(np.array(s))[0]
-            study.enqueue_trial({NAMES[i]: float(z[k]) for k, i in enumerate(free)})
+            study.enqueue_trial({name(i): float(z[k]) for k, i in enumerate(free)})
     screened: list[tuple[float, float, Design]] = []
-    limit = p.max_absorber_stroke
+    limited = any(
+        x is not None
+        for x in (p.max_absorber_stroke, p.max_station_acceleration, p.max_total_absorber_mass)
+    )
     done = 0
     while done < budget:
         n = min(BATCH, budget - done)
@@ -52,13 +61,13 @@ def run_optuna(ev: Evaluator, starts: list[Design], trials: int | None = None) -
         for _ in range(n):
             ev.poll()
             batch.append(study.ask(dist))
-        z = np.array([[t.params[NAMES[i]] for i in free] for t in batch])
+        z = np.array([[t.params[name(i)] for i in free] for t in batch])
         designs = ev.to_design(z.reshape(n, len(free)))
-        obj, stroke = ev.screen(designs)
-        for t, o, s, d in zip(batch, obj, stroke, designs, strict=True):
-            if limit is not None:
-                t.set_constraint("absorber_stroke", float(s - limit))
-            violation = 0.0 if limit is None else max(0.0, float(s - limit))
+        obj, excess = ev.screen(designs)
+        for t, o, s, d in zip(batch, obj, excess, designs, strict=True):
+            if limited:
+                t.set_constraint("limits", float(s))
+            violation = max(0.0, float(s))
             t.set_user_attr("violation", violation)
             if shared is not None:
                 t.set_user_attr("shard", shared.shard)
@@ -99,9 +108,9 @@ def _others(
     """The finished trials of the shared study (every share's), as screened designs."""
     out = []
     for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)):
-        if t.value is None or any(NAMES[i] not in t.params for i in free):
+        if t.value is None or any(name(i) not in t.params for i in free):
             continue
-        z = np.array([[t.params[NAMES[i]] for i in free]])
+        z = np.array([[t.params[name(i)] for i in free]])
         d = ev.to_design(z.reshape(1, len(free)))[0]
         out.append((float(t.user_attrs.get("violation", 0.0)), float(t.value), design(d)))
     return out

@@ -14,6 +14,7 @@ from optim.evaluate import Evaluator, ShareSpent, Stop, Verified, absorber
 from optim.methods._base import Design, Outcome, best_of, den_hartog_start, screened_starts
 from optim.methods._exchange import Exchange
 from optim.methods._ipopt import solve_from
+from optim.methods._sampled import run_sampled_pareto
 from optim.problem import FrontPoint
 from optim.twin import Twin
 
@@ -27,9 +28,12 @@ def run_pareto(ev: Evaluator, starts: list[Design]) -> Outcome:
     """IPOPT per mass with the mass fixed, from Den Hartog's tuning, from the previous mass's
     best design (continuation along the front) and from the best of a screen at that mass
     (two: from one start, which basin IPOPT ends in can turn on rounding-level differences);
-    the front is what no other dominates."""
+    the front is what no other dominates. A general problem's front is over the tuned
+    absorbers' total mass (`optim.methods._sampled`)."""
     p = ev.problem
-    lo, hi = p.bounds.mass
+    if p.general:
+        return run_sampled_pareto(ev, starts)
+    lo, hi = p.bounds_of(0).mass
     masses = np.geomspace(lo, hi, MASSES) if hi > lo else np.array([lo])
     points: list[Verified] = []
     twin = Twin(p)
@@ -54,14 +58,13 @@ def run_pareto(ev: Evaluator, starts: list[Design]) -> Outcome:
             stopped = stop
         at_m = [v for v in ev.verified if v.design[0] == float(m)]
         if at_m:
-            previous = best_of(at_m, p.max_absorber_stroke)
+            previous = best_of(at_m)
             points.append(previous)
         if stopped is not None:
             break
     if not points:
         raise stopped or Stop("budget exhausted")
-    limit = p.max_absorber_stroke
-    feasible = [v for v in points if v.feasible(limit)] or points
+    feasible = [v for v in points if v.feasible()] or points
     front: list[FrontPoint] = []
     best_so_far = np.inf
     for v in sorted(feasible, key=lambda v: v.design[0]):
@@ -73,7 +76,7 @@ def run_pareto(ev: Evaluator, starts: list[Design]) -> Outcome:
                     objective=v.objective,
                 )
             )
-    top = best_of(points, limit)
+    top = best_of(points)
     message = f"front of {len(front)} designs over {len(points)} of {len(masses)} masses"
     if stopped is not None:
         message += f" ({stopped})"

@@ -18,6 +18,7 @@ import numpy as np
 from optim.evaluate import Evaluator, Verified
 from optim.methods._base import STROKE_MARGIN, Design, Outcome, better, design
 from optim.methods._exchange import Exchange, Placed
+from optim.methods._sampled import run_sampled_slp
 from optim.twin import Twin
 
 #: LP iterations in all at most.
@@ -33,7 +34,10 @@ ROUNDS = 8
 
 
 def run_slp(ev: Evaluator, starts: list[Design]) -> Outcome:
-    """SLP from each start; the best verified design of each is a candidate."""
+    """SLP from each start; the best verified design of each is a candidate (a general
+    problem's on the sampled closed form, `optim.methods._sampled`)."""
+    if ev.problem.general:
+        return run_sampled_slp(ev, starts)
     exchange = Exchange(ev, Twin(ev.problem))  # shared by the starts
     results = [_from(ev, exchange, s) for s in starts]
     return Outcome(
@@ -44,8 +48,6 @@ def run_slp(ev: Evaluator, starts: list[Design]) -> Outcome:
 
 
 def _from(ev: Evaluator, exchange: Exchange, start: Design) -> tuple[Verified, bool, str]:
-    p = ev.problem
-    limit = p.max_absorber_stroke
     best = current = ev.verify(start)
     z = ev.to_z(np.array(best.design))[0]
     iterations, converged, message = 0, False, "iteration limit"
@@ -55,7 +57,7 @@ def _from(ev: Evaluator, exchange: Exchange, start: Design) -> tuple[Verified, b
         fun, lin = exchange.derived("slp", _linearisation, placed)
         z, merit, iterations, closed = _iterate(ev, fun, lin, placed, z, iterations)
         v = current = ev.verify(design(ev.to_design(z)[0]))
-        if better(v, best, limit):
+        if better(v, best):
             best = v
         if closed and abs(v.objective - merit) <= 1e-6 * v.objective:
             converged, message = True, "trust region closed"

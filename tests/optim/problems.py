@@ -19,7 +19,7 @@ def crane_cab(**update: object) -> DesignProblem:
 def fixed_mass(objective: str = "displacement", mass: float = 30.0) -> DesignProblem:
     """The crane cab with its absorber mass fixed."""
     p = crane_cab(objective=objective)
-    return p.model_copy(update={"bounds": p.bounds.model_copy(update={"mass": (mass, mass)})})
+    return p.model_copy(update={"bounds": p.bounds_of(0).model_copy(update={"mass": (mass, mass)})})
 
 
 @functools.cache

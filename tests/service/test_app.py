@@ -242,6 +242,29 @@ def test_optimize_small_budget(client: TestClient) -> None:
     assert res.objective < res.baselines.no_absorber
 
 
+def test_optimize_tunes_several_absorbers_and_names_a_bad_tune(client: TestClient) -> None:
+    """`tune` over HTTP: two absorbers on the cab tuned together (a short budget), each in
+    `absorbers`; a `tune` naming a subsystem that is not there is a 422 naming `tune`."""
+    body = json.loads(json.dumps(PROBLEM_BODY))
+    body["scenarios"][0]["modes"] = 6
+    body.update(
+        tune=[{"subsystem": 0, "absorber": 0}, {"subsystem": 0, "absorber": 1}],
+        method="optuna",
+        max_evaluations=64,
+        time_limit=10.0,
+        max_total_absorber_mass=20.0,
+    )
+    r = client.post("/v1/optimize", json=body)
+    assert r.status_code == 200, r.text
+    res = DesignResult.model_validate(r.json())
+    assert len(res.absorbers) == 2 and res.absorber == res.absorbers[0]
+    assert sum(a.mass for a in res.absorbers) <= 20.0 * (1 + 1e-9)
+    assert res.objective < res.baselines.no_absorber
+    p = _problem(client.post("/v1/optimize", json=dict(body, tune=[{"subsystem": 4}])), 422)
+    assert ["body", "tune"] in [e["loc"] for e in p["errors"]]
+    assert "no index 4" in json.dumps(p["errors"])
+
+
 def test_token_guards_everything_but_health() -> None:
     with TestClient(create_app(Settings(workers=1, job_workers=0, api_token="s3cret"))) as c:
         assert c.get("/health").status_code == 200
