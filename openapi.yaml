@@ -560,6 +560,20 @@ components:
       - stroke
       title: AbsorberResult
       description: The peak stroke of one of a subsystem's absorbers.
+    AbsorberSeries:
+      properties:
+        stroke:
+          items:
+            type: number
+          type: array
+          title: Stroke
+          description: XA_i - X, m.
+      additionalProperties: false
+      type: object
+      required:
+      - stroke
+      title: AbsorberSeries
+      description: Sampled stroke of one of a subsystem's absorbers.
     Axle:
       properties:
         offset:
@@ -2027,6 +2041,13 @@ components:
             type: number
           type: array
           title: Beam Deflection
+        absorbers:
+          items:
+            $ref: '#/components/schemas/AbsorberSeries'
+          type: array
+          title: Absorbers
+          description: 'With several absorbers: each one''s stroke, in order (the
+            first''s is `absorber_stroke`); empty with one or none.'
       additionalProperties: false
       type: object
       required:

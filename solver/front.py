@@ -19,6 +19,7 @@ from solver.models import (
     MAX_SAMPLES,
     QUANTITIES,
     AbsorberResult,
+    AbsorberSeries,
     BeamAbsorberResult,
     BeamAbsorberSeries,
     BeamResult,
@@ -258,7 +259,9 @@ def _result(
             hist = {name: series[base + i].tolist() for i, name in enumerate(QUANTITIES)}
             if not sub.fitted:
                 hist.pop("absorber_stroke")
-            sub_series.append(SubsystemSeries(**hist))
+            several = len(sub.fitted) > 1
+            each = [AbsorberSeries(stroke=series[c].tolist()) for c in strokes_of[j] if several]
+            sub_series.append(SubsystemSeries(**hist, absorbers=each))
     J = len(scn.subsystems)
 
     def peak(c: int) -> Peak:

@@ -982,6 +982,12 @@ class BeamResult(_Model):
     )
 
 
+class AbsorberSeries(_Model):
+    """Sampled stroke of one of a subsystem's absorbers."""
+
+    stroke: list[float] = Field(description="XA_i - X, m.")
+
+
 class SubsystemSeries(_Model):
     """Sampled histories of one subsystem."""
 
@@ -991,6 +997,11 @@ class SubsystemSeries(_Model):
     relative_displacement: list[float]
     absorber_stroke: list[float] | None = None
     beam_deflection: list[float]
+    absorbers: list[AbsorberSeries] = Field(
+        default_factory=list,
+        description="With several absorbers: each one's stroke, in order (the first's is "
+        "`absorber_stroke`); empty with one or none.",
+    )
 
 
 class StationSeries(_Model):

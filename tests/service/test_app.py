@@ -66,6 +66,15 @@ def test_simulate_reports_each_absorber(client: TestClient) -> None:
     assert len(got["absorbers"]) == 2
     assert got["absorbers"][0]["stroke"] == got["peaks"]["absorber_stroke"]
     assert got["absorbers"][1]["stroke"]["value"] > 0.0
+    csv = client.post("/v1/simulate/series", json=body, params={"samples": 5})
+    assert csv.status_code == 200, csv.text
+    header, *rows = csv.text.splitlines()
+    names = header.split(",")
+    col = names.index("subsystems[0].absorbers[1].stroke")
+    assert names[col - 1] == "subsystems[0].beam_deflection"  # after the subsystem's own
+    want = simulate(Scenario.model_validate(body), samples=5).series
+    assert want is not None
+    assert [float(row.split(",")[col]) for row in rows] == want.subsystems[0].absorbers[1].stroke
 
 
 @pytest.mark.parametrize(

@@ -316,8 +316,9 @@ def test_liveness_readiness_and_the_series_cap() -> None:
         assert csv.status_code == 200 and csv.headers["content-type"].startswith("text/csv")
         head, *rows = csv.text.splitlines()
         assert head.split(",") == ["time", "midspan_deflection"] + [
-            f"subsystems[0].{q}" for q in series["subsystems"][0]
-        ]
+            f"subsystems[0].{q}" for q in series["subsystems"][0] if q != "absorbers"
+        ]  # (`absorbers`: each one's stroke with several, here none)
+        assert series["subsystems"][0]["absorbers"] == []
         table = np.loadtxt(rows, delimiter=",")
         assert table.shape == (1250, 8)
         assert table[:, 0].tolist() == series["time"]  # the same numbers, every digit

@@ -81,6 +81,20 @@ def test_converged_modes_weigh_every_absorber() -> None:
     assert len(strokes) == 3 and set(strokes) <= {v for v, _ in _peaks_of(res)}
 
 
+def test_the_series_carry_every_absorber() -> None:
+    """With several absorbers each one's sampled stroke (the first is `absorber_stroke`'s),
+    bounded by its peak; with one, none past `absorber_stroke` (v1's series)."""
+    res = simulate(_scenario(THREE), samples=33)
+    assert res.series is not None
+    sub = res.series.subsystems[0]
+    assert [len(a.stroke) for a in sub.absorbers] == [33, 33, 33]
+    assert sub.absorbers[0].stroke == sub.absorber_stroke
+    for a, peak in zip(sub.absorbers, res.subsystems[0].absorbers, strict=True):
+        assert max(abs(x) for x in a.stroke) <= peak.stroke.value * (1 + 1e-12)
+    one = simulate(_scenario([THREE[0]]), samples=33)
+    assert one.series is not None and one.series.subsystems[0].absorbers == []
+
+
 def test_a_list_of_one_is_the_absorber() -> None:
     listed, single = _scenario([THREE[0]]), _scenario({"absorber": THREE[0]})
     assert listed == single and listed.subsystems[0].absorbers is None

@@ -52,9 +52,10 @@ def _spooled(folder: str, suffix: str) -> tuple[str, BinaryIO]:
 def series_csv(scenario: Scenario, samples: int, time_limit: float, folder: str) -> str:
     """`solver.simulate`'s histories written as CSV to a new file in `folder`, in the pool's
     process; its path. Columns: ``time`` (s), ``midspan_deflection`` (m), then per subsystem
-    ``subsystems[j].<quantity>`` (SI units, `solver.models.SubsystemSeries`), then per
-    station ``stations[k].deflection`` (m) and ``stations[k].acceleration`` (m/s^2), then per
-    beam absorber ``beam_absorbers[i].stroke`` (m)."""
+    ``subsystems[j].<quantity>`` (SI units, `solver.models.SubsystemSeries`) and, with
+    several absorbers, each one's past the first ``subsystems[j].absorbers[i].stroke`` (m),
+    then per station ``stations[k].deflection`` (m) and ``stations[k].acceleration``
+    (m/s^2), then per beam absorber ``beam_absorbers[i].stroke`` (m)."""
     import numpy as np
 
     from solver import simulate
@@ -64,9 +65,12 @@ def series_csv(scenario: Scenario, samples: int, time_limit: float, folder: str)
     names, columns = ["time", "midspan_deflection"], [series.time, series.midspan_deflection]
     for j, sub in enumerate(series.subsystems):
         for quantity, values in sub:
-            if values is not None:
+            if values is not None and quantity != "absorbers":
                 names.append(f"subsystems[{j}].{quantity}")
                 columns.append(values)
+        for i, more in enumerate(sub.absorbers[1:], start=1):  # (the first: absorber_stroke)
+            names.append(f"subsystems[{j}].absorbers[{i}].stroke")
+            columns.append(more.stroke)
     for k, station in enumerate(series.stations):
         for quantity, values in station:
             names.append(f"stations[{k}].{quantity}")
@@ -109,6 +113,7 @@ def _at_most(samples: int, scenario: Scenario, cap: int, hint: str) -> None:
     per_sample = (
         2
         + len(QUANTITIES) * len(scenario.subsystems)
+        + sum(len(s.fitted) for s in scenario.subsystems if len(s.fitted) > 1)
         + 2 * len(scenario.stations)
         + len(scenario.beam_absorbers)
     )
