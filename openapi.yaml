@@ -901,7 +901,7 @@ components:
           anyOf:
           - items:
               oneOf:
-              - $ref: '#/components/schemas/SubsystemAbsorber'
+              - $ref: '#/components/schemas/SubsystemAbsorberRef'
               - $ref: '#/components/schemas/BeamAbsorberRef'
             type: array
             maxItems: 8
@@ -1922,7 +1922,7 @@ components:
       title: Subsystem
       description: Mass-spring-damper mounted on the beam at `position` or riding
         on load `on_load`.
-    SubsystemAbsorber:
+    SubsystemAbsorberRef:
       properties:
         subsystem:
           type: integer
@@ -1939,7 +1939,7 @@ components:
       type: object
       required:
       - subsystem
-      title: SubsystemAbsorber
+      title: SubsystemAbsorberRef
       description: 'Absorber `absorber` of subsystem `subsystem` (the next index past
         its absorbers adds
 

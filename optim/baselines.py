@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 from scipy.optimize import minimize, minimize_scalar
 
 from optim.errors import OptimError
-from optim.problem import DesignProblem, SubsystemAbsorber, Tuned
+from optim.problem import DesignProblem, SubsystemAbsorberRef, Tuned
 from solver.models import Absorber, Scenario, Subsystem
 from solver.system import modes_of
 
@@ -148,7 +148,7 @@ TUNINGS = {
 def host(scn: Scenario, ref: Tuned) -> Subsystem:
     """What a tuned absorber is tuned against: its subsystem, or the beam mode that moves
     most at a beam absorber (``phi^2 / M`` largest among the first three) as a subsystem."""
-    if isinstance(ref, SubsystemAbsorber):
+    if isinstance(ref, SubsystemAbsorberRef):
         return scn.subsystems[ref.subsystem]
     x = scn.beam_absorbers[ref.beam_absorber].position
     modes = modes_of(scn)

@@ -136,17 +136,9 @@ def place(problem: DesignProblem, i: int, design: Design | None) -> Scenario:
     tmds = list(scn.beam_absorbers)
     drop_subs: set[tuple[int, int]] = set()
     drop_tmds: set[int] = set()
-    # added absorbers in index order, so that each one lands at its index
+    # absorbers in index order, so that each one added past a subsystem's lands at its index
     order = sorted(
-        range(len(problem.tuned)),
-        key=lambda n: (
-            (0, 0)
-            if isinstance(problem.tuned[n], BeamAbsorberRef)
-            else (
-                1,
-                problem.tuned[n].absorber,  # type: ignore[union-attr]
-            )
-        ),
+        range(len(problem.tuned)), key=lambda n: getattr(problem.tuned[n], "absorber", 0)
     )
     for n in order:
         ref = problem.tuned[n]
@@ -492,7 +484,10 @@ def evaluate_all(problem: DesignProblem, designs: list[Design | None]) -> list[V
         for i, design in enumerate(designs):
             s = place(problem, k, design)
             tg = Targets.of(problem, s, design is not None)
-            v, t, rivals = _peaks(s, [tg.objective, *tg.limited])
+            # a general problem's targets alone are searched (a 20-mode scenario's stations
+            # and midspan would cost 20 x); a v1 problem keeps every channel's search, whose
+            # rivals (they depend on the channels searched together) seed the twin's samples
+            v, t, rivals = _peaks(s, [tg.objective, *tg.limited] if problem.general else None)
             strokes = [float(v[c]) for c in tg.strokes]
             stroke = max(strokes, default=0.0)
             acc = max((float(v[c]) for c in tg.accelerations), default=None)
@@ -520,10 +515,10 @@ def evaluate_all(problem: DesignProblem, designs: list[Design | None]) -> list[V
     return out
 
 
-def _peaks(scn: Scenario, rows: list[int]) -> tuple[Real, Real, list[list[float]]]:
-    """The peaks of channels `rows` (the others 0) and their times, s, and the rivals' times:
-    the closed form where it applies (its peaks' rivals refine the samples of the
-    gradient-based methods; only `rows` are searched), else `solver.simulate`."""
+def _peaks(scn: Scenario, rows: list[int] | None) -> tuple[Real, Real, list[list[float]]]:
+    """The peaks of channels `rows` (None: all; the others 0) and their times, s, and the
+    rivals' times: the closed form where it applies (its peaks' rivals refine the samples of
+    the gradient-based methods; only `rows` are searched), else `solver.simulate`."""
     try:
         segs = closed_form.segments(scn) if closed_form.applies(scn) else None
     except DefectiveError:
@@ -532,7 +527,7 @@ def _peaks(scn: Scenario, rows: list[int]) -> tuple[Real, Real, list[list[float]
         v, t = channels.peaks(simulate(scn), scn)
         return v, t, [[] for _ in v]
     n = segs[0].outputs.channels
-    wanted = sorted(set(rows))
+    wanted = list(range(n)) if rows is None else sorted(set(rows))
     few = [
         Segment(g.start, g.length, ExpSum(g.outputs.s, g.outputs.q, g.outputs.a[wanted]))
         for g in segs

@@ -48,7 +48,7 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-class SubsystemAbsorber(_Model):
+class SubsystemAbsorberRef(_Model):
     """Absorber `absorber` of subsystem `subsystem` (the next index past its absorbers adds
     one)."""
 
@@ -73,7 +73,7 @@ def _tuned_kind(value: object) -> str:
 #: A tuned absorber. (Union members are tagged in parentheses, which error locations leave
 #: out: `service.fields.field_error`.)
 Tuned = Annotated[
-    Annotated[SubsystemAbsorber, Tag("(subsystem absorber)")]
+    Annotated[SubsystemAbsorberRef, Tag("(subsystem absorber)")]
     | Annotated[BeamAbsorberRef, Tag("(beam absorber)")],
     Discriminator(_tuned_kind),
 ]
@@ -274,7 +274,7 @@ class DesignProblem(_Model):
         return (
             list(self.tune)
             if self.tune is not None
-            else [SubsystemAbsorber(subsystem=self.subsystem)]
+            else [SubsystemAbsorberRef(subsystem=self.subsystem)]
         )
 
     @property
@@ -283,7 +283,7 @@ class DesignProblem(_Model):
         is the objective, no other limit than the stroke's): the batched screen, the casadi
         twin, the baselines and the robust search are v1's; a general problem is evaluated
         by the simulation of each design (`optim.evaluate`)."""
-        v1 = [SubsystemAbsorber(subsystem=self.subsystem)]
+        v1 = [SubsystemAbsorberRef(subsystem=self.subsystem)]
         return (
             self.tuned != v1
             or any(len(s.subsystems[self.subsystem].fitted) > 1 for s in self.scenarios)

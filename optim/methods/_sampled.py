@@ -32,6 +32,7 @@ from optim.methods._base import (
 )
 from optim.problem import FrontPoint
 from solver import closed_form
+from solver.expsum import ExpSum
 
 #: Rounds (sample growth) per start at most.
 ROUNDS = 10
@@ -106,7 +107,8 @@ def _at(segs: list[closed_form.Segment], times: np.ndarray, rows: list[int]) -> 
     which = np.clip(np.searchsorted(starts, times, side="right") - 1, 0, len(segs) - 1)
     for k in np.unique(which):
         mask = which == k
-        out[:, mask] = segs[k].outputs(times[mask] - segs[k].start)[rows]
+        o = segs[k].outputs
+        out[:, mask] = ExpSum(o.s, o.q, o.a[rows])(times[mask] - segs[k].start)
     return out
 
 

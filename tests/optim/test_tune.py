@@ -84,7 +84,7 @@ def test_every_method_takes_three_variables_per_absorber(method: str) -> None:
     """Six free variables: each method ends feasible, better than the bare cab, never worse
     than Den Hartog's tuning it starts from (the gradient-based ones), and its design's values
     are its own simulation's."""
-    budget = 400 if method == "optuna" else 3000  # (TPE's own cost grows with its trials)
+    budget = 400 if method == "optuna" else 1500  # (TPE's own cost grows with its trials)
     p = _free(method=method, max_total_absorber_mass=10.0, max_evaluations=budget)
     res = optimize(p)
     assert res.method == method
