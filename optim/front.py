@@ -56,7 +56,8 @@ SCREENED_STARTS = 2
 def optimize(
     problem: DesignProblem, *, progress: Progress | None = None, study: SharedStudy | None = None
 ) -> DesignResult:
-    """Tune the absorber of `problem`: the best verified design and how good it is.
+    """Tune the absorber of `problem` (or its `tune` set): the best verified design and how
+    good it is.
 
     Parameters
     ----------
@@ -320,6 +321,8 @@ def detuning(problem: DesignProblem, design: Design) -> list[DetuningPoint]:
         for f, v in zip(factors, evaluate_all(problem, [scaled(f) for f in factors]), strict=True)
     ]
     for f in factors:
+        if any(problem.subsystem >= len(s.subsystems) for s in problem.scenarios):
+            break  # a beam-only problem (`tune`, a station objective): no subsystem to detune
         value = evaluate(problem.with_subsystem_stiffness(f), design).objective
         out.append(DetuningPoint(variable="subsystem_stiffness", factor=f, objective=value))
     return out

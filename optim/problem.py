@@ -286,7 +286,10 @@ class DesignProblem(_Model):
         v1 = [SubsystemAbsorberRef(subsystem=self.subsystem)]
         return (
             self.tuned != v1
-            or any(len(s.subsystems[self.subsystem].fitted) > 1 for s in self.scenarios)
+            or any(
+                self.subsystem >= len(s.subsystems) or len(s.subsystems[self.subsystem].fitted) > 1
+                for s in self.scenarios
+            )
             or isinstance(self.objective, StationObjective)
             or self.max_station_acceleration is not None
             or self.max_total_absorber_mass is not None
@@ -356,6 +359,8 @@ class DesignProblem(_Model):
     @field_validator("subsystem")
     @classmethod
     def _subsystem_exists(cls, j: int, info: ValidationInfo) -> int:
+        if info.data.get("tune") is not None:
+            return j  # only a subsystem objective needs it (`_station_exists`)
         for i, scn in enumerate(info.data.get("scenarios") or []):
             if j >= len(scn.subsystems):
                 raise ValueError(
@@ -372,6 +377,15 @@ class DesignProblem(_Model):
     @field_validator("objective")
     @classmethod
     def _station_exists(cls, objective: Objective, info: ValidationInfo) -> Objective:
+        j = info.data.get("subsystem")
+        if isinstance(objective, str) and info.data.get("tune") is not None and j is not None:
+            for i, scn in enumerate(info.data.get("scenarios") or []):
+                if j >= len(scn.subsystems):
+                    raise ValueError(
+                        f"a quantity of `subsystem` {j}, but scenarios[{i}] has "
+                        f"{len(scn.subsystems)} subsystems; name another, or a station's "
+                        "`{station, quantity}`"
+                    )
         if isinstance(objective, StationObjective):
             for i, scn in enumerate(info.data.get("scenarios") or []):
                 _no_ranges(i, scn, "a station objective")

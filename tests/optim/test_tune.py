@@ -239,3 +239,24 @@ def test_several_absorbers_on_the_v1_subsystem_ask_for_tune() -> None:
     p = DesignProblem.model_validate(b)  # the first stays as given, the second is tuned
     scn = place(p, 0, (7.0, 2000.0, 30.0))
     assert [a.mass for a in scn.subsystems[0].fitted] == [5.0, 7.0]
+
+
+def test_a_beam_alone_with_a_tuned_mass_damper_for_a_deck_limit() -> None:
+    """No subsystem: a beam absorber tuned for the midspan station's acceleration; then for
+    its deflection under a deck limit halfway between the bare beam's acceleration and the
+    tuned one's (the limit holds; the detuning table has the damper's stiffness only)."""
+    b = body(tune=[{"beam_absorber": 0}], bounds=TMD_BOX, method="ipopt")
+    b["objective"] = {"station": 0, "quantity": "acceleration"}
+    b["scenarios"][0]["subsystems"] = []
+    free = optimize(DesignProblem.model_validate(b))
+    bare = free.baselines.no_absorber
+    assert free.feasible and free.objective < 0.9 * bare, free.message
+    assert {p.variable for p in free.detuning} == {"absorber_stiffness"}
+    limit = 0.5 * (free.objective + bare)
+    b.update(objective={"station": 0, "quantity": "deflection"}, max_station_acceleration=limit)
+    limited = optimize(DesignProblem.model_validate(b))
+    assert limited.feasible, limited.message
+    value = limited.scenarios[0].station_acceleration
+    assert value is not None and value <= limit * (1 + 1e-9)
+    with pytest.raises(ValidationError, match="a quantity of `subsystem` 0, but scenarios"):
+        DesignProblem.model_validate(dict(b, objective="displacement"))
