@@ -187,6 +187,7 @@ def _ipopt_from(
     mass_rows, fixed_mass = _mass_rows(ev)
     for rounds in range(1, ROUNDS + 1):
         sampler.add(current)
+        sampler.calls = 0  # (every simulation of the round counts: this one, the solve's)
         obj0, ratio0 = sampler.values(z)
         fun = _Values(sampler, ev.dim, obj0.size, ratio0.size)
         zs, ts = ca.MX.sym("z", ev.dim), ca.MX.sym("t", n_t)
@@ -222,7 +223,6 @@ def _ipopt_from(
         )
         t0 = [s.objective / scale * 1.01 for s in current.scenarios]
         box = (np.maximum(lo, z - radius), np.minimum(hi, z + radius))
-        sampler.calls = 0
         sol = solver(
             x0=np.concatenate([z, [max(t0)] if n_t == 1 else t0]),
             lbx=np.concatenate([box[0], np.zeros(n_t)]),
@@ -275,6 +275,7 @@ def _slp_from(ev: Evaluator, start: Design) -> tuple[Verified, bool, str]:
         scale = max(best.objective, 1e-300)
         rho = RHO0
         obj, ratio = sampler.values(z)
+        ev.count(1)
         m0 = merit(obj, ratio, z, scale)
         for _ in range(SLP_STEPS):
             cols = [sampler.values(z + h * e) for e in np.eye(ev.dim)]

@@ -7,6 +7,7 @@ import asyncio
 import json
 import os
 import signal
+import sqlite3
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -65,6 +66,31 @@ def _until(condition: object, what: str, timeout: float = 60.0) -> None:
     while not condition():  # type: ignore[operator]
         assert time.monotonic() < deadline, what
         time.sleep(0.2)
+
+
+def _pause(pid: int, db: Path) -> None:
+    """SIGSTOP process `pid` at a moment it holds no lock on the SQLite store `db`.
+
+    A process stopped inside a transaction keeps the database's lock, and every other
+    process waits for it (SQLite cannot break another process's lock): that would test a
+    stalled database, not the silent worker whose lease lapses. After each stop an exclusive
+    transaction, which no other lock allows, says whether the pause landed between two;
+    else the process runs on for a moment and is stopped again.
+    """
+    for _ in range(200):
+        os.kill(pid, signal.SIGSTOP)
+        con = sqlite3.connect(db, timeout=2.0)
+        try:
+            con.execute("BEGIN EXCLUSIVE")
+            con.rollback()
+            return
+        except sqlite3.OperationalError:
+            pass
+        finally:
+            con.close()
+        os.kill(pid, signal.SIGCONT)
+        time.sleep(0.01)
+    raise AssertionError(f"process {pid} never paused outside a transaction")
 
 
 @pytest.fixture
@@ -430,11 +456,11 @@ def test_a_worker_paused_past_its_lease_is_fenced(tmp_path: Path) -> None:
         job = httpx.post(f"{url}/v1/jobs", json=body, timeout=10).json()["id"]
         _until(attempts(1), "the job never started")
         (first,) = _job_workers(a.pid)
-        os.kill(first, signal.SIGSTOP)
+        _pause(first, db)
         b = start_server(free_port(), db, env=lease)  # requeues the silent job, claims it
         _until(attempts(2), "no second claim", timeout=120)
         (second,) = _job_workers(b.pid)
-        os.kill(second, signal.SIGSTOP)
+        _pause(second, db)
         os.kill(first, signal.SIGCONT)  # its renewal is refused: it stops, and is free again
         _until(attempts(3), "the first worker kept computing its old claim", timeout=90)
         os.kill(second, signal.SIGCONT)
