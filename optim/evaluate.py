@@ -98,6 +98,11 @@ class Verified:
     times: list[list[float]]  # per scenario: times of the objective and limits' peaks, rivals
     excess: float = -1.0
 
+    @property
+    def mass(self) -> float:
+        """The tuned absorbers' mass in all, kg."""
+        return float(sum(self.design[0::3]))
+
     def feasible(self) -> bool:
         """Whether every limit is met (within `LIMIT_RTOL`)."""
         return self.excess <= LIMIT_RTOL

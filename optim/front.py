@@ -7,7 +7,7 @@ from contextlib import AbstractContextManager
 from dataclasses import dataclass
 
 from optim import verdict
-from optim.baselines import TUNINGS, classical
+from optim.baselines import classical
 from optim.evaluate import (
     Evaluator,
     Progress,
@@ -138,12 +138,10 @@ def _robust(
         if done or state.rounds >= MAX_ROUNDS or time.perf_counter() >= end:
             break
     res = report(active, found)
-    sub = problem.scenarios[0].subsystems[problem.subsystem]
-    tuned = {name: tuning(sub, found.best.design[0]) for name, tuning in TUNINGS.items()}
     bare = state.value(None)
     baselines = Baselines(
         no_absorber=bare,
-        **{n: state.value((a.mass, a.stiffness, a.damping)) for n, a in tuned.items()},
+        **{n: state.value(d) for n, d in classical(problem, found.best.design).items()},
     )
     stroke = max(v.absorber_stroke for v in values)
     limit = problem.max_absorber_stroke
@@ -362,7 +360,7 @@ def _limits(problem: DesignProblem, best: Verified) -> str:
     if problem.max_total_absorber_mass is not None:
         said.append(
             f"max_total_absorber_mass = {problem.max_total_absorber_mass} kg (its absorbers "
-            f"weigh {sum(best.design[0::3]):.6g} kg)"
+            f"weigh {best.mass:.6g} kg)"
         )
     return " and ".join(said)
 

@@ -237,7 +237,7 @@ def _ipopt_from(
         v = current = ev.verify(design(ev.to_design(z_new)[0]))
         gap = abs(v.objective - epigraph) / max(v.objective, 1e-300)
         gain = (best.objective - v.objective) / max(best.objective, 1e-300)
-        if better(v, best) and (cap is None or sum(v.design[0::3]) <= cap * (1 + 1e-9)):
+        if better(v, best) and (cap is None or v.mass <= cap * (1 + 1e-9)):
             best, z = v, z_new
             radius = min(2.0 * radius, RADIUS_MAX)
         else:
@@ -370,7 +370,7 @@ def run_sampled_pareto(ev: Evaluator, starts: list[Design]) -> Outcome:
         raise stopped or Stop("no feasible design on the ladder")
     front: list[FrontPoint] = []
     least = np.inf
-    for v in sorted(pool, key=lambda v: (sum(v.design[0::3]), v.objective)):
+    for v in sorted(pool, key=lambda v: (v.mass, v.objective)):
         if v.objective < least:
             least = v.objective
             parts = absorbers(v.design)
@@ -379,7 +379,7 @@ def run_sampled_pareto(ev: Evaluator, starts: list[Design]) -> Outcome:
                     absorber=parts[0],
                     objective=v.objective,
                     absorbers=parts,
-                    total_mass=float(sum(v.design[0::3])),
+                    total_mass=v.mass,
                 )
             )
     top = min(pool, key=lambda v: v.objective)
