@@ -5,7 +5,8 @@ subsystems form a linear time-invariant system driven by the mode shapes under t
 exponentials in time (`solver.modes.Modes.along`: ``sin(m pi v t / l)`` on one pinned span),
 so every history is an `ExpSum`. One-way coupling is solved as a cascade (beam, then each
 subsystem on its base motion); two-way coupling with fixed subsystems as one system of beam
-modes and subsystems.
+modes and subsystems. Consecutive intervals with the same loads on the beam (the spans or an
+imported model's elements, crossed one after another) form a `Run`, solved at once.
 """
 
 from __future__ import annotations
@@ -20,7 +21,16 @@ from numpy.typing import NDArray
 
 from solver.channels import PER_SUBSYSTEM
 from solver.errors import SolverError
-from solver.expsum import Complex, Eigen, ExpSum, Real, concat, respond
+from solver.expsum import (
+    Complex,
+    Eigen,
+    ExpSum,
+    Real,
+    ResonanceError,
+    concat,
+    respond_run,
+    union,
+)
 from solver.flexibility import Influence, flexibility, influence
 from solver.models import Coupling, LoadModel, Scenario
 from solver.system import (
@@ -30,7 +40,6 @@ from solver.system import (
     inertia_ratio,
     mode_shapes,
     modes_of,
-    on_beam,
     subsystem_matrices,
 )
 
@@ -75,18 +84,68 @@ def segments(scn: Scenario, mats: Sequence[SubsystemMatrices] | None = None) -> 
     z_subs = [np.zeros(m.size) for m in mats]
     step = coupled if two_way else cascade
     res = residual(scn)
-    t = _events(scn, res)
     out: list[Segment] = []
-    for t0, t1 in itertools.pairwise(t):
-        length = float(t1 - t0)
-        if length <= 0.0:
-            continue
-        active = on_beam(scn, 0.5 * (t0 + t1))
-        outputs, z_core, z_subs = step(
-            scn, mats, tmds, active, float(t0), z_core, z_subs, length, res
-        )
-        out.append(Segment(float(t0), length, outputs))
+    for run in runs(scn, res):
+        try:
+            solved = [(run, *step(scn, mats, tmds, run, z_core, z_subs, res))]
+        except ResonanceError:  # an input meets a pole on one of its segments: each on its own
+            solved = []
+            for one in run.split():
+                solved.append((one, *step(scn, mats, tmds, one, z_core, z_subs, res)))
+                z_core, z_subs = solved[-1][2], solved[-1][3]
+        for part, outputs, _, _ in solved:
+            out += [
+                Segment(float(t0), float(h), outputs.take(i))
+                for i, (t0, h) in enumerate(zip(part.starts, part.lengths, strict=True))
+            ]
+        z_core, z_subs = solved[-1][2], solved[-1][3]
     return out
+
+
+@dataclass(frozen=True)
+class Run:
+    """Consecutive event intervals with the same loads on the beam: one system whose inputs
+    share their terms (`solver.modes.ModeSet.along` gives every piece of a beam the same
+    exponents and degrees at one speed), solved at once (stacked `ExpSum` coefficients, one
+    block per interval).
+
+    `starts` and `lengths` (s) are the intervals', shape (S,).
+    """
+
+    active: list[int]
+    starts: Real
+    lengths: Real
+
+    @staticmethod
+    def one(active: list[int], t0: float, length: float) -> Run:
+        """A run of the single interval from `t0` of `length` (s)."""
+        return Run(active, np.array([t0]), np.array([length]))
+
+    def split(self) -> list[Run]:
+        """Each interval as a run of its own."""
+        return [
+            Run.one(self.active, t0, h) for t0, h in zip(self.starts, self.lengths, strict=True)
+        ]
+
+
+def runs(scn: Scenario, res: Residual | None = None) -> list[Run]:
+    """The scenario's event intervals (`_events`) grouped into `Run` s."""
+    t = _events(scn, res)
+    t0, lengths = t[:-1], np.diff(t)
+    t0, lengths = t0[lengths > 0.0], lengths[lengths > 0.0]
+    middle = t0 + 0.5 * lengths
+    on = np.empty((t0.size, len(scn.axles)), bool)  # per interval, the loads on the beam
+    for i, ld in enumerate(scn.axles):
+        on[:, i] = (ld.entry_time <= middle) & (
+            middle <= ld.entry_time + scn.beam.length / ld.speed
+        )
+    new = np.ones(t0.size, bool)
+    new[1:] = (on[1:] != on[:-1]).any(axis=1)
+    edges = [*np.flatnonzero(new).tolist(), t0.size]
+    return [
+        Run(np.flatnonzero(on[a]).tolist(), t0[a:b], lengths[a:b])
+        for a, b in itertools.pairwise(edges)
+    ]
 
 
 @dataclass(frozen=True)
@@ -109,28 +168,28 @@ class Residual:
         """The index of point `x` (m) in `points`."""
         return self.points.index(x)
 
-    def loads(self, scn: Scenario, active: list[int], t0: float, length: float) -> ExpSum:
+    def loads(self, scn: Scenario, run: Run) -> ExpSum:
         """``g_p = sum_i P_i R(x_p, xi_i(t))``: the deflection the modes left out add at each
-        point under the loads `active` (forces ``M_i g``) on the segment from `t0` (s)."""
+        point under the loads on the beam (forces ``M_i g``) over the intervals of `run`."""
         count = len(self.points)
         modes = modes_of(scn)
         s, q, a = [], [], []
-        for i in active:
+        for i in run.active:
             ld = scn.axles[i]
             force = ld.mass * scn.gravity
-            x0, v, span = _travel(scn, i, t0, length)
+            x0, v, span = _travel(scn, i, run)
             exps, degree, coef, mode = modes.along(x0, v, span)
             s.append(exps)
             q.append(degree)
-            a.append(-force * self.modal[:, mode] * coef[None, :])
-            middle = x0 + 0.5 * v * length
-            poly = np.array([ln.along(x0, v, ln.piece(middle)) for ln in self.lines])  # (P, 4)
+            a.append(-force * self.modal[:, mode][None] * coef[:, None, :])  # (S, P, K)
+            middle = x0 + 0.5 * v * run.lengths
+            poly = np.stack([ln.along(x0, v, ln.piece(middle)) for ln in self.lines], axis=1)
             s.append(np.zeros(4, complex))
             q.append(np.arange(4))
-            a.append(force * poly.astype(complex))
+            a.append(force * poly.astype(complex))  # (S, P, 4)
         if not s:
             return ExpSum.zero(count)
-        return ExpSum(np.concatenate(s), np.concatenate(q), np.concatenate(a, axis=1)).merged()
+        return ExpSum(np.concatenate(s), np.concatenate(q), np.concatenate(a, axis=-1)).merged()
 
 
 def residual(scn: Scenario) -> Residual | None:
@@ -171,34 +230,36 @@ def _events(scn: Scenario, res: Residual | None) -> Real:
     return np.array(sorted({*t.tolist(), *(min(max(x, 0.0), scn.window) for x in extra)}))
 
 
-def _beam_forcing(scn: Scenario, active: list[int], t0: float, length: float) -> ExpSum:
-    """Modal forcing on the beam state ``[q_1, q_1', q_2, ...]`` before division by 1 + R, on
-    the segment from `t0` of `length` (s)."""
+def _beam_forcing(scn: Scenario, run: Run) -> ExpSum:
+    """Modal forcing on the beam state ``[q_1, q_1', q_2, ...]`` before division by 1 + R,
+    over the intervals of `run`."""
     n = scn.mode_count
     modes = modes_of(scn)
     scale = scn.gravity / modes.mass
-    s, q, a = [], [], []
-    for i in active:
+    s, q, a, rows = [], [], [], []
+    for i in run.active:
         ld = scn.axles[i]
-        exps, degree, coef, mode = modes.along(*_travel(scn, i, t0, length))
-        col = np.zeros((2 * n, exps.size), complex)
-        col[2 * mode + 1, np.arange(exps.size)] = scale[mode] * ld.mass * coef
+        exps, degree, coef, mode = modes.along(*_travel(scn, i, run))
         s.append(exps)
         q.append(degree)
-        a.append(col)
+        a.append(scale[mode] * ld.mass * coef)
+        rows.append(2 * mode + 1)
     if not s:
         return ExpSum.zero(2 * n)
-    out = ExpSum(np.concatenate(s), np.concatenate(q), np.concatenate(a, axis=1))
-    return out if modes.sines else out.merged()  # (sines: one term per mode and load)
+    # the terms of equal exponent and degree (every mode's, every load's) share a column
+    exps, degree, column = union(np.concatenate(s), np.concatenate(q))
+    out = np.zeros((run.lengths.size, 2 * n, exps.size), complex)
+    np.add.at(out.transpose(1, 2, 0), (np.concatenate(rows), column), np.concatenate(a, axis=1).T)
+    return ExpSum(exps, degree, out)
 
 
-def _travel(scn: Scenario, i: int, t0: float, length: float) -> tuple[float, float, int]:
-    """Load i's position at `t0` (m), its speed (m/s) and the span it crosses on the segment
-    (found at the segment's middle, so that a start a rounding short of a support counts)."""
+def _travel(scn: Scenario, i: int, run: Run) -> tuple[Real, float, NDArray[np.int64]]:
+    """Load i's position at each interval's start (m), its speed (m/s) and the piece it
+    crosses on each (found at the interval's middle, so that a start a rounding short of a
+    support counts)."""
     ld = scn.axles[i]
-    x0 = ld.speed * (t0 - ld.entry_time)
-    span = int(modes_of(scn).span(x0 + 0.5 * ld.speed * length))
-    return x0, ld.speed, span
+    x0 = ld.speed * (run.starts - ld.entry_time)
+    return x0, ld.speed, modes_of(scn).span(x0 + 0.5 * ld.speed * run.lengths)
 
 
 def _beam_eigen(omega: Real, zeta: Real, ratio: Real) -> Eigen:
@@ -248,7 +309,7 @@ def _subsystem_outputs(x: ExpSum, y: ExpSum, mats: SubsystemMatrices) -> ExpSum:
     w[5, k] = 1.0  # beam deflection
     out = both.project(w)
     if not out.q.any():  # the derivative keeps the terms
-        out.a[2] = out.a[1] * out.s
+        out.a[..., 2, :] = out.a[..., 1, :] * out.s
         return out
     acc = out.project(np.eye(PER_SUBSYSTEM)[1:2]).derivative()
     return concat(out.project(np.eye(PER_SUBSYSTEM)[[0, 1, 3, 4, 5]]), acc).project(
@@ -272,7 +333,8 @@ def _stations(scn: Scenario, core: Core) -> list[ExpSum]:
 def _base_input(y: ExpSum, mats: SubsystemMatrices) -> ExpSum:
     """Subsystem forcing ``b_y Y + b_v Y'`` on its state channels."""
     if not y.q.any():
-        return ExpSum(y.s, y.q, np.outer(mats.b_y, y.a[0]) + np.outer(mats.b_v, y.a[0] * y.s))
+        a = y.a[..., 0:1, :]
+        return ExpSum(y.s, y.q, mats.b_y[:, None] * a + mats.b_v[:, None] * (a * y.s))
     yy = concat(y, y.derivative())
     return yy.project(np.stack([mats.b_y, mats.b_v], axis=1))
 
@@ -282,15 +344,18 @@ def _riding_base(
 ) -> ExpSum:
     """``Y = sum_m q_m(t) phi_m(x(t))`` under a moving point, with ``phi_m(x(t)) =
     Re sum_r coef[r] t**degree[r] exp(exps[r] t)`` over terms r of mode ``mode[r]``
-    (`ModeSet.along`): ``Re u Re w = (Re(u w) + Re(u conj(w))) / 2``."""
-    rows = q.a[mode]  # (R, K): the modal coordinate of each shape term
+    (`ModeSet.along`, coefficients per interval (S, R)): ``Re u Re w = (Re(u w) + Re(u conj(w)))
+    / 2``."""
+    rows = q.a[..., mode, :]  # (S, R, K): the modal coordinate of each shape term
     s = np.concatenate([(q.s + exps[:, None]).ravel(), (q.s + np.conj(exps)[:, None]).ravel()])
+    c = coef[..., None]
+    flat = (*rows.shape[:-2], -1)
     a = np.concatenate(
-        [(0.5 * rows * coef[:, None]).ravel(), (0.5 * rows * np.conj(coef)[:, None]).ravel()]
+        [(0.5 * rows * c).reshape(flat), (0.5 * rows * np.conj(c)).reshape(flat)], axis=-1
     )
     p = np.concatenate([(q.q[None, :] + degree[:, None]).ravel()] * 2)
-    keep = a != 0
-    return ExpSum(s[keep], p[keep], a[keep][None]).merged()
+    keep = (a != 0).reshape(-1, a.shape[-1]).any(axis=0)
+    return ExpSum(s[keep], p[keep], a[..., None, keep]).merged()
 
 
 @dataclass(frozen=True)
@@ -299,9 +364,10 @@ class Core:
     and how the beam's deflection is read from it.
 
     `state` is ``z`` (modal displacements and velocities at rows `pq` and `pv`, each mount's
-    states from `offsets`); `ext` is `state`, then with the static correction the loads'
-    residual deflection g at every `Residual` point and its derivative; `weights` maps a
-    point to the weights of `ext`'s channels giving the beam's deflection there (m).
+    states from `offsets`), stacked over a run's intervals; `ext` is `state`, then with the
+    static correction the loads' residual deflection g at every `Residual` point and its
+    derivative; `weights` maps a point to the weights of `ext`'s channels giving the beam's
+    deflection there (m); `ends` the state at each interval's end (S, n).
     """
 
     state: ExpSum
@@ -310,51 +376,42 @@ class Core:
     pv: Real
     offsets: list[int]
     weights: Callable[[float], Real]
+    ends: Real
 
     def deflections(self, xs: Sequence[float]) -> ExpSum:
         """The beam's deflection at points `xs` (m), one channel each."""
         return self.ext.project(np.array([self.weights(x) for x in xs]))
 
-    def end(self, length: float) -> Real:
-        """The state at the segment's end `length` (s)."""
-        return self.state(np.array([length]))[:, 0]
-
 
 def _beam(
-    scn: Scenario,
-    tmds: Sequence[SubsystemMatrices],
-    active: list[int],
-    t0: float,
-    z_core: Real,
-    length: float,
-    res: Residual | None,
+    scn: Scenario, tmds: Sequence[SubsystemMatrices], run: Run, z_core: Real, res: Residual | None
 ) -> Core:
-    """The beam modes and the beam absorbers (matrices `tmds`) on one segment from state
+    """The beam modes and the beam absorbers (matrices `tmds`) over `run` from state
     `z_core`."""
     mounts = [(a.position, m) for a, m in zip(scn.beam_absorbers, tmds, strict=True)]
-    return _system(scn, mounts, active, t0, z_core, length, res)
+    return _system(scn, mounts, run, z_core, res)
 
 
 def _plus(a: ExpSum, b: ExpSum) -> ExpSum:
     """The sum of two signals on the same channels."""
     if not b.s.size:
         return a
+    stack = np.broadcast_shapes(a.a.shape[:-1], b.a.shape[:-1])
+    both = [np.broadcast_to(x.a, (*stack, x.s.size)) for x in (a, b)]
     return ExpSum(
-        np.concatenate([a.s, b.s]), np.concatenate([a.q, b.q]), np.concatenate([a.a, b.a], axis=1)
+        np.concatenate([a.s, b.s]), np.concatenate([a.q, b.q]), np.concatenate(both, axis=-1)
     ).merged()
 
 
 def _system(
     scn: Scenario,
     mounts: Sequence[tuple[float, SubsystemMatrices]],
-    active: list[int],
-    t0: float,
+    run: Run,
     z0: Real,
-    length: float,
     res: Residual | None,
 ) -> Core:
     """The beam modes and the mounts coupled to them (position m, state matrices) as one
-    system ``z' = F z + u`` on the segment from `t0` of `length` (s), solved from `z0`.
+    system ``z' = F z + u`` over the intervals of `run`, solved from `z0`.
 
     A mount's force on the beam is ``F = K (X - Y) + C (X' - Y')`` (N, downward). With the
     static correction (`res`) its point's deflection is ``Y = Y_modes + g + R F`` (`Residual`:
@@ -363,14 +420,14 @@ def _system(
     ``Y'``, a pole at ``(1 + K R) / (C R)``, far above every kept mode (the correction is
     quasi-static). Without mounts the modes are uncoupled and decomposed in closed form."""
     n = scn.mode_count
-    ratio = inertia_ratio(scn, active)
+    ratio = inertia_ratio(scn, run.active)
     modes = modes_of(scn)
-    forcing = _beam_forcing(scn, active, t0, length)
+    forcing = _beam_forcing(scn, run)
     scaled = forcing.a / np.repeat(1.0 + ratio, 2)[:, None]
     total = 2 * n + sum(m.size for _, m in mounts)
     pq, pv = _q_rows(n, total), _q_rows(n, total, 1)
     P = 0 if res is None else len(res.points)
-    g = ExpSum.zero(2 * P) if res is None else res.loads(scn, active, t0, length)
+    g = ExpSum.zero(2 * P) if res is None else res.loads(scn, run)
     if res is not None:
         g = concat(g, g.derivative())  # g, then g' at every point
     # the mount forces as weights of [z, g, g']
@@ -406,11 +463,12 @@ def _system(
                 w += flex[p] @ H
         return w
 
-    u = ExpSum(forcing.s, forcing.q, np.vstack([scaled, np.zeros((total - 2 * n, forcing.s.size))]))
+    rest = np.zeros((*scaled.shape[:-2], total - 2 * n, forcing.s.size))
+    u = ExpSum(forcing.s, forcing.q, np.concatenate([scaled, rest], axis=-2))
     if not mounts:
         eig = _beam_eigen(modes.omega, modes.zeta, ratio)
-        state = respond(eig, u, z0, length)
-        return Core(state, concat(state, g) if P else state, pq, pv, [], weights)
+        state, ends = respond_run(eig, u, z0, run.lengths)
+        return Core(state, concat(state, g) if P else state, pq, pv, [], weights, ends)
     F = np.zeros((total, total))
     i = np.arange(n)
     F[2 * i, 2 * i + 1] = 1.0
@@ -430,8 +488,8 @@ def _system(
     F += into[:, :total]
     if P:
         u = _plus(u, g.project(into[:, total:]))
-    state = respond(Eigen.of(F), u, z0, length)
-    return Core(state, concat(state, g) if P else state, pq, pv, offsets, weights)
+    state, ends = respond_run(Eigen.of(F), u, z0, run.lengths)
+    return Core(state, concat(state, g) if P else state, pq, pv, offsets, weights, ends)
 
 
 def _strokes(scn: Scenario, core: Core, offsets: Sequence[int]) -> list[ExpSum]:
@@ -446,16 +504,15 @@ def _strokes(scn: Scenario, core: Core, offsets: Sequence[int]) -> list[ExpSum]:
     return [core.ext.project(w)]
 
 
-def _base(scn: Scenario, j: int, core: Core, active: list[int], t0: float, length: float) -> ExpSum:
-    """Base motion Y (m) of subsystem j from a segment's `core` on the segment from `t0` of
-    `length` (s)."""
+def _base(scn: Scenario, j: int, core: Core, run: Run) -> ExpSum:
+    """Base motion Y (m) of subsystem j from the `core` of `run`."""
     sub = scn.subsystems[j]
     if sub.mount is not None:
         return core.deflections([sub.mount])
     axle = scn.riding_axle(sub)
-    if axle in active:
+    if axle in run.active:
         q = core.state.project(core.pq)
-        return _riding_base(q, *modes_of(scn).along(*_travel(scn, axle, t0, length)))
+        return _riding_base(q, *modes_of(scn).along(*_travel(scn, axle, run)))
     return ExpSum.zero(1)
 
 
@@ -480,14 +537,21 @@ def base_motions(scn: Scenario, j: int) -> list[tuple[float, float, ExpSum]]:
     z_core = _core_state(scn, tmds)
     res = residual(scn)
     out = []
-    for t0, t1 in itertools.pairwise(_events(scn, res)):
-        if t1 <= t0:
-            continue
-        active = on_beam(scn, 0.5 * (t0 + t1))
-        length = float(t1 - t0)
-        core = _beam(scn, tmds, active, float(t0), z_core, length, res)
-        out.append((float(t0), length, _base(scn, j, core, active, float(t0), length)))
-        z_core = core.end(length)
+    for run in runs(scn, res):
+        try:
+            solved = [(run, _beam(scn, tmds, run, z_core, res))]
+        except ResonanceError:  # as in `segments`
+            solved = []
+            for one in run.split():
+                solved.append((one, _beam(scn, tmds, one, z_core, res)))
+                z_core = solved[-1][1].ends[-1]
+        for part, core in solved:
+            y = _base(scn, j, core, part)
+            out += [
+                (float(t0), float(h), y.take(i))
+                for i, (t0, h) in enumerate(zip(part.starts, part.lengths, strict=True))
+            ]
+            z_core = core.ends[-1]
     return out
 
 
@@ -495,49 +559,46 @@ def cascade(
     scn: Scenario,
     mats: Sequence[SubsystemMatrices],
     tmds: Sequence[SubsystemMatrices],
-    active: list[int],
-    t0: float,
+    run: Run,
     z_core: Real,
     z_subs: list[Real],
-    length: float,
     res: Residual | None = None,
 ) -> tuple[ExpSum, Real, list[Real]]:
-    """One-way segment from the state `z_core` of the beam modes and beam absorbers (matrices
-    `tmds`) and the subsystem states `z_subs` at `t0` (s): the output channels over `length`
-    (s), and the core's and subsystems' states at its end (`res`: the static correction)."""
-    core = _beam(scn, tmds, active, t0, z_core, length, res)
+    """One-way `run` from the state `z_core` of the beam modes and beam absorbers (matrices
+    `tmds`) and the subsystem states `z_subs` at its start: the output channels over its
+    intervals (stacked), and the core's and subsystems' states at its end (`res`: the static
+    correction). Raises `solver.expsum.ResonanceError` as `solver.expsum.respond_run`."""
+    core = _beam(scn, tmds, run, z_core, res)
     parts = [core.deflections([scn.beam.midspan])]
     new_subs, states = [], []
     for j, (mt, x0) in enumerate(zip(mats, z_subs, strict=True)):
-        y = _base(scn, j, core, active, t0, length)
-        x = respond(mt.eigen, _base_input(y, mt), x0, length)
+        y = _base(scn, j, core, run)
+        x, ends = respond_run(mt.eigen, _base_input(y, mt), x0, run.lengths)
         parts.append(_subsystem_outputs(x, y, mt))
-        new_subs.append(x(np.array([length]))[:, 0])
+        new_subs.append(ends[-1])
         states.append(x)
     parts += _stations(scn, core)
     parts += _strokes(scn, core, core.offsets)
     parts += _more_strokes(states, mats)
-    return concat(*parts), core.end(length), new_subs
+    return concat(*parts), core.ends[-1], new_subs
 
 
 def coupled(
     scn: Scenario,
     mats: Sequence[SubsystemMatrices],
     tmds: Sequence[SubsystemMatrices],
-    active: list[int],
-    t0: float,
+    run: Run,
     z_core: Real,
     z_subs: list[Real],
-    length: float,
     res: Residual | None = None,
 ) -> tuple[ExpSum, Real, list[Real]]:
-    """Two-way segment with fixed subsystems, as `cascade`: beam, beam absorbers and
+    """Two-way `run` with fixed subsystems, as `cascade`: beam, beam absorbers and
     subsystems as one system."""
     mounts = [(a.position, m) for a, m in zip(scn.beam_absorbers, tmds, strict=True)]
     for sub, mt in zip(scn.subsystems, mats, strict=True):
         assert sub.mount is not None
         mounts.append((sub.mount, mt))
-    core = _system(scn, mounts, active, t0, np.concatenate([z_core, *z_subs]), length, res)
+    core = _system(scn, mounts, run, np.concatenate([z_core, *z_subs]), res)
     parts = [core.deflections([scn.beam.midspan])]
     B = len(tmds)
     total = core.state.channels
@@ -550,6 +611,6 @@ def coupled(
     parts += _stations(scn, core)
     parts += _strokes(scn, core, core.offsets[:B])
     parts += _more_strokes(states, mats)
-    end = core.end(length)
+    end = core.ends[-1]
     subs = [end[o : o + mt.size] for o, mt in zip(core.offsets[B:], mats, strict=True)]
     return concat(*parts), end[: z_core.size], subs

@@ -905,13 +905,13 @@ def _free(
     z_subs = [y[2 * n + P * j : 2 * n + P * j + mt.size] for j, mt in enumerate(mats)]
     step = closed_form.coupled if scn.coupling == Coupling.two_way else closed_form.cascade
     out, z_beam, z_end = step(
-        scn, mats, [], [], t0, y[: 2 * n], z_subs, length
+        scn, mats, [], closed_form.Run.one([], t0, length), y[: 2 * n], z_subs
     )  # (no beam absorbers)
     end = np.zeros_like(y)
     end[: 2 * n] = z_beam
     for j, (mt, z) in enumerate(zip(mats, z_end, strict=True)):
         end[2 * n + P * j : 2 * n + P * j + mt.size] = z
-    return out, end
+    return out.take(0), end
 
 
 def _fold(

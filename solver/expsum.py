@@ -7,8 +7,12 @@ A real signal on a segment's local time ``t in [0, L]`` is stored as
 for channels ``c``. Only one of each complex-conjugate pair of terms is kept: a real linear
 system maps ``Re u`` to ``Re`` of its response to ``u``, so the representation stays closed under
 the operations used here (linear response, derivative, products with sinusoids).
-Polynomial factors ``t**q`` appear only where an exponent meets a pole (resonance): the
-analytic limit of the response.
+Polynomial factors ``t**q`` appear where an exponent meets a pole (resonance: the analytic
+limit of the response) and where an imported model's cubic shapes are crossed.
+
+Consecutive segments of one system whose inputs share their terms (a run, see
+`solver.closed_form.Run`) are held as one sum with stacked coefficients ``a[i, c, k]``, one
+row block per segment: every operation but evaluation acts on them all at once.
 """
 
 from __future__ import annotations
@@ -45,8 +49,9 @@ class ExpSum:
         (K,) complex array, exponents, 1/s.
     q : ndarray of int, shape (K,)
         (K,) int array, polynomial degrees.
-    a : ndarray of complex, shape (C, K)
-        (C, K) complex array, coefficients in the channel's unit.
+    a : ndarray of complex, shape (C, K) or (S, C, K)
+        Coefficients in the channel's unit; (S, C, K) for S segments of a run sharing the
+        terms (evaluated one at a time, by `take`).
     """
 
     s: Complex
@@ -61,7 +66,11 @@ class ExpSum:
     @property
     def channels(self) -> int:
         """Number of channels."""
-        return int(self.a.shape[0])
+        return int(self.a.shape[-2])
+
+    def take(self, i: int) -> ExpSum:
+        """Segment i of a run's stacked sum (a sum shared by every segment: itself)."""
+        return self if self.a.ndim == 2 else ExpSum(self.s, self.q, self.a[i])
 
     def basis(self, t: Real) -> Complex:
         """``t**q[k] exp(s[k] t)`` on times `t`, shape (K, T)."""
@@ -96,7 +105,7 @@ class ExpSum:
         return ExpSum(
             np.concatenate([self.s, self.s[lower]]),
             np.concatenate([self.q, self.q[lower] - 1]),
-            np.concatenate([self.a * self.s, self.a[:, lower] * self.q[lower]], axis=1),
+            np.concatenate([self.a * self.s, self.a[..., lower] * self.q[lower]], axis=-1),
         ).merged()
 
     def project(self, weights: NDArray[np.floating] | NDArray[np.complexfloating]) -> ExpSum:
@@ -107,18 +116,31 @@ class ExpSum:
         """The same signal with equal ``(s, q)`` terms summed."""
         if self.s.size < 2:
             return self
-        # complex values sort by real then imaginary part
-        order = np.lexsort((self.q, self.s.imag, self.s.real)) if self.q.any() else self.s.argsort()
-        s, q = self.s[order], self.q[order]
-        new = np.empty(s.size, bool)
-        new[0] = True
-        np.not_equal(s[1:], s[:-1], out=new[1:])
-        new[1:] |= q[1:] != q[:-1]
-        if new.all():
+        s, q, inverse = union(self.s, self.q)
+        if s.size == self.s.size:
             return self
-        return ExpSum(
-            s[new], q[new], np.add.reduceat(self.a[:, order], np.flatnonzero(new), axis=1)
-        )
+        return ExpSum(s, q, self.a @ _summing(inverse, s.size))
+
+
+def union(s: Complex, q: Int) -> tuple[Complex, Int, Int]:
+    """The distinct terms ``(s, q)`` (sorted) and, per given term, the index of its own."""
+    # complex values sort by real then imaginary part
+    order = np.lexsort((q, s.imag, s.real)) if q.any() else s.argsort()
+    ss, qq = s[order], q[order]
+    new = np.empty(s.size, bool)
+    new[:1] = True
+    np.not_equal(ss[1:], ss[:-1], out=new[1:])
+    new[1:] |= qq[1:] != qq[:-1]
+    inverse = np.empty(s.size, np.int64)
+    inverse[order] = np.cumsum(new) - 1
+    return ss[new], qq[new], inverse
+
+
+def _summing(inverse: Int, size: int) -> Real:
+    """The 0/1 matrix (K, size) summing term k into column ``inverse[k]`` (``a @`` it)."""
+    into = np.zeros((inverse.size, size))
+    into[np.arange(inverse.size), inverse] = 1.0
+    return into
 
 
 def exp_grid(s: Complex, step: float, n: int) -> Complex:
@@ -130,11 +152,11 @@ def exp_grid(s: Complex, step: float, n: int) -> Complex:
     ``exp(-350)`` are flushed to 0: a product of two such factors stays a normal number
     (subnormal operands slow floating-point arithmetic a hundredfold). Compiled (numba).
     """
-    return _exp_grid(np.ascontiguousarray(s, complex), float(step), int(n))
+    return compiled_exp_grid(np.ascontiguousarray(s, complex), float(step), int(n))
 
 
 @numba.njit("c16[:, ::1](c16[::1], f8, i8)", cache=True)
-def _exp_grid(s: Complex, step: float, n: int) -> Complex:  # pragma: no cover - compiled
+def compiled_exp_grid(s: Complex, step: float, n: int) -> Complex:  # pragma: no cover - compiled
     out = np.empty((n, s.size), np.complex128)
     if n == 0:
         return out
@@ -161,17 +183,22 @@ def re_matmul(g: Complex, a: Complex) -> Real:
 
 
 def concat(*parts: ExpSum) -> ExpSum:
-    """Stack channels of several sums into one sum over the union of their terms."""
-    s = np.concatenate([p.s for p in parts])
-    q = np.concatenate([p.q for p in parts])
+    """Stack channels of several sums into one sum over the union of their terms (a run's
+    stacked sums and single ones alike: the latter hold on every segment)."""
+    s, q, inverse = union(*(np.concatenate([getattr(p, n) for p in parts]) for n in "sq"))
     rows = sum(p.channels for p in parts)
-    a = np.zeros((rows, s.size), complex)
+    stack = np.broadcast_shapes(*(p.a.shape[:-2] for p in parts))
+    a = np.zeros((*stack, rows, s.size), complex)
     r = c = 0
     for p in parts:
-        a[r : r + p.channels, c : c + p.s.size] = p.a
+        cols = inverse[c : c + p.s.size]
+        if (np.diff(np.sort(cols)) > 0).all():  # a merged part: each term its own column
+            a[..., r : r + p.channels, cols] = p.a
+        else:  # terms repeated within the part
+            a[..., r : r + p.channels, :] = p.a @ _summing(cols, s.size)
         r += p.channels
         c += p.s.size
-    return ExpSum(s, q, a).merged()
+    return ExpSum(s, q, a)
 
 
 @dataclass(frozen=True)
@@ -212,50 +239,11 @@ class DefectiveError(SolverError):
     """A state matrix without a well-conditioned eigen-decomposition."""
 
 
-def respond(eig: Eigen, u: ExpSum, z0: Real, length: float) -> ExpSum:
-    """State history of ``z' = F z + u(t)``, ``z(0) = z0`` on ``[0, length]``, exactly.
-
-    Parameters
-    ----------
-    eig : Eigen
-        Decomposition of F (n x n).
-    u : ExpSum
-        Input, n channels (the forcing of each state equation).
-    z0 : ndarray of float, shape (n,)
-        (n,) real initial state.
-    length : float
-        Segment length, s; sets which exponent-pole pairs count as resonant.
-
-    Returns
-    -------
-    The state as an `ExpSum` of n channels. An exponent meeting a pole yields
-    ``t**(q+1) exp(lambda t)`` terms, the analytic limit, never a division by zero.
-    """
+def _resonant(eig: Eigen, u: ExpSum, z0: Real, length: float) -> ExpSum:
+    """State history of ``z' = F z + u(t)``, ``z(0) = z0`` on ``[0, length]`` (s) where an
+    input exponent meets a pole: ``t**(q+1) exp(lambda t)`` terms, the analytic limit
+    (`RESONANCE`), never a division by zero. `u` has n channels, `z0` is real (n,)."""
     n = eig.lam.size
-    if not u.q.any():  # the usual case, compiled; None when an exponent meets a pole
-        cont = np.ascontiguousarray  # (the kernel takes C-ordered arrays)
-        a = _plain_response(
-            cont(eig.V), cont(eig.Vinv), cont(eig.lam), cont(u.s), cont(u.a), cont(z0, float),
-            float(length),
-        )  # fmt: skip
-        if a is not None:
-            keep = eig.lam.imag >= 0
-            s = np.concatenate([u.s, eig.lam[keep]])
-            return ExpSum(s, np.zeros(s.size, np.int64), a).merged()
-    else:  # powers of t in the input (an imported model's cubics), compiled
-        cont = np.ascontiguousarray
-        a = _powered_response(
-            cont(eig.V), cont(eig.Vinv), cont(eig.lam), cont(u.s), cont(u.q), cont(u.a),
-            cont(z0, float), float(length),
-        )  # fmt: skip
-        if a is not None:
-            keep = eig.lam.imag >= 0
-            top = np.repeat(u.q, u.q + 1)
-            first = np.repeat(np.cumsum(u.q + 1) - (u.q + 1), u.q + 1)
-            degree = top - (np.arange(top.size) - first)  # each input's degrees, highest first
-            s = np.concatenate([np.repeat(u.s, u.q + 1), eig.lam[keep]])
-            q = np.concatenate([degree, np.zeros(int(keep.sum()), np.int64)])
-            return ExpSum(s, q, a).merged()
     f = eig.Vinv @ u.a  # modal forcing, (J, K)
     delta = u.s[None, :] - eig.lam[:, None]
     small = np.abs(delta) * max(length, 1e-300) < RESONANCE
@@ -305,77 +293,185 @@ def respond(eig: Eigen, u: ExpSum, z0: Real, length: float) -> ExpSum:
     ).merged()
 
 
+def _terms(eig: Eigen, u: ExpSum) -> tuple[Complex, Int, Int]:
+    """Exponents and degrees of the compiled responses' columns, each distinct: the input
+    terms' and their lower degrees, then the poles with ``Im lam >= 0``; and the column of each
+    input term's degrees from its own down to 0, in that order."""
+    keep = eig.lam.imag >= 0
+    poles = eig.lam[keep]
+    if not u.q.any():
+        s = np.concatenate([u.s, poles])
+        return s, np.zeros(s.size, np.int64), np.arange(u.s.size)
+    top = np.repeat(u.q, u.q + 1)
+    first = np.repeat(np.cumsum(u.q + 1) - (u.q + 1), u.q + 1)
+    degree = top - (np.arange(top.size) - first)  # each input's degrees, highest first
+    s, q, cols = union(np.repeat(u.s, u.q + 1), degree)
+    return np.concatenate([s, poles]), np.concatenate([q, np.zeros(poles.size, np.int64)]), cols
+
+
+class ResonanceError(SolverError):
+    """An input term of a run's segment meets a pole: the run is solved segment by segment."""
+
+
+def respond_run(eig: Eigen, u: ExpSum, z0: Real, lengths: Real) -> tuple[ExpSum, Real]:
+    """State histories of ``z' = F z + u(t)`` on each segment of a run in turn, exactly,
+    each from the state the one before ends in.
+
+    Parameters
+    ----------
+    eig : Eigen
+        Decomposition of F (n x n), the same on every segment.
+    u : ExpSum
+        Input, n channels (the forcing of each state equation), coefficients stacked per
+        segment (S, n, K) or shared (n, K).
+    z0 : ndarray of float, shape (n,)
+        The real state at the run's start.
+    lengths : ndarray of float, shape (S,)
+        Segment lengths, s; they set which exponent-pole pairs count as resonant.
+
+    Returns
+    -------
+    The stacked state histories (S, n, W) and the state at each segment's end (S, n).
+    A single segment where an input exponent meets a pole takes the analytic limit
+    (``t**(q+1) exp(lambda t)`` terms); on a run of several, `ResonanceError` is raised.
+    """
+    S = lengths.size
+    cont = np.ascontiguousarray  # (the kernel takes C-ordered arrays)
+    s, q, cols = _terms(eig, u)
+    a = cont(u.a) if u.a.ndim == 3 else np.repeat(u.a[None], S, axis=0)
+    ok, out, ends = _run_response(
+        cont(eig.V), cont(eig.Vinv), cont(eig.lam), cont(u.s), cont(u.q), a, cont(z0, float),
+        cont(lengths, float), s, q, cols,
+    )  # fmt: skip
+    if ok:
+        return ExpSum(s, q, out), ends
+    if S > 1:
+        raise ResonanceError("an input term meets a pole on a segment of the run")
+    x = _resonant(eig, u.take(0), z0, float(lengths[0]))
+    return ExpSum(x.s, x.q, x.a[None]), x(lengths).T
+
+
+@numba.njit(cache=True)
+def _sparse(M: Complex) -> tuple[Int, Int, Complex]:  # pragma: no cover - compiled
+    """`M`'s nonzeros by rows: row pointers, columns and values (compressed sparse rows)."""
+    n, m = M.shape
+    ptr = np.zeros(n + 1, np.int64)
+    for r in range(n):
+        for c in range(m):
+            if M[r, c] != 0:
+                ptr[r + 1] += 1
+    ptr = np.cumsum(ptr)
+    idx = np.empty(ptr[-1], np.int64)
+    val = np.empty(ptr[-1], np.complex128)
+    i = 0
+    for r in range(n):
+        for c in range(m):
+            if M[r, c] != 0:
+                idx[i], val[i] = c, M[r, c]
+                i += 1
+    return ptr, idx, val
+
+
+@numba.njit(cache=True)
+def _times(
+    M: Complex, sparse: bool, ptr: Int, idx: Int, val: Complex, B: Complex
+) -> Complex:  # pragma: no cover - compiled
+    """``M @ B``: through M's nonzeros (`_sparse`) when `sparse`, else as a dense product."""
+    if not sparse:
+        return M @ B
+    out = np.zeros((M.shape[0], B.shape[1]), np.complex128)
+    for r in range(M.shape[0]):
+        for i in range(ptr[r], ptr[r + 1]):
+            v, c = val[i], idx[i]
+            for w in range(B.shape[1]):
+                out[r, w] += v * B[c, w]
+    return out
+
+
 @numba.njit(
-    "optional(c16[:, ::1])(c16[:, ::1], c16[:, ::1], c16[::1], c16[::1], c16[:, ::1], f8[::1], f8)",
+    "Tuple((b1, c16[:, :, ::1], f8[:, ::1]))(c16[:, ::1], c16[:, ::1], c16[::1], c16[::1],"
+    " i8[::1], c16[:, :, ::1], f8[::1], f8[::1], c16[::1], i8[::1], i8[::1])",
     cache=True,
 )
-def _plain_response(
-    V: Complex, Vinv: Complex, lam: Complex, s: Complex, a: Complex, z0: Real, length: float
-) -> Complex | None:  # pragma: no cover - compiled; run by every closed-form segment
-    """`respond`'s coefficients for inputs without powers: the particular response of each
-    input term, then the homogeneous one of each pole with ``Im lam >= 0`` (doubled when
-    complex); None when an exponent meets a pole (the resonant series)."""
-    f = Vinv @ a  # modal forcing, (J, K)
-    J, K = f.shape
-    c = np.zeros((J, K), np.complex128)
+def _run_response(
+    V: Complex,
+    Vinv: Complex,
+    lam: Complex,
+    s: Complex,
+    q: Int,
+    a: Complex,
+    z0: Real,
+    lengths: Real,
+    s_out: Complex,
+    q_out: Int,
+    cols: Int,
+) -> tuple[bool, Complex, Real]:  # pragma: no cover - compiled; run by every run of segments
+    """`respond_run`'s segments in turn; False when an exponent meets a pole.
+
+    In modal coordinates ``w = V^-1 z`` each input term ``f t**p exp(s t)`` of mode j has the
+    particular response of degrees ``p..0``, ``c_p = f / (s - lam_j)``, ``c_(r-1) = -r c_r /
+    (s - lam_j)``, summed into the columns `cols` of the output terms `s_out`, `q_out`
+    (`_terms`); the homogeneous response of each pole with ``Im lam >= 0`` (doubled when
+    complex) matches the start state. Products with V and V^-1 go through their nonzeros
+    when they are sparse (uncoupled modes: 2 x 2 blocks).
+    """
+    S, n, W = a.shape[0], V.shape[0], s_out.size
+    J, K = lam.size, s.size
+    keep = np.flatnonzero(lam.imag >= 0)
+    width = W - keep.size  # the particular responses' columns
+    vp, vi, vv = _sparse(V)
+    ip, ii, iv = _sparse(Vinv)
+    sparse = vv.size + iv.size < n * n  # a quarter of the two dense products' entries, or less
+    out = np.empty((S, n, W), np.complex128)
+    ends = np.empty((S, n))
+    z = np.empty((n, 1), np.complex128)
+    z[:, 0] = z0
+    modal = np.empty((J, width), np.complex128)
+    wp0 = np.empty((J, 1), np.complex128)
+    ck = np.empty(J, np.complex128)
+    e = np.empty(W, np.complex128)
+    inv = np.empty((J, K), np.complex128)  # 1 / (s_k - lam_j), the same on every segment
+    gap = np.empty((J, K))
     for j in range(J):
         for k in range(K):
-            if f[j, k] != 0:
-                delta = s[k] - lam[j]
-                if abs(delta) * max(length, 1e-300) < RESONANCE:
-                    return None
-                c[j, k] = f[j, k] / delta
-    h = Vinv @ (z0 - (V @ c.sum(axis=1)).real).astype(np.complex128)
-    keep = np.flatnonzero(lam.imag >= 0)
-    out = np.empty((V.shape[0], K + keep.size), np.complex128)
-    out[:, :K] = V @ c
-    for i in range(keep.size):
-        j = keep[i]
-        out[:, K + i] = V[:, j] * (h[j] * (2.0 if lam[j].imag > 0 else 1.0))
-    return out
-
-
-@numba.njit(
-    "optional(c16[:, ::1])(c16[:, ::1], c16[:, ::1], c16[::1], c16[::1], i8[::1], c16[:, ::1],"
-    " f8[::1], f8)",
-    cache=True,
-)
-def _powered_response(
-    V: Complex, Vinv: Complex, lam: Complex, s: Complex, q: Int, a: Complex, z0: Real, length: float
-) -> Complex | None:  # pragma: no cover - compiled; run by every segment of an imported model
-    """`respond`'s coefficients for inputs ``a t**q exp(s t)``: per input term its particular
-    response's degrees ``q..0`` (``c_{p-1} = -p c_p / (s - lam)``), then the homogeneous
-    terms as in `_plain_response`; None when an exponent meets a pole."""
-    f = Vinv @ a  # modal forcing, (J, K)
-    J, K = f.shape
-    width = 0
-    for k in range(K):
-        width += q[k] + 1
-    keep = np.flatnonzero(lam.imag >= 0)
-    out = np.empty((V.shape[0], width + keep.size), np.complex128)
-    wp0 = np.zeros(J, np.complex128)
-    ck = np.empty(J, np.complex128)
-    col = 0
-    for k in range(K):
-        for j in range(J):
-            ck[j] = 0.0
-            if f[j, k] != 0:
-                delta = s[k] - lam[j]
-                if abs(delta) * max(length, 1e-300) < RESONANCE:
-                    return None
-                ck[j] = f[j, k] / delta
-        for p in range(q[k], -1, -1):
-            if p < q[k]:
+            delta = s[k] - lam[j]
+            gap[j, k] = abs(delta)
+            inv[j, k] = 1.0 / delta if delta != 0 else 0.0
+    for i in range(S):
+        f = _times(Vinv, sparse, ip, ii, iv, np.ascontiguousarray(a[i]))  # modal forcing (J, K)
+        modal[:] = 0.0
+        wp0[:] = 0.0
+        col = 0
+        for k in range(K):
+            for j in range(J):
+                ck[j] = 0.0
+                if f[j, k] != 0:
+                    if gap[j, k] * max(lengths[i], 1e-300) < RESONANCE:
+                        return False, out, ends
+                    ck[j] = f[j, k] * inv[j, k]
+            for p in range(q[k], -1, -1):
+                if p < q[k]:
+                    for j in range(J):
+                        ck[j] *= -(p + 1) * inv[j, k]
                 for j in range(J):
-                    ck[j] = -(p + 1) * ck[j] / (s[k] - lam[j])
-            out[:, col] = V @ ck
-            col += 1
-        wp0 += ck
-    h = Vinv @ (z0 - (V @ wp0).real).astype(np.complex128)
-    for i in range(keep.size):
-        j = keep[i]
-        out[:, width + i] = V[:, j] * (h[j] * (2.0 if lam[j].imag > 0 else 1.0))
-    return out
+                    modal[j, cols[col]] += ck[j]
+                col += 1
+            wp0[:, 0] += ck  # the particular response at t = 0: its degree-0 terms
+        out[i, :, :width] = _times(V, sparse, vp, vi, vv, modal)
+        rest = z - _times(V, sparse, vp, vi, vv, wp0).real
+        h = _times(Vinv, sparse, ip, ii, iv, rest)[:, 0]
+        for m in range(keep.size):
+            j = keep[m]
+            out[i, :, width + m] = V[:, j] * (h[j] * (2.0 if lam[j].imag > 0 else 1.0))
+        for w in range(W):
+            e[w] = np.exp(s_out[w] * lengths[i]) * lengths[i] ** q_out[w]
+        for r in range(n):
+            acc = 0.0
+            for w in range(W):
+                acc += (out[i, r, w] * e[w]).real
+            ends[i, r] = acc
+            z[r, 0] = acc
+    return True, out, ends
 
 
 def _factorial(m: int) -> float:

@@ -46,11 +46,10 @@ class Influence:
     edges: Real
     coef: Real
 
-    def piece(self, xi: float) -> int:
-        """Index of the piece holding `xi` (m)."""
-        return int(
-            np.clip(np.searchsorted(self.edges, xi, side="right") - 1, 0, self.coef.shape[0] - 1)
-        )
+    def piece(self, xi: Real) -> NDArray[np.int64]:
+        """Index of the piece holding each `xi` (m)."""
+        p = np.searchsorted(self.edges, np.asarray(xi, dtype=float), side="right") - 1
+        return np.clip(p, 0, self.coef.shape[0] - 1)
 
     def __call__(self, xi: float | Real) -> Real:
         """``G(x, xi)`` at `xi` (m), m/N."""
@@ -60,15 +59,17 @@ class Influence:
         c = self.coef[p]
         return ((c[:, 3] * u + c[:, 2]) * u + c[:, 1]) * u + c[:, 0]
 
-    def along(self, x0: float, v: float, piece: int) -> Real:
-        """``G(x, x0 + v t)`` on `piece` as a polynomial in t: coefficients of ``t**k``,
-        k = 0..3 (m/N per s^k)."""
-        a, h = self.edges[piece], self.edges[piece + 1] - self.edges[piece]
-        u0, du = (x0 - a) / h, v / h
-        out = np.zeros(4)
-        for k, c in enumerate(self.coef[piece]):
+    def along(self, x0: Real, v: float, piece: NDArray[np.int64]) -> Real:
+        """``G(x, x0_i + v t)`` on pieces `piece` from starts `x0` (m, shape (S,)) as
+        polynomials in t: coefficients of ``t**k``, k = 0..3 (m/N per s^k), shape (S, 4)."""
+        a = self.edges[piece]
+        h = self.edges[piece + 1] - a
+        u0, du = (np.asarray(x0, dtype=float) - a) / h, v / h
+        c = self.coef[piece]  # (S, 4)
+        out = np.zeros((u0.size, 4))
+        for k in range(4):
             for m in range(k + 1):  # (u0 + du t)^k
-                out[m] += c * comb(k, m) * u0 ** (k - m) * du**m
+                out[:, m] += c[:, k] * comb(k, m) * u0 ** (k - m) * du**m
         return out
 
 

@@ -130,11 +130,12 @@ class ModeSet:
         raise NotImplementedError
 
     def along(
-        self, x0: float, v: float, span: int | None = None
+        self, x0: Real, v: float, span: NDArray[np.int64]
     ) -> tuple[Complex, NDArray[np.int64], Complex, NDArray[np.int64]]:
-        """``phi_m(x0 + v t)`` from `x0` (m) at speed `v` (m/s) on piece `span` (default: the
-        piece ahead of `x0`), as ``Re sum_k a[k] t**q[k] exp(s[k] t)``: exponents `s` (1/s),
-        degrees `q`, coefficients `a` and the mode of each term."""
+        """``phi_m(x0_i + v t)`` from each start `x0` (m, shape (S,)) at speed `v` (m/s) on
+        pieces `span` (S,), as ``Re sum_k a[i, k] t**q[k] exp(s[k] t)``: exponents `s` (1/s),
+        degrees `q` and the mode of each term, the same on every piece, and coefficients `a`
+        (S, K)."""
         raise NotImplementedError
 
 
@@ -212,37 +213,40 @@ class Modes(ModeSet):
         return np.full(self.count, 0.5)
 
     def along(
-        self, x0: float, v: float, span: int | None = None
+        self, x0: Real, v: float, span: NDArray[np.int64]
     ) -> tuple[Complex, NDArray[np.int64], Complex, NDArray[np.int64]]:
         """`ModeSet.along`: exponentials only (degrees 0); one term per mode for sines, three
         otherwise."""
         n = self.count
         modes = np.arange(n)
+        x = np.asarray(x0, dtype=float)[:, None]
         if self.sines:
             zero = np.zeros(n, np.int64)
-            return 1j * self.beta * v, zero, -1j * np.exp(1j * self.beta * x0), modes
-        p = int(self.span(x0)) if span is None else span
-        a, b = self.edges[p], self.edges[p + 1]
-        reach = float(self.beta[-1] * (b - a))
+            return 1j * self.beta * v, zero, -1j * np.exp(1j * self.beta * x), modes
+        span = np.asarray(span, np.int64)
+        a, b = self.edges[span][:, None], self.edges[span + 1][:, None]  # (S, 1)
+        widest = float((b - a).max())
+        reach = float(self.beta[-1] * widest)
         if reach > MAX_REACH:  # exp(beta v t) would overflow before its tiny factor rescues it
-            most = int(np.searchsorted(self.beta * (b - a), MAX_REACH))
+            most = int(np.searchsorted(self.beta * widest, MAX_REACH))
             raise SolverError(
-                f"`modes`: {self.count} modes on a span of {b - a:.6g} m reach beta h = "
+                f"`modes`: {self.count} modes on a span of {widest:.6g} m reach beta h = "
                 f"{reach:.4g}, beyond the closed form's {MAX_REACH:g} on beams other than "
                 f"one pinned span; use at most {most} modes"
             )
-        A, B, C, D = self.coef[p].T
+        A, B, C, D = np.moveaxis(self.coef[span], -1, 0)  # each (S, n)
         s = np.concatenate([1j * self.beta * v, -self.beta * v, self.beta * v]).astype(complex)
         coef = np.concatenate(
             [
-                (A - 1j * B) * np.exp(1j * self.beta * (x0 - a)),
-                C * np.exp(-self.beta * (x0 - a)),
-                D * np.exp(-self.beta * (b - x0)),
-            ]
+                (A - 1j * B) * np.exp(1j * self.beta * (x - a)),
+                C * np.exp(-self.beta * (x - a)),
+                D * np.exp(-self.beta * (b - x)),
+            ],
+            axis=1,
         ).astype(complex)
-        keep = coef != 0
+        keep = (coef != 0).any(axis=0)  # a term no span has (exp never underflows)
         degree = np.zeros(int(keep.sum()), np.int64)
-        return s[keep], degree, coef[keep], np.tile(modes, 3)[keep]
+        return s[keep], degree, coef[:, keep], np.tile(modes, 3)[keep]
 
 
 #: Gauss-Legendre rule exact for a squared cubic (degree 6) on each element.
@@ -309,22 +313,25 @@ class HermiteModes(ModeSet):
         return self.square
 
     def along(
-        self, x0: float, v: float, span: int | None = None
+        self, x0: Real, v: float, span: NDArray[np.int64]
     ) -> tuple[Complex, NDArray[np.int64], Complex, NDArray[np.int64]]:
-        """`ModeSet.along`: on one element a cubic in time, four terms per mode (``s = 0``,
+        """`ModeSet.along`: on an element a cubic in time, four terms per mode (``s = 0``,
         degrees 0 to 3)."""
-        e = int(self.span(x0)) if span is None else span
+        e = np.asarray(span)
         h = self.edges[e + 1] - self.edges[e]
-        u0, rate = (x0 - self.edges[e]) / h, v / h
+        u0, rate = (np.asarray(x0, dtype=float) - self.edges[e]) / h, v / h
         # (u0 + rate t)^k = sum_j binom(k, j) u0^(k - j) rate^j t^j
-        expand = np.zeros((4, 4))
+        expand = np.zeros((e.size, 4, 4))  # [i, j, k]
         for k in range(4):
             for j in range(k + 1):
-                expand[j, k] = math.comb(k, j) * u0 ** (k - j) * rate**j
+                expand[:, j, k] = math.comb(k, j) * u0 ** (k - j) * rate**j
         n = self.count
-        a = (self.poly[e] @ expand.T).ravel().astype(complex)  # (n, 4): mode by degree
+        a = np.einsum("imk,ijk->imj", self.poly[e], expand)  # (S, n, 4): mode by degree
         degree = np.tile(np.arange(4, dtype=np.int64), n)
-        return np.zeros(a.size, complex), degree, a, np.repeat(np.arange(n), 4)
+        return (
+            np.zeros(4 * n, complex), degree, a.reshape(e.size, 4 * n).astype(complex),
+            np.repeat(np.arange(n), 4),
+        )  # fmt: skip
 
 
 def hermite_modes(
