@@ -5,13 +5,14 @@ coarse grid that brackets its extrema, and a high tail whose size is bounded ter
 Only the intervals where the coarse samples plus the bounds could reach the best value found
 are sampled again, densely enough for every significant term; the local maxima there that the
 grid's error bound lets reach the best sample are refined with safeguarded Newton steps on the
-closed-form derivative. Grids are built by `solver.expsum.exp_grid`; the dense pass and the
-refinement are one compiled kernel (numba). The result is the same as a dense scan at a
+closed-form derivative. Grids are built by `solver.expsum.exp_grid`; a segment's whole search
+is one compiled kernel (numba). The result is the same as a dense scan at a
 fraction of its cost.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from typing import Protocol
@@ -20,7 +21,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from solver.expsum import Complex, ExpSum, Int, Real, exp_grid
+from solver.expsum import Complex, ExpSum, Int, Real, compiled_exp_grid
 from solver.tolerances import (
     CANDIDATE_RATIO,
     COARSE_SAMPLES_PER_PERIOD,
@@ -39,10 +40,13 @@ DECAY_BLOCK = 16
 
 #: `_dense_refine`'s signature
 _DENSE_REFINE = (
-    "i8(c16[::1], i8[::1], c16[:, ::1], c16[::1], i8[::1], c16[:, ::1], c16[::1], i8[::1],"
-    " c16[:, ::1], c16[:, ::1], f8[::1], i8[::1], f8, b1[:, ::1], f8[::1], b1, f8, i8, i8, f8,"
-    " f8[::1], f8[::1], i8[::1], f8[::1], f8[::1])"
+    "i8(c16[::1], i8[::1], c16[:, ::1], c16[:, ::1], f8[::1], i8[::1], f8, b1[:, ::1], f8[::1],"
+    " b1, f8, i8, i8, f8, f8[::1], f8[::1], i8[::1], f8[::1], f8[::1])"
 )
+#: `_segment_kernel`'s signature
+_SEGMENT = "i8(c16[::1], i8[::1], c16[:, ::1], f8, b1, f8[::1], f8[::1], i8[::1], f8[::1], f8[::1])"
+#: Coarse samples evaluated at once (memory bound)
+_BLOCK = 4096
 
 
 class Piece(Protocol):
@@ -74,66 +78,15 @@ def _segment(
     within `CANDIDATE_RATIO` of the best.
     """
     chans = e.channels
-    none = (np.zeros(0, int), np.zeros(0), np.zeros(0))
     values, times = np.zeros(chans), np.zeros(chans)
-    if e.s.size == 0 or length <= 0:
-        return values, times, none
-    rate = np.abs(e.s) + e.q / max(length, 1e-300)
-    amp = np.abs(e.a) * np.power(max(length, 1.0), e.q)[None, :]
-    cut, fine = _rates(rate, np.abs(e.s.imag), amp, amp.sum(axis=1))
-    if fine < 0.0:  # no significant term
-        return values, times, none
-    # coarse pass: the low terms, below the cut
-    low = rate <= cut
-    n_c = samples(length, max(cut, 1e-12), COARSE_SAMPLES_PER_PERIOD, MAX_GRID)
-    h_c = length / (n_c - 1)
-    t_c = h_c * np.arange(n_c)
-    x_lo = ExpSum(e.s[low], e.q[low], e.a[:, low]).uniform(h_c, n_c)
-    # |x - x_lo| is at most the tail's amplitudes, decaying: `bound` at every coarse sample,
-    # so the best sample less its bound is a value some time of the segment reaches
-    if low.all():
-        bound = np.zeros((chans, n_c))
-    else:  # the decay at the start of each block of samples bounds it over the block
-        decay = np.exp(np.multiply.outer(np.minimum(e.s[~low].real, 0.0), t_c[::DECAY_BLOCK]))
-        bound = np.repeat(amp[:, ~low] @ decay, DECAY_BLOCK, axis=1)[:, :n_c]
-    best = (np.abs(x_lo) - bound).max(axis=1)
-    # |x| <= |x_lo| + bound on each interval: x_lo deviates from its chord by at most
-    # h^2/8 max|x_lo''|, and the tail is bounded from the interval's left end
-    curv = (amp[:, low] * rate[low] ** 2).sum(axis=1) * h_c**2 / 8.0
-    chord = np.maximum(np.abs(x_lo[:, :-1]), np.abs(x_lo[:, 1:]))
-    maybe = chord + curv[:, None] + bound[:, :-1] >= best[:, None]
-
-    # dense pass on the intervals where any channel may peak, all at once
-    flagged = np.flatnonzero(maybe.any(axis=0))
-    if not flagged.size:  # only if the samples are not finite: no interval can hold the peak
-        return values, times, none
-    most = min(MAX_GRID, MAX_GRID // flagged.size + 1)  # the flagged intervals share a bound
-    n_f = max(2, samples(h_c, fine, SAMPLES_PER_PERIOD, most))
-    starts, mask = h_c * flagged.astype(float), maybe[:, flagged]
-    if n_f * e.s.size > GRID_CELLS:  # the grid of exp(s t) would be too large: split
-        # each flagged interval into r pieces, balancing the grid against each piece's start
-        # coefficients (memory ~ K (n_f / r + F r C))
-        side = max(64, math.isqrt(flagged.size * n_f * chans))
-        r = -(-(n_f - 1) // (side - 1))
-        n_f = -(-(n_f - 1) // r) + 1
-        starts = (starts[:, None] + (h_c / r) * np.arange(r)).ravel()
-        flagged = (r * flagged[:, None] + np.arange(r)).ravel()
-        mask = np.repeat(mask, r, axis=1)
-        h_c = h_c / r
-    h_f = h_c / (n_f - 1)
-    # between samples a maximum exceeds its best sample by at most h^2/8 max|x''|
-    slack = (amp * rate**2).sum(axis=1) * h_f**2 / 8.0
-    d1 = e.derivative() if e.q.any() else e  # (without powers the kernel scales by s)
-    d2 = d1.derivative() if e.q.any() else e
     rows = np.empty(MAX_CANDIDATES * chans, np.int64)
     val, tc = np.empty(rows.size), np.empty(rows.size)
     c = np.ascontiguousarray  # (the kernel takes C-ordered arrays)
-    found = _dense_refine(
-        c(e.s), c(e.q), c(e.a), c(d1.s), c(d1.q), c(d1.a), c(d2.s), c(d2.q), c(d2.a),
-        exp_grid(e.s, h_f, n_f), starts, flagged, h_f,
-        c(mask), slack, rivals, CANDIDATE_RATIO,
-        MAX_CANDIDATES, NEWTON_STEPS, length, values, times, rows, val, tc,
-    )  # fmt: skip
+    found = 0
+    if e.s.size and length > 0:
+        found = _segment_kernel(
+            c(e.s), c(e.q), c(e.a), float(length), rivals, values, times, rows, val, tc
+        )
     return values, times, (rows[:found], val[:found], tc[:found])
 
 
@@ -188,13 +141,24 @@ def _value(s: Complex, q: Int, a: Complex, c: int, t: float) -> float:  # pragma
 
 
 @numba.njit(cache=True)
-def _slopes(s: Complex, a: Complex, c: int, t: float) -> tuple[float, float]:  # pragma: no cover
-    """First and second derivatives of channel c of a sum without powers at local time t."""
+def _slopes(
+    s: Complex, q: Int, a: Complex, c: int, t: float
+) -> tuple[float, float]:  # pragma: no cover - compiled
+    """First and second derivatives of channel c at local time t (s): of ``t**q exp(s t)``,
+    ``(s t**q + q t**(q-1)) exp(s t)`` and ``(s**2 t**q + 2 q s t**(q-1) + q (q-1) t**(q-2))
+    exp(s t)``."""
     d = dd = 0.0
     for k in range(s.size):
-        z = a[c, k] * s[k] * np.exp(s[k] * t)
-        d += z.real
-        dd += (z * s[k]).real
+        z = a[c, k] * np.exp(s[k] * t)
+        p = q[k]
+        if p == 0:
+            d += (z * s[k]).real
+            dd += (z * s[k] * s[k]).real
+            continue
+        t0, t1 = t**p, p * t ** (p - 1)
+        t2 = p * (p - 1) * t ** (p - 2) if p > 1 else 0.0
+        d += (z * (s[k] * t0 + t1)).real
+        dd += (z * (s[k] * s[k] * t0 + 2.0 * s[k] * t1 + t2)).real
     return d, dd
 
 
@@ -203,12 +167,6 @@ def _dense_refine(
     s: Complex,
     q: Int,
     a: Complex,
-    s1: Complex,
-    q1: Int,
-    a1: Complex,
-    s2: Complex,
-    q2: Int,
-    a2: Complex,
     grid: Complex,
     starts: Real,
     flagged: Int,
@@ -232,8 +190,8 @@ def _dense_refine(
     step `h_f` (`grid` holds ``exp(s j h_f)``); `values`, `times` receive each channel's best
     sample. The local maxima of channel c within `slack[c]` of its best (or, with `rivals`,
     `ratio` of it), at most `most` per channel, are refined by safeguarded Newton steps on the
-    derivatives (``(s1, q1, a1)`` and ``(s2, q2, a2)``; with no powers, ``a s`` and ``a s**2``)
-    and written to `rows`, `val`, `tc`; a refined value above the best sample replaces it.
+    closed-form derivatives (`_slopes`) and written to `rows`, `val`, `tc`; a refined value
+    above the best sample replaces it.
     """
     C, K = a.shape
     F, n_f = starts.size, grid.shape[0]
@@ -301,10 +259,7 @@ def _dense_refine(
             t = starts[cand[g] // n_f] + (cand[g] % n_f) * h_f
             lo, hi = max(t - h_f, 0.0), min(t + h_f, length)
             for _ in range(newton):
-                if powered:
-                    d, dd = _value(s1, q1, a1, c, t), _value(s2, q2, a2, c, t)
-                else:
-                    d, dd = _slopes(s, a, c, t)
+                d, dd = _slopes(s, q, a, c, t)
                 new = min(max(t - (d / dd if dd != 0 else 0.0), lo), hi)
                 done = abs(new - t) <= scale
                 t = new
@@ -317,6 +272,115 @@ def _dense_refine(
                 best_v, best_t = v, t
         values[c], times[c] = best_v, best_t
     return found
+
+
+_samples = numba.njit(cache=True)(samples)
+
+
+@numba.njit(_SEGMENT, cache=True)
+def _segment_kernel(
+    s: Complex,
+    q: Int,
+    a: Complex,
+    length: float,
+    rivals: bool,
+    values: Real,
+    times: Real,
+    rows: Int,
+    val: Real,
+    tc: Real,
+) -> int:  # pragma: no cover - compiled; run by every simulation
+    """`_segment` on ``Re sum_k a[c, k] t**q[k] exp(s[k] t)`` over ``[0, length]`` (s): the
+    coarse pass, the tail's bound and the flagged intervals, then `_dense_refine`, which
+    fills `values`, `times` and the contenders' `rows`, `val`, `tc`; returns their count."""
+    C, K = a.shape
+    powered = q.max() > 0
+    rate = np.abs(s) + q / max(length, 1e-300)
+    amp = np.empty((C, K))
+    for k in range(K):
+        grow = max(length, 1.0) ** q[k]
+        for c in range(C):
+            amp[c, k] = abs(a[c, k]) * grow
+    cut, fine = _rates(rate, np.abs(s.imag), amp, amp.sum(axis=1))
+    if fine < 0.0:  # no significant term
+        return 0
+    # coarse pass: the low terms, below the cut
+    low = np.flatnonzero(rate <= cut)
+    high = np.flatnonzero(rate > cut)
+    n_c = _samples(length, max(cut, 1e-12), COARSE_SAMPLES_PER_PERIOD, MAX_GRID)
+    h_c = length / (n_c - 1)
+    x_lo = np.empty((C, n_c))  # |x_lo|, by blocks of samples as one real product each
+    lo = np.empty((C, 2 * low.size))
+    for i in range(low.size):
+        lo[:, 2 * i], lo[:, 2 * i + 1] = a[:, low[i]].real, -a[:, low[i]].imag
+    s_lo = s[low].copy()
+    for j0 in range(0, n_c, _BLOCK):
+        m = min(_BLOCK, n_c - j0)
+        g = compiled_exp_grid(s_lo, h_c, m)
+        basis = np.empty((2 * low.size, m))
+        for i in range(low.size):
+            shift = np.exp(s_lo[i] * (j0 * h_c))
+            for j in range(m):
+                z = g[j, i] * shift
+                if powered:
+                    z *= ((j0 + j) * h_c) ** q[low[i]]
+                basis[2 * i, j], basis[2 * i + 1, j] = z.real, z.imag
+        x_lo[:, j0 : j0 + m] = np.abs(lo @ basis)
+    # |x - x_lo| is at most the tail's amplitudes, decaying: `bound` at every coarse sample,
+    # so the best sample less its bound is a value some time of the segment reaches; the
+    # decay at the start of each block of samples bounds it over the block
+    bound = np.zeros((C, (n_c + DECAY_BLOCK - 1) // DECAY_BLOCK))
+    for b in range(bound.shape[1]):
+        t = b * DECAY_BLOCK * h_c
+        for kh in high:
+            decay = np.exp(min(s[kh].real, 0.0) * t)
+            for c in range(C):
+                bound[c, b] += amp[c, kh] * decay
+    best = np.full(C, -np.inf)
+    for c in range(C):
+        for j in range(n_c):
+            best[c] = max(best[c], x_lo[c, j] - bound[c, j // DECAY_BLOCK])
+    # |x| <= |x_lo| + bound on each interval: x_lo deviates from its chord by at most
+    # h^2/8 max|x_lo''|, and the tail is bounded from the interval's left end
+    curv = np.zeros(C)
+    for kl in low:
+        for c in range(C):
+            curv[c] += amp[c, kl] * rate[kl] ** 2
+    curv *= h_c**2 / 8.0
+    maybe = np.zeros((C, n_c - 1), np.bool_)
+    for c in range(C):
+        for j in range(n_c - 1):
+            chord = max(x_lo[c, j], x_lo[c, j + 1])
+            maybe[c, j] = chord + curv[c] + bound[c, j // DECAY_BLOCK] >= best[c]
+    # dense pass on the intervals where any channel may peak, all at once
+    flagged = np.flatnonzero(maybe.sum(axis=0) > 0)
+    F = flagged.size
+    if not F:  # only if the samples are not finite: no interval can hold the peak
+        return 0
+    most = min(MAX_GRID, MAX_GRID // F + 1)  # the flagged intervals share a bound
+    n_f = max(2, _samples(h_c, fine, SAMPLES_PER_PERIOD, most))
+    r = 1
+    if n_f * K > GRID_CELLS:  # the grid of exp(s t) would be too large: split
+        # each flagged interval into r pieces, balancing the grid against each piece's start
+        # coefficients (memory ~ K (n_f / r + F r C))
+        side = max(64, int(math.sqrt(F * n_f * C)))
+        r = -(-(n_f - 1) // (side - 1))
+        n_f = -(-(n_f - 1) // r) + 1
+    starts = np.empty(F * r)
+    pieces = np.empty(F * r, np.int64)
+    mask = np.empty((C, F * r), np.bool_)
+    for f in range(F):
+        for i in range(r):
+            starts[f * r + i] = h_c * flagged[f] + (h_c / r) * i
+            pieces[f * r + i] = r * flagged[f] + i
+            mask[:, f * r + i] = maybe[:, flagged[f]]
+    h_f = h_c / r / (n_f - 1)
+    # between samples a maximum exceeds its best sample by at most h^2/8 max|x''|
+    slack = (amp * rate**2).sum(axis=1) * h_f**2 / 8.0
+    return _dense_refine(
+        s, q, a, compiled_exp_grid(s, h_f, n_f), starts, pieces, h_f, mask, slack, rivals,
+        CANDIDATE_RATIO, MAX_CANDIDATES, NEWTON_STEPS, length, values, times, rows, val, tc,
+    )  # fmt: skip
 
 
 def peaks(pieces: Sequence[Piece]) -> tuple[Real, Real]:
@@ -334,14 +398,45 @@ def peaks_and_contenders(pieces: Sequence[Piece]) -> tuple[Real, Real, list[Real
 def _peaks(pieces: Sequence[Piece], rivals: bool) -> tuple[Real, Real, list[Real]]:
     channels = pieces[0].outputs.channels
     values, times = np.zeros(channels), np.zeros(channels)
-    found: list[list[Real]] = [[] for _ in range(channels)]
-    for p in pieces:
-        v, t, (rows, _, tc) = _segment(p.outputs, p.length, rivals)
-        better = v > values
-        values[better], times[better] = v[better], p.start + t[better]
-        for c in range(channels):
-            found[c].append(p.start + tc[rows == c])
-    return values, times, [np.concatenate(r) for r in found]
+    rows, when = [], []
+    visit: Sequence[int] = range(len(pieces))
+    bounds = np.full((len(pieces), channels), np.inf)
+    if not rivals:  # the segments likeliest to hold a peak first: `_bound` skips the rest
+        c = np.ascontiguousarray
+        for i, p in enumerate(pieces):
+            bounds[i] = _bound(c(p.outputs.s), c(p.outputs.q), c(p.outputs.a), p.length)
+        top = bounds.max(axis=0)
+        score = (bounds / np.where(top > 0, top, 1.0)).max(axis=1)
+        visit = np.argsort(-score, kind="stable").tolist()
+    for i in visit:
+        p = pieces[i]
+        if (bounds[i] < values).all():  # no channel can peak here
+            continue
+        v, t, (r, _, tc) = _segment(p.outputs, p.length, rivals)
+        t = p.start + t
+        better = (v > values) | ((v == values) & (t < times))  # (ties: the earliest)
+        values[better], times[better] = v[better], t[better]
+        rows.append(r)
+        when.append(p.start + tc)
+    if not rivals:
+        return values, times, []
+    r, tc = np.concatenate(rows), np.concatenate(when)
+    order = np.argsort(r, kind="stable")  # per channel, in time order
+    edges = np.searchsorted(r[order], np.arange(channels + 1))
+    return values, times, [tc[order[a:b]] for a, b in itertools.pairwise(edges)]
+
+
+@numba.njit("f8[::1](c16[::1], i8[::1], c16[:, ::1], f8)", cache=True)
+def _bound(s: Complex, q: Int, a: Complex, length: float) -> Real:  # pragma: no cover
+    """Per channel, a bound of ``|x|`` on ``[0, length]`` (s): ``sum_k |a_k| max(length, 1)**q_k
+    exp(max(Re s_k, 0) length)``."""
+    C, K = a.shape
+    out = np.zeros(C)
+    for k in range(K):
+        grow = max(length, 1.0) ** q[k] * np.exp(max(s[k].real, 0.0) * length)
+        for c in range(C):
+            out[c] += abs(a[c, k]) * grow
+    return out
 
 
 def sample(pieces: Sequence[Piece], t: Real) -> Real:
