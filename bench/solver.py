@@ -6,6 +6,7 @@ machines are noisy, so only ratios measured side by side mean anything.
 
 from __future__ import annotations
 
+import gc
 import json
 import statistics
 import sys
@@ -30,12 +31,17 @@ CHECKED = 2000
 
 
 def times(fn, repeat: int) -> list[float]:  # type: ignore[no-untyped-def]
-    """Wall times (s) of `repeat` calls of `fn`."""
+    """Wall times (s) of `repeat` calls of `fn`, the garbage collector off (as `timeit`)."""
     out = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t)
+    gc.collect()
+    gc.disable()
+    try:
+        for _ in range(repeat):
+            t = time.perf_counter()
+            fn()
+            out.append(time.perf_counter() - t)
+    finally:
+        gc.enable()
     return out
 
 

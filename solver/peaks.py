@@ -196,37 +196,41 @@ def _dense_refine(
     C, K = a.shape
     F, n_f = starts.size, grid.shape[0]
     powered = K > 0 and q.max() > 0
-    xs = np.empty((C, F * n_f))
+    for c in range(C):  # (a channel with no flagged interval, e.g. not finite: all of them)
+        if not maybe[c].any():
+            maybe[c] = True
+    xs = np.full((C, F * n_f), -1.0)  # |x| where the channel is flagged, else -1
+    shift = np.empty((F, K), np.complex128)  # exp(s_k start_f)
+    for f in range(F):
+        for k in range(K):
+            shift[f, k] = np.exp(s[k] * starts[f])
     if powered:  # t**q exp(s t) does not shift by a factor: each interval's basis, then a @ it
         B = np.empty((K, n_f), np.complex128)
         for f in range(F):
+            live = np.flatnonzero(maybe[:, f])  # the interval's flagged channels
             for k in range(K):
-                shift = np.exp(s[k] * starts[f])
                 for j in range(n_f):
-                    B[k, j] = shift * grid[j, k] * (starts[f] + j * h_f) ** q[k]
-            X = a @ B
-            for c in range(C):
+                    B[k, j] = shift[f, k] * grid[j, k] * (starts[f] + j * h_f) ** q[k]
+            X = a[live] @ B
+            for i in range(live.size):
                 for j in range(n_f):
-                    xs[c, f * n_f + j] = abs(X[c, j].real)
-    else:  # each interval's coefficients at its start, against exp(s j h_f)
+                    xs[live[i], f * n_f + j] = abs(X[i, j].real)
+    else:  # each flagged (interval, channel)'s coefficients at its start, against exp(s j h_f)
         FT = np.empty((2 * K, n_f))
         FT[0::2], FT[1::2] = grid.real.T, -grid.imag.T
-        block = max(1, GRID_CELLS // max(1, C * 2 * K))  # intervals at once (memory bound)
-        for f0 in range(0, F, block):
-            f1 = min(F, f0 + block)
-            ZT = np.empty(((f1 - f0) * C, 2 * K))
-            for f in range(f0, f1):
+        pf, pc = np.nonzero(maybe.T)  # by interval, then channel
+        block = max(1, GRID_CELLS // max(1, 2 * K))  # pairs at once (memory bound)
+        for p0 in range(0, pf.size, block):
+            p1 = min(pf.size, p0 + block)
+            ZT = np.empty((p1 - p0, 2 * K))
+            for i in range(p0, p1):
                 for k in range(K):
-                    shift = np.exp(s[k] * starts[f])
-                    for c in range(C):
-                        z = a[c, k] * shift
-                        r = (f - f0) * C + c
-                        ZT[r, 2 * k], ZT[r, 2 * k + 1] = z.real, z.imag
+                    z = a[pc[i], k] * shift[pf[i], k]
+                    ZT[i - p0, 2 * k], ZT[i - p0, 2 * k + 1] = z.real, z.imag
             X = ZT @ FT
-            for f in range(f0, f1):
-                for c in range(C):
-                    for j in range(n_f):
-                        xs[c, f * n_f + j] = abs(X[(f - f0) * C + c, j])
+            for i in range(p0, p1):
+                for j in range(n_f):
+                    xs[pc[i], pf[i] * n_f + j] = abs(X[i - p0, j])
     for c in range(C):
         top = np.argmax(xs[c])
         values[c], times[c] = xs[c, top], starts[top // n_f] + (top % n_f) * h_f
@@ -241,8 +245,10 @@ def _dense_refine(
             if not maybe[c, f]:
                 continue
             x = xs[c, m]
-            joined_prev = j > 0 or (f > 0 and flagged[f - 1] == flagged[f] - 1)
-            joined_next = j < n_f - 1 or (f < F - 1 and flagged[f + 1] == flagged[f] + 1)
+            joined_prev = j > 0 or (f > 0 and flagged[f - 1] == flagged[f] - 1 and maybe[c, f - 1])
+            joined_next = j < n_f - 1 or (
+                f < F - 1 and flagged[f + 1] == flagged[f] + 1 and maybe[c, f + 1]
+            )
             if joined_prev and not x >= xs[c, m - 1]:
                 continue
             if joined_next and not x > xs[c, m + 1]:
