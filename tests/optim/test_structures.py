@@ -46,8 +46,10 @@ def test_a_clamped_runway_reaches_the_dense_grid(method: str) -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known: on the two-span runway the best basin is narrow (light damping) and the "
-    "128 TPE trials of auto miss it; auto ends 2.8 % above the grid (optuna alone: 0.2 %)",
+    reason="known: on the two-span runway the optimum sits at the damping bound (an undamped "
+    "absorber) in one of many stiffness notches a few % wide; the 128 TPE trials of auto find "
+    "a neighbouring notch (5092 N/m), 2.8 % above the grid (optuna alone: 0.2 %); a 200-point "
+    "grid finds a notch 1 % below this one's",
 )
 def test_auto_on_a_two_span_runway_reaches_the_dense_grid() -> None:
     problem = runway(["pinned", "pinned"], 2, 30.0)
