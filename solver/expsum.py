@@ -421,7 +421,7 @@ def _run_response(
     width = W - keep.size  # the particular responses' columns
     vp, vi, vv = _sparse(V)
     ip, ii, iv = _sparse(Vinv)
-    sparse = vv.size + iv.size < n * n  # a quarter of the two dense products' entries, or less
+    sparse = vv.size + iv.size < n * n  # at most half the two matrices' entries are nonzero
     out = np.empty((S, n, W), np.complex128)
     ends = np.empty((S, n))
     z = np.empty((n, 1), np.complex128)
