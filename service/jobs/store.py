@@ -133,20 +133,28 @@ def _now() -> datetime:
 #: this long for a lock.
 CONNECT_TIMEOUT = 5
 STATEMENT_TIMEOUT = 15
+#: Seconds a PostgreSQL session may sit idle inside a transaction before the server ends it,
+#: releasing its locks: a store transaction is a few statements, so only a process stopped
+#: inside one (a signal, a debugger, a paused VM) waits this long, and every other process's
+#: statements on its rows would otherwise fail after `STATEMENT_TIMEOUT` for as long as it
+#: stays stopped.
+IDLE_IN_TRANSACTION_TIMEOUT = 5
 #: Seconds to wait for a free connection of the engine's pool.
 POOL_TIMEOUT = 10
 
 
 def _timeouts(url: str) -> dict[str, Any]:
     """Driver arguments that bound every wait on the database at `url`: connecting, each
-    statement (on the server), and, for a network that goes silent, TCP keepalives and
-    ``tcp_user_timeout`` so that the kernel drops a connection nothing acknowledges."""
+    statement and each transaction left idle (on the server), and, for a network that goes
+    silent, TCP keepalives and ``tcp_user_timeout`` so that the kernel drops a connection
+    nothing acknowledges."""
     if url.startswith("sqlite"):
         return {"timeout": STATEMENT_TIMEOUT}
     if url.startswith("postgresql"):
         return {
             "connect_timeout": CONNECT_TIMEOUT,
-            "options": f"-c statement_timeout={STATEMENT_TIMEOUT * 1000}",
+            "options": f"-c statement_timeout={STATEMENT_TIMEOUT * 1000}"
+            f" -c idle_in_transaction_session_timeout={IDLE_IN_TRANSACTION_TIMEOUT * 1000}",
             "keepalives": 1,
             "keepalives_idle": 10,
             "keepalives_interval": 5,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from collections.abc import Iterator
@@ -12,6 +13,8 @@ import sqlalchemy as sa
 
 from service.jobs.store import (
     DEFAULT_TENANT,
+    IDLE_IN_TRANSACTION_TIMEOUT,
+    STATEMENT_TIMEOUT,
     IdempotencyConflict,
     InvalidQueryError,
     JobState,
@@ -109,6 +112,33 @@ def test_cancel_queued_and_running(store: JobStore) -> None:
     assert end.state is JobState.cancelled and end.result == {"objective": 1.0}
     assert store.get(queued.id).result is None  # type: ignore[union-attr]
     assert store.claim() is None
+
+
+def test_a_transaction_left_open_on_postgresql_does_not_lock_out_the_others() -> None:
+    """A process stopped inside a store transaction holds its row locks: PostgreSQL ends the
+    idle session after `IDLE_IN_TRANSACTION_TIMEOUT`, so another process's write on the row
+    waits that long and goes through, instead of failing after `STATEMENT_TIMEOUT` for as
+    long as the holder stays stopped."""
+    held, other = JobStore(POSTGRES), JobStore(POSTGRES)
+    try:
+        job = held.submit(BODY)
+        conn = held.engine.connect()
+        conn.begin()
+        conn.execute(  # the row locked, the transaction left open: a worker stopped inside
+            sa.text("UPDATE dvatune_jobs SET attempts = attempts + 1 WHERE id = :id"),
+            {"id": job.id},
+        )
+        assert IDLE_IN_TRANSACTION_TIMEOUT < STATEMENT_TIMEOUT
+        assert other.cancel(job.id).state is JobState.cancelled  # type: ignore[union-attr]
+        with pytest.raises(sa.exc.DBAPIError, match="idle-in-transaction"):  # the server ended it
+            conn.execute(sa.text("SELECT 1"))
+        with contextlib.suppress(sa.exc.SQLAlchemyError):
+            conn.close()
+        assert held.get(job.id).attempts == 0  # type: ignore[union-attr]  # rolled back
+        assert held.submit({**BODY, "seed": 9}).state is JobState.queued  # the pool recovers
+    finally:
+        held.close()
+        other.close()
 
 
 def test_recover_requeues_running_jobs(store: JobStore) -> None:
