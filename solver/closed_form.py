@@ -12,8 +12,9 @@ imported model's elements, crossed one after another) form a `Run`, solved at on
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numba
 import numpy as np
@@ -84,22 +85,43 @@ def segments(scn: Scenario, mats: Sequence[SubsystemMatrices] | None = None) -> 
     z_subs = [np.zeros(m.size) for m in mats]
     step = coupled if two_way else cascade
     res = residual(scn)
-    out: list[Segment] = []
+
+    def solve(run: Run, state: tuple[Real, list[Real]]) -> tuple[ExpSum, tuple[Real, list[Real]]]:
+        outputs, z_core, z_subs = step(scn, mats, tmds, run, *state, res)
+        return outputs, (z_core, z_subs)
+
+    return [
+        Segment(t0, h, outputs.take(i))
+        for part, outputs in solved(scn, res, solve, (z_core, z_subs))
+        for i, t0, h in part.intervals()
+    ]
+
+
+State = TypeVar("State")
+Result = TypeVar("Result")
+
+
+def solved(
+    scn: Scenario,
+    res: Residual | None,
+    solve: Callable[[Run, State], tuple[Result, State]],
+    state: State,
+) -> Iterator[tuple[Run, Result]]:
+    """Each `Run` of `scn` (`res`: the static correction) with `solve(run, state)`'s result, in
+    time order, from `state` at the start, each run from the state the one before ends in
+    (`solve` returns it); a run where an input meets a pole (`ResonanceError`) is solved
+    interval by interval."""
     for run in runs(scn, res):
         try:
-            solved = [(run, *step(scn, mats, tmds, run, z_core, z_subs, res))]
-        except ResonanceError:  # an input meets a pole on one of its segments: each on its own
-            solved = []
+            parts = [(run, *solve(run, state))]
+        except ResonanceError:
+            parts = []
             for one in run.split():
-                solved.append((one, *step(scn, mats, tmds, one, z_core, z_subs, res)))
-                z_core, z_subs = solved[-1][2], solved[-1][3]
-        for part, outputs, _, _ in solved:
-            out += [
-                Segment(float(t0), float(h), outputs.take(i))
-                for i, (t0, h) in enumerate(zip(part.starts, part.lengths, strict=True))
-            ]
-        z_core, z_subs = solved[-1][2], solved[-1][3]
-    return out
+                parts.append((one, *solve(one, state)))
+                state = parts[-1][2]
+        for part, result, _ in parts:
+            yield part, result
+        state = parts[-1][2]
 
 
 @dataclass(frozen=True)
@@ -121,11 +143,16 @@ class Run:
         """A run of the single interval from `t0` of `length` (s)."""
         return Run(active, np.array([t0]), np.array([length]))
 
+    def intervals(self) -> list[tuple[int, float, float]]:
+        """Each interval's index in the run, start and length (s)."""
+        return [
+            (i, float(t0), float(h))
+            for i, (t0, h) in enumerate(zip(self.starts, self.lengths, strict=True))
+        ]
+
     def split(self) -> list[Run]:
         """Each interval as a run of its own."""
-        return [
-            Run.one(self.active, t0, h) for t0, h in zip(self.starts, self.lengths, strict=True)
-        ]
+        return [Run.one(self.active, t0, h) for _, t0, h in self.intervals()]
 
 
 def runs(scn: Scenario, res: Residual | None = None) -> list[Run]:
@@ -536,22 +563,15 @@ def base_motions(scn: Scenario, j: int) -> list[tuple[float, float, ExpSum]]:
     tmds = [beam_absorber_matrices(a) for a in scn.beam_absorbers]
     z_core = _core_state(scn, tmds)
     res = residual(scn)
+
+    def solve(run: Run, z: Real) -> tuple[Core, Real]:
+        core = _beam(scn, tmds, run, z, res)
+        return core, core.ends[-1]
+
     out = []
-    for run in runs(scn, res):
-        try:
-            solved = [(run, _beam(scn, tmds, run, z_core, res))]
-        except ResonanceError:  # as in `segments`
-            solved = []
-            for one in run.split():
-                solved.append((one, _beam(scn, tmds, one, z_core, res)))
-                z_core = solved[-1][1].ends[-1]
-        for part, core in solved:
-            y = _base(scn, j, core, part)
-            out += [
-                (float(t0), float(h), y.take(i))
-                for i, (t0, h) in enumerate(zip(part.starts, part.lengths, strict=True))
-            ]
-            z_core = core.ends[-1]
+    for part, core in solved(scn, res, solve, z_core):
+        y = _base(scn, j, core, part)
+        out += [(t0, h, y.take(i)) for i, t0, h in part.intervals()]
     return out
 
 

@@ -5,9 +5,9 @@ coarse grid that brackets its extrema, and a high tail whose size is bounded ter
 Only the intervals where the coarse samples plus the bounds could reach the best value found
 are sampled again, densely enough for every significant term; the local maxima there that the
 grid's error bound lets reach the best sample are refined with safeguarded Newton steps on the
-closed-form derivative. Grids are built by `solver.expsum.exp_grid`; a segment's whole search
-is one compiled kernel (numba). The result is the same as a dense scan at a
-fraction of its cost.
+closed-form derivative. Grids are built by `solver.expsum.compiled_exp_grid`; a segment's whole
+search is one compiled kernel (numba). The result is the same as a dense scan at a fraction of
+its cost.
 """
 
 from __future__ import annotations
@@ -422,8 +422,9 @@ def _peaks(pieces: Sequence[Piece], rivals: bool) -> tuple[Real, Real, list[Real
         t = p.start + t
         better = (v > values) | ((v == values) & (t < times))  # (ties: the earliest)
         values[better], times[better] = v[better], t[better]
-        rows.append(r)
-        when.append(p.start + tc)
+        if rivals:
+            rows.append(r)
+            when.append(p.start + tc)
     if not rivals:
         return values, times, []
     r, tc = np.concatenate(rows), np.concatenate(when)
