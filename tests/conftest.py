@@ -28,6 +28,27 @@ ROOT = Path(__file__).resolve().parent.parent
 DATA = Path(__file__).resolve().parent / "data"
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """Compile the solver's kernels into numba's cache once, before the workers start.
+
+    On a fresh clone the cache is empty: without this, each test process, and every server
+    and job worker a test starts, compiled the same kernels at once (about 80 s each on one
+    core; a test of 1 s took 90 s as its process's first user of the collocation). An xdist
+    worker finds the cache filled by the controller."""
+    if hasattr(config, "workerinput"):
+        return
+    import numpy as np
+
+    from solver import simulate
+    from solver.batch import batch_peaks
+
+    crane = example("table3_crane")
+    for model in ("linear_inertia", "moving_mass"):
+        scn = crane.model_copy(update={"load_model": model, "duration": 2.0})
+        simulate(scn, samples=11)
+        batch_peaks(scn, np.array([[15.0, 3000.0, 40.0]]))
+
+
 @pytest.fixture(scope="session")
 def references() -> dict[str, Any]:
     """Reference values with their sources (tests/data/references.json)."""
