@@ -9,9 +9,10 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from solver.expsum import RESONANCE, ExpSum, Real, concat
+from solver.expsum import RESONANCE, ExpSum, Real, concat, reach
 
-#: Base-motion terms below this fraction of the total amplitude are dropped.
+#: Base-motion terms below this fraction of the total amplitude are dropped (a term's amplitude
+#: is its largest on the segment: a growing one's at the segment's end).
 PRUNE = 1e-10
 
 
@@ -51,7 +52,7 @@ class Segment:
     def of(cls, y: ExpSum, length: float, m1: float, k1: float, c1: float) -> Segment:
         """Segment of duration `length` (s) with base motion `y` (displacement, m), under the
         subsystem of mass `m1` (kg), stiffness `k1` (N/m) and damping `c1` (N s/m)."""
-        both = _prune(concat(y, y.derivative()))
+        both = _prune(concat(y, y.derivative()), length)
         parent, degree = _pairs(both)
         top = both.q[parent]
         return cls(
@@ -118,8 +119,9 @@ def _derivative_coupling(qd: NDArray[np.int64], parent: NDArray[np.int64]) -> Re
     return up
 
 
-def _prune(e: ExpSum) -> ExpSum:
-    amp = np.abs(e.a).max(axis=0)
+def _prune(e: ExpSum, length: float) -> ExpSum:
+    """`e` without the terms below `PRUNE` of the total amplitude over ``[0, length]`` (s)."""
+    amp = np.abs(e.a).max(axis=0) * reach(e.s, e.q, length)
     keep = amp >= PRUNE * amp.sum()
     return ExpSum(e.s[keep], e.q[keep], e.a[:, keep])
 

@@ -47,7 +47,7 @@ from solver._batch_search import (
 )
 from solver._batch_stepped import CHANNELS, stepped_peaks
 from solver.errors import SolverError
-from solver.expsum import MAX_CONDITION, Real, exp_grid, re_matmul
+from solver.expsum import MAX_CONDITION, Real, exp_grid, re_matmul, reach
 from solver.models import QUANTITIES, Absorber, Coupling, Quantity, Scenario
 from solver.peaks import segment_peaks
 from solver.tolerances import (
@@ -299,7 +299,7 @@ def _channel_peaks(
     """
     pc, hc, s, qd, lam = hist.pc, hist.hc, hist.s, hist.qd, hist.lam
     rate_p = np.abs(s) + qd / length
-    amp_p = np.abs(pc) * np.power(max(length, 1.0), qd)[None, :]
+    amp_p = np.abs(pc) * reach(s, qd, length)[None, :]
     amp_h = np.abs(hc)
     rate_h = np.abs(lam)
     total = amp_p.sum(axis=1) + amp_h.sum(axis=1)

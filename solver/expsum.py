@@ -174,6 +174,18 @@ def compiled_exp_grid(s: Complex, step: float, n: int) -> Complex:  # pragma: no
     return out
 
 
+@numba.njit("f8[::1](c16[::1], i8[::1], f8)", cache=True)
+def reach(s: Complex, q: Int, length: float) -> Real:  # pragma: no cover - compiled
+    """Per term, a bound of ``|t**q exp(s t)|`` on ``[0, length]`` (s): ``max(length, 1)**q
+    exp(max(Re s, 0) length)``. A growing term (a hyperbolic part of a mode shape under a
+    moving load, ``exp(beta v t)``) is small where a segment starts and large where it ends:
+    its coefficient alone says nothing of its size. Compiled (numba)."""
+    out = np.empty(s.size)
+    for k in range(s.size):
+        out[k] = max(length, 1.0) ** q[k] * np.exp(max(s[k].real, 0.0) * length)
+    return out
+
+
 def re_matmul(g: Complex, a: Complex) -> Real:
     """``Re(g @ a.T)`` for g (T, K) and a (C, K), as one real product: (T, C)."""
     g = np.ascontiguousarray(g)

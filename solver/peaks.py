@@ -21,7 +21,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from solver.expsum import Complex, ExpSum, Int, Real, compiled_exp_grid
+from solver.expsum import Complex, ExpSum, Int, Real, compiled_exp_grid, reach
 from solver.tolerances import (
     CANDIDATE_RATIO,
     COARSE_SAMPLES_PER_PERIOD,
@@ -302,11 +302,11 @@ def _segment_kernel(
     C, K = a.shape
     powered = q.max() > 0
     rate = np.abs(s) + q / max(length, 1e-300)
-    amp = np.empty((C, K))
+    amp = np.empty((C, K))  # each term's largest size on the segment
+    grow = reach(s, q, length)
     for k in range(K):
-        grow = max(length, 1.0) ** q[k]
         for c in range(C):
-            amp[c, k] = abs(a[c, k]) * grow
+            amp[c, k] = abs(a[c, k]) * grow[k]
     cut, fine = _rates(rate, np.abs(s.imag), amp, amp.sum(axis=1))
     if fine < 0.0:  # no significant term
         return 0
@@ -435,14 +435,13 @@ def _peaks(pieces: Sequence[Piece], rivals: bool) -> tuple[Real, Real, list[Real
 
 @numba.njit("f8[::1](c16[::1], i8[::1], c16[:, ::1], f8)", cache=True)
 def _bound(s: Complex, q: Int, a: Complex, length: float) -> Real:  # pragma: no cover
-    """Per channel, a bound of ``|x|`` on ``[0, length]`` (s): ``sum_k |a_k| max(length, 1)**q_k
-    exp(max(Re s_k, 0) length)``."""
+    """Per channel, a bound of ``|x|`` on ``[0, length]`` (s): ``sum_k |a_k| reach_k``."""
     C, K = a.shape
     out = np.zeros(C)
+    grow = reach(s, q, length)
     for k in range(K):
-        grow = max(length, 1.0) ** q[k] * np.exp(max(s[k].real, 0.0) * length)
         for c in range(C):
-            out[c] += abs(a[c, k]) * grow
+            out[c] += abs(a[c, k]) * grow[k]
     return out
 
 

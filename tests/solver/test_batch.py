@@ -46,6 +46,40 @@ def test_batch_matches_simulate(scn: Scenario) -> None:
             assert got[q][i] == pytest.approx(want[q], rel=RTOL), (q, d)
 
 
+def _crane(**beam: object) -> Scenario:
+    """The crane cab of examples/table3_crane.json mounted at 30 m (mid second span of two),
+    on a beam changed by `beam`, over the whole passage and 8 s after it."""
+    scn = example("table3_crane")
+    sub = scn.subsystems[0].model_copy(update={"position": 30.0})
+    return scn.model_copy(
+        update={"beam": scn.beam.model_copy(update=beam), "subsystems": [sub], "duration": 21.333}
+    )
+
+
+@pytest.mark.parametrize(
+    "beam",
+    [
+        pytest.param({"spans": (20.0, 20.0)}, id="two-spans"),
+        pytest.param({"supports": ("clamped", "clamped")}, id="clamped"),
+        pytest.param(
+            {"spans": (10.0, 20.0, 10.0), "supports": ("free", "pinned")}, id="three-spans-free"
+        ),
+    ],
+)
+def test_batch_matches_simulate_beyond_one_pinned_span(beam: dict[str, object]) -> None:
+    """Mode shapes with hyperbolic parts give the base motion terms ``exp(beta v t)`` that
+    grow across a segment: small where it starts, they hold the peak where it ends (judged by
+    their start, they were dropped: the cab's relative displacement on two spans was 0.4 %
+    low). Every quantity within 1e-7 of `simulate` (the batch's documented 1e-9, with room)."""
+    scn = _crane(**beam)
+    designs = np.array([[30.0, 6245.2, 0.002], [15.0, 3000.0, 40.0], [5.0, 800.0, 300.0]])
+    got = batch_peaks(scn, designs)
+    for i, d in enumerate(designs):
+        want = _simulated(scn, d)
+        for q in QUANTITIES:
+            assert got[q][i] == pytest.approx(want[q], rel=1e-7), (q, d)
+
+
 def test_batch_two_way_falls_back_to_simulate() -> None:
     scn = case("moving_force", 0.03, 1, "fixed", True, "two_way")
     designs = _designs(3)
