@@ -84,18 +84,23 @@ def masses(ev: Evaluator, where: float) -> list[float]:
     return [float(np.exp(a + where * (b - a))) for a, b in zip(lo, hi, strict=True)]
 
 
-#: Designs of the seeded Latin-hypercube screen that picks the local methods' starts (at most
-#: a quarter of what is left of an evaluation budget).
+#: Designs of the seeded Latin-hypercube screen that picks the methods' starts, where each
+#: design is simulated (a general problem), and where the batch evaluates them together (a v1
+#: problem: about 0.1 s a scenario); at most a quarter of what is left of an evaluation budget.
+#: A landscape of narrow notches needs the dense one: on a two-span runway the optimum sits in
+#: one of a hundred stiffness notches about 1 % wide, which 128 designs do not find.
 SCREEN = 128
+SCREEN_BATCHED = 2048
 
 
 def screened_starts(ev: Evaluator, seed: int, n: int) -> list[Design]:
-    """The `n` best designs of a seeded Latin-hypercube screen of the free variables (batched
-    evaluation), feasible ones first."""
+    """The `n` best designs of a seeded Latin-hypercube screen of the free variables (its
+    strata resolve each variable to 1 / size of its log range), feasible ones first."""
     if ev.dim == 0:
         return []
     left = ev.left()
-    size = SCREEN if left is None else max(n, min(SCREEN, left // 4))
+    most = SCREEN if ev.problem.general else SCREEN_BATCHED
+    size = most if left is None else max(n, min(most, left // 4))
     pool = random_starts(ev, size, seed)
     obj, stroke = ev.screen(np.array(pool))
     order = np.lexsort((obj, ~ev.feasible_mask(stroke)))

@@ -44,16 +44,12 @@ def test_a_clamped_runway_reaches_the_dense_grid(method: str) -> None:
     assert "no moving-mass check" in res.message and res.model_check is None
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known: on the two-span runway the optimum sits at the damping bound (an undamped "
-    "absorber) in one of many stiffness notches a few % wide; the 128 TPE trials of auto find "
-    "a neighbouring notch (5092 N/m), 2.8 % above the grid (optuna alone: 0.2 %); a 200-point "
-    "grid finds a notch 1 % below this one's",
-)
 def test_auto_on_a_two_span_runway_reaches_the_dense_grid() -> None:
+    """The cab mid second span of a two-span runway: the optimum is an undamped absorber in
+    one of about a hundred stiffness notches 1 % wide;
+    the screen's 2048 designs find the deepest, which 128 did not (auto ended 2.8 % above)."""
     problem = runway(["pinned", "pinned"], 2, 30.0)
-    best = 0.00037992975213415063  # reference.grid_optimum(problem), 14 s
+    best = 0.000374330720896466  # reference.grid_optimum(problem, points=400), 12 s
     assert optimize(problem).objective == pytest.approx(best, rel=1e-3)
 
 
