@@ -18,8 +18,8 @@ step by step; each design's subsystem answers it exactly (`solver._batch_stepped
 
 No design's true peak is left out by a bound; the refinement's quadratic model leaves about
 1e-9 (the benchmark's designs agree with the full-accuracy `solver.simulate` peaks to about
-1e-9; the tests hold them to 1e-4, and to 1e-7 on continuous and clamped beams). The kernels compile when first imported after an install
-and are cached beside their modules."""
+1e-9; the tests hold them to 1e-4, and to 1e-7 on continuous and clamped beams). The kernels
+compile when first imported after an install and are cached beside their modules."""
 
 from __future__ import annotations
 

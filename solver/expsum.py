@@ -179,7 +179,8 @@ def reach(s: Complex, q: Int, length: float) -> Real:  # pragma: no cover - comp
     """Per term, a bound of ``|t**q exp(s t)|`` on ``[0, length]`` (s): ``max(length, 1)**q
     exp(max(Re s, 0) length)``. A growing term (a hyperbolic part of a mode shape under a
     moving load, ``exp(beta v t)``) is small where a segment starts and large where it ends:
-    its coefficient alone says nothing of its size. Compiled (numba)."""
+    its coefficient alone says nothing of its size. Finite: the closed form keeps every
+    ``Re s * length`` within `solver.modes.MAX_REACH` (it refuses more modes). Compiled (numba)."""
     out = np.empty(s.size)
     for k in range(s.size):
         out[k] = max(length, 1.0) ** q[k] * np.exp(max(s[k].real, 0.0) * length)
