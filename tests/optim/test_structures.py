@@ -46,8 +46,8 @@ def test_a_clamped_runway_reaches_the_dense_grid(method: str) -> None:
 
 def test_auto_on_a_two_span_runway_reaches_the_dense_grid() -> None:
     """The cab mid second span of a two-span runway: the optimum is an undamped absorber in
-    one of about a hundred stiffness notches 1 % wide;
-    the screen's 2048 designs find the deepest, which 128 did not (auto ended 2.8 % above)."""
+    one of about a hundred stiffness notches 1 % wide; the starts' screen of 2048 designs
+    finds the deepest, which 128 did not (auto ended 2.8 % above a 100-point grid)."""
     problem = runway(["pinned", "pinned"], 2, 30.0)
     best = 0.000374330720896466  # reference.grid_optimum(problem, points=400), 12 s
     assert optimize(problem).objective == pytest.approx(best, rel=1e-3)

@@ -68,9 +68,10 @@ def _crane(**beam: object) -> Scenario:
 )
 def test_batch_matches_simulate_beyond_one_pinned_span(beam: dict[str, object]) -> None:
     """Mode shapes with hyperbolic parts give the base motion terms ``exp(beta v t)`` that
-    grow across a segment: small where it starts, they hold the peak where it ends (judged by
-    their start, they were dropped: the cab's relative displacement on two spans was 0.4 %
-    low). Every quantity within 1e-7 of `simulate` (the batch's documented 1e-9, with room)."""
+    grow across a segment: small where it starts, they are large where it ends (judged by
+    their size at the start, they were dropped: the cab's relative displacement on two spans
+    was 0.4 % low). Every quantity within 1e-7 of `simulate` (the batch's documented 1e-9,
+    with room)."""
     scn = _crane(**beam)
     designs = np.array([[30.0, 6245.2, 0.002], [15.0, 3000.0, 40.0], [5.0, 800.0, 300.0]])
     got = batch_peaks(scn, designs)
